@@ -1,0 +1,32 @@
+//! Embeds an rpath to libtorch so the binary and tests run without LD_LIBRARY_PATH, and links
+//! libtorch_cuda eagerly (`--no-as-needed`) so that `--device cuda` finds the CUDA backend: tch
+//! never references a CUDA symbol directly, so an as-needed linker would drop the library.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn libtorch_lib_dir() -> Option<PathBuf> {
+    println!("cargo:rerun-if-env-changed=LIBTORCH");
+    println!("cargo:rerun-if-env-changed=VIRTUAL_ENV");
+    if let Some(root) = std::env::var_os("LIBTORCH") {
+        return Some(PathBuf::from(root).join("lib"));
+    }
+    // Same interpreter choice as torch-sys with LIBTORCH_USE_PYTORCH=1.
+    let python = if std::env::var_os("VIRTUAL_ENV").is_some() { "python" } else { "python3" };
+    let out = Command::new(python)
+        .args(["-c", "import torch, os; print(os.path.join(os.path.dirname(torch.__file__), 'lib'))"])
+        .output()
+        .ok()?;
+    out.status.success().then(|| PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+}
+
+fn main() {
+    let Some(lib) = libtorch_lib_dir() else {
+        println!("cargo:warning=libtorch not found: run `make setup` (the binary will need LD_LIBRARY_PATH)");
+        return;
+    };
+    println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
+    if lib.join("libtorch_cuda.so").exists() {
+        println!("cargo:rustc-link-arg=-Wl,-L{},--no-as-needed,-ltorch_cuda,--as-needed", lib.display());
+    }
+}

@@ -1,0 +1,346 @@
+//! Typed images and camera geometry: [`Rgb`] (planar, values in [0, 1]), [`DepthMap`] (metres,
+//! 0 = invalid), pinhole [`Intrinsics`], and a dataset [`Sample`]. Sizes are checked when built;
+//! PNG reading and writing (8-bit RGB, 16-bit depth at value/256 m as in KITTI) lives here so
+//! every reader, writer and tool agrees on the encoding.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// Metres per unit of a 16-bit depth PNG (KITTI convention).
+pub const PNG16_SCALE: f32 = 256.0;
+
+/// An RGB image, planar (C x H x W), values in [0, 1].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rgb {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// 3 * height * width values, channel-major.
+    pub data: Vec<f32>,
+}
+
+/// A depth map in metres; 0 marks a pixel without depth.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthMap {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// height * width values, row-major.
+    pub data: Vec<f32>,
+}
+
+/// Pinhole intrinsics in pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Focal length along x.
+    pub fx: f32,
+    /// Focal length along y.
+    pub fy: f32,
+    /// Principal point x.
+    pub cx: f32,
+    /// Principal point y.
+    pub cy: f32,
+}
+
+/// One dataset frame.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    /// Camera image.
+    pub rgb: Rgb,
+    /// Ground-truth depth (0 = invalid).
+    pub depth: DepthMap,
+    /// The dataset's own sparse depth (e.g. LIDAR), if it has one.
+    pub sparse: Option<DepthMap>,
+    /// Camera intrinsics of this frame at its current size.
+    pub intrinsics: Intrinsics,
+    /// A name for reports (file stem or scene/frame).
+    pub id: String,
+}
+
+impl Rgb {
+    /// An image from planar data; fails when the length is not 3 * height * width.
+    pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
+        if data.len() != 3 * width * height {
+            return Err(Error::Invalid(format!(
+                "rgb {width}x{height} needs {} values, got {}",
+                3 * width * height,
+                data.len()
+            )));
+        }
+        Ok(Rgb { width, height, data })
+    }
+
+    /// A black image.
+    pub fn zeros(width: usize, height: usize) -> Self {
+        Rgb { width, height, data: vec![0.0; 3 * width * height] }
+    }
+
+    /// Value of channel `c` at (x, y).
+    #[inline]
+    pub fn get(&self, c: usize, x: usize, y: usize) -> f32 {
+        self.data[(c * self.height + y) * self.width + x]
+    }
+
+    /// Sets channel `c` at (x, y).
+    #[inline]
+    pub fn set(&mut self, c: usize, x: usize, y: usize, v: f32) {
+        self.data[(c * self.height + y) * self.width + x] = v;
+    }
+
+    /// From interleaved 8-bit RGB.
+    pub fn from_rgb8(width: usize, height: usize, bytes: &[u8]) -> Result<Self> {
+        if bytes.len() != 3 * width * height {
+            return Err(Error::Invalid(format!("rgb8 {width}x{height}: got {} bytes", bytes.len())));
+        }
+        let mut img = Rgb::zeros(width, height);
+        for (i, px) in bytes.chunks_exact(3).enumerate() {
+            for c in 0..3 {
+                img.data[c * width * height + i] = px[c] as f32 / 255.0;
+            }
+        }
+        Ok(img)
+    }
+
+    /// To interleaved 8-bit RGB (rounded, clamped).
+    pub fn to_rgb8(&self) -> Vec<u8> {
+        let n = self.width * self.height;
+        let mut out = vec![0u8; 3 * n];
+        for i in 0..n {
+            for c in 0..3 {
+                out[3 * i + c] = (self.data[c * n + i].clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+        out
+    }
+
+    /// Reads an 8-bit PNG (RGB, RGBA or grey are converted to RGB).
+    pub fn read_png(path: &Path) -> Result<Self> {
+        let img = open_image(path)?.to_rgb8();
+        Rgb::from_rgb8(img.width() as usize, img.height() as usize, img.as_raw())
+    }
+
+    /// Writes an 8-bit RGB PNG atomically.
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        write_png_rgb8(path, self.width, self.height, &self.to_rgb8())
+    }
+}
+
+impl DepthMap {
+    /// A depth map from row-major data; fails when the length is not height * width.
+    pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
+        if data.len() != width * height {
+            return Err(Error::Invalid(format!(
+                "depth {width}x{height} needs {} values, got {}",
+                width * height,
+                data.len()
+            )));
+        }
+        Ok(DepthMap { width, height, data })
+    }
+
+    /// An all-invalid map.
+    pub fn zeros(width: usize, height: usize) -> Self {
+        DepthMap { width, height, data: vec![0.0; width * height] }
+    }
+
+    /// Depth at (x, y).
+    #[inline]
+    pub fn get(&self, x: usize, y: usize) -> f32 {
+        self.data[y * self.width + x]
+    }
+
+    /// Sets depth at (x, y).
+    #[inline]
+    pub fn set(&mut self, x: usize, y: usize, v: f32) {
+        self.data[y * self.width + x] = v;
+    }
+
+    /// Number of valid (> 0) pixels.
+    pub fn count_valid(&self) -> usize {
+        self.data.iter().filter(|&&d| d > 0.0).count()
+    }
+
+    /// Replaces NaN, infinite and negative values by 0 (invalid); returns how many were replaced.
+    pub fn sanitize(&mut self) -> usize {
+        let mut bad = 0;
+        for d in &mut self.data {
+            if !d.is_finite() || *d < 0.0 {
+                *d = 0.0;
+                bad += 1;
+            }
+        }
+        bad
+    }
+
+    /// Fails unless the map is `width` x `height`; `what` names the map in the message.
+    pub fn check_size(&self, width: usize, height: usize, what: &str) -> Result<()> {
+        if self.width != width || self.height != height {
+            return Err(Error::Invalid(format!(
+                "{what} is {}x{} but must be {width}x{height} (WxH)",
+                self.width, self.height
+            )));
+        }
+        Ok(())
+    }
+
+    /// Reads a 16-bit grey PNG at value / 256 metres (0 = invalid).
+    pub fn read_png16(path: &Path) -> Result<Self> {
+        let img = open_image(path)?;
+        let luma = match img {
+            ::image::DynamicImage::ImageLuma16(l) => l,
+            other => {
+                return Err(Error::format(
+                    path,
+                    format!("depth PNG must be 16-bit grey, found {:?}", other.color()),
+                ));
+            }
+        };
+        let (w, h) = (luma.width() as usize, luma.height() as usize);
+        let data = luma.as_raw().iter().map(|&v| v as f32 / PNG16_SCALE).collect();
+        DepthMap::new(w, h, data)
+    }
+
+    /// Writes a 16-bit grey PNG at value / 256 metres atomically. Depths beyond the format's range
+    /// (255.99 m) are clamped; invalid pixels are written as 0.
+    pub fn write_png16(&self, path: &Path) -> Result<()> {
+        let raw: Vec<u16> = self
+            .data
+            .iter()
+            .map(|&d| if d.is_finite() && d > 0.0 { (d * PNG16_SCALE).round().clamp(0.0, 65535.0) as u16 } else { 0 })
+            .collect();
+        let buf = ::image::ImageBuffer::<::image::Luma<u16>, Vec<u16>>::from_raw(
+            self.width as u32,
+            self.height as u32,
+            raw,
+        )
+        .expect("length checked at construction");
+        let mut bytes = Vec::new();
+        ::image::DynamicImage::ImageLuma16(buf)
+            .write_to(&mut std::io::Cursor::new(&mut bytes), ::image::ImageFormat::Png)
+            .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
+        write_atomic(path, &bytes)
+    }
+}
+
+impl Intrinsics {
+    /// Intrinsics after resizing the image by (sx, sy).
+    pub fn scaled(self, sx: f32, sy: f32) -> Self {
+        // Pixel centres: x' + 0.5 = (x + 0.5) * s.
+        Intrinsics {
+            fx: self.fx * sx,
+            fy: self.fy * sy,
+            cx: (self.cx + 0.5) * sx - 0.5,
+            cy: (self.cy + 0.5) * sy - 0.5,
+        }
+    }
+
+    /// Intrinsics after cropping with the top-left corner at (x0, y0).
+    pub fn cropped(self, x0: f32, y0: f32) -> Self {
+        Intrinsics { cx: self.cx - x0, cy: self.cy - y0, ..self }
+    }
+
+    /// Intrinsics after a horizontal flip of an image `width` pixels wide.
+    pub fn flipped(self, width: usize) -> Self {
+        Intrinsics { cx: width as f32 - 1.0 - self.cx, ..self }
+    }
+
+    /// As the 9 floats of a row-major 3x3 K matrix (KITTI's `intrinsics/*.txt`).
+    pub fn to_matrix(self) -> [f32; 9] {
+        [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
+    }
+
+    /// From the 9 floats of a row-major 3x3 K matrix.
+    pub fn from_matrix(k: &[f32]) -> Option<Self> {
+        (k.len() == 9 && k[0] > 0.0 && k[4] > 0.0).then(|| Intrinsics { fx: k[0], fy: k[4], cx: k[2], cy: k[5] })
+    }
+}
+
+fn open_image(path: &Path) -> Result<::image::DynamicImage> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    ::image::load_from_memory_with_format(&bytes, ::image::ImageFormat::Png)
+        .map_err(|e| Error::format(path, format!("not a readable PNG: {e}")))
+}
+
+/// Writes interleaved 8-bit RGB as PNG atomically.
+pub fn write_png_rgb8(path: &Path, width: usize, height: usize, rgb8: &[u8]) -> Result<()> {
+    let buf = ::image::RgbImage::from_raw(width as u32, height as u32, rgb8.to_vec())
+        .ok_or_else(|| Error::Invalid(format!("{width}x{height} RGB needs {} bytes, got {}", 3 * width * height, rgb8.len())))?;
+    let mut bytes = Vec::new();
+    buf.write_to(&mut std::io::Cursor::new(&mut bytes), ::image::ImageFormat::Png)
+        .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
+    write_atomic(path, &bytes)
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a crash
+/// never leaves a half-written file in place of a good one. Creates the parent folder.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let name = path.file_name().ok_or_else(|| Error::Invalid(format!("{}: not a file path", path.display())))?;
+    let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, e)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn png16_round_trip_is_exact_on_the_256_grid() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.png");
+        let d = DepthMap::new(3, 2, vec![0.0, 1.0 / 256.0, 2.5, 10.0, 255.0, 0.0]).unwrap();
+        d.write_png16(&p).unwrap();
+        assert_eq!(DepthMap::read_png16(&p).unwrap(), d);
+    }
+
+    #[test]
+    fn rgb_png_round_trip_and_wrong_kind_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.png");
+        let bytes: Vec<u8> = (0..3 * 4 * 3).map(|i| (i * 7) as u8).collect();
+        let img = Rgb::from_rgb8(4, 3, &bytes).unwrap();
+        img.write_png(&p).unwrap();
+        let back = Rgb::read_png(&p).unwrap();
+        assert_eq!(back.to_rgb8(), bytes);
+        // An 8-bit RGB PNG is not a depth map.
+        let err = DepthMap::read_png16(&p).unwrap_err().to_string();
+        assert!(err.contains("c.png") && err.contains("16-bit"), "{err}");
+        std::fs::write(&p, b"garbage").unwrap();
+        let err = Rgb::read_png(&p).unwrap_err().to_string();
+        assert!(err.contains("not a readable PNG"), "{err}");
+    }
+
+    #[test]
+    fn intrinsics_follow_resize_crop_flip() {
+        let k = Intrinsics { fx: 100.0, fy: 100.0, cx: 49.5, cy: 29.5 };
+        // Doubling the size keeps the principal point at the image centre.
+        let s = k.scaled(2.0, 2.0);
+        assert_eq!((s.fx, s.cx, s.cy), (200.0, 99.5, 59.5));
+        assert_eq!(k.cropped(10.0, 5.0).cx, 39.5);
+        assert_eq!(k.flipped(100).cx, 49.5);
+        assert_eq!(Intrinsics::from_matrix(&k.to_matrix()), Some(k));
+    }
+
+    #[test]
+    fn sanitize_counts_nan_and_negative() {
+        let mut d = DepthMap::new(4, 1, vec![f32::NAN, -1.0, 2.0, f32::INFINITY]).unwrap();
+        assert_eq!(d.sanitize(), 3);
+        assert_eq!(d.data, vec![0.0, 0.0, 2.0, 0.0]);
+        assert!(DepthMap::new(2, 2, vec![0.0; 3]).is_err());
+    }
+}

@@ -1,0 +1,21 @@
+//! depthfuse-core: everything in depthfuse that needs no libtorch.
+//!
+//! The layout follows the pipeline of Fu et al. (IROS 2020): images and camera geometry
+//! ([`image`]), datasets and their augmentation ([`data`]), the planar LIDAR model ([`lidar`]),
+//! the synthetic scene generator ([`synth`]), the standard metrics ([`metrics`]), the classical
+//! baselines ([`baselines`]) and pictures and plots ([`viz`]).
+#![warn(missing_docs)]
+
+pub mod baselines;
+pub mod data;
+pub mod error;
+pub mod image;
+pub mod lidar;
+pub mod metrics;
+pub mod rng;
+pub mod synth;
+pub mod viz;
+
+pub use error::{Error, Result};
+pub use image::{DepthMap, Intrinsics, Rgb, Sample};
+pub use rng::Rng;
