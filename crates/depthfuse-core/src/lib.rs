@@ -12,6 +12,7 @@ pub mod error;
 pub mod image;
 pub mod lidar;
 pub mod metrics;
+pub mod report;
 pub mod rng;
 pub mod synth;
 pub mod viz;
