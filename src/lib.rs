@@ -1,1 +1,19 @@
+//! depthfuse: dense depth from a planar LIDAR and one camera, after Fu, Dong, Mertz and Dolan,
+//! "Depth Completion via Inductive Fusion of Planar LIDAR and Monocular Camera" (IROS 2020).
+//!
+//! This crate holds what runs on libtorch (through tch): the networks ([`model`]), checkpoints
+//! ([`checkpoint`]), and later training and evaluation. Everything else (datasets, sparsifiers,
+//! the planar LIDAR, the scene generator, metrics, classical baselines, pictures) is in
+//! [`depthfuse_core`], re-exported as [`core`].
 
+pub mod checkpoint;
+pub mod error;
+// pub mod eval;
+// pub mod loader;
+pub mod model;
+pub mod optim;
+// pub mod train;
+
+pub use depthfuse_core as core;
+pub use error::{Error, Result};
+pub use tch;

@@ -1,0 +1,126 @@
+//! A network with its variables, saved as `model.safetensors` + `config.json` in a folder, both
+//! written atomically, and conversions between depthfuse-core images and tensors.
+
+use crate::error::{Error, Result};
+use crate::model::{DepthModel, ModelConfig};
+use depthfuse_core::image::write_atomic;
+use depthfuse_core::{DepthMap, Rgb};
+use std::path::Path;
+use tch::{nn, Device, Kind, Tensor};
+
+/// Weights file inside a checkpoint folder.
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// Config file inside a checkpoint folder.
+pub const CONFIG_FILE: &str = "config.json";
+
+/// A built network and the VarStore holding its variables.
+pub struct Completer {
+    /// The variables.
+    pub vs: nn::VarStore,
+    /// The network.
+    pub model: DepthModel,
+}
+
+impl Completer {
+    /// A freshly initialised network on `device`. Initialisation is deterministic after
+    /// `tch::manual_seed`.
+    pub fn new(config: &ModelConfig, device: Device) -> Result<Self> {
+        let vs = nn::VarStore::new(device);
+        let model = DepthModel::new(&vs.root(), config)?;
+        Ok(Completer { vs, model })
+    }
+
+    /// Writes `dir/model.safetensors` and `dir/config.json` (temp file + rename each).
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(|e| depthfuse_core::Error::io(dir, e))?;
+        // The temp name must keep the .safetensors suffix: tch picks the format from it.
+        let tmp = dir.join(format!(".tmp-{}-{WEIGHTS_FILE}", std::process::id()));
+        self.vs.save(&tmp)?;
+        std::fs::rename(&tmp, dir.join(WEIGHTS_FILE)).map_err(|e| depthfuse_core::Error::io(dir.join(WEIGHTS_FILE), e))?;
+        let json = serde_json::to_vec_pretty(&self.model.config).expect("config serialises");
+        write_atomic(&dir.join(CONFIG_FILE), &json)?;
+        Ok(())
+    }
+
+    /// Reads the config of a checkpoint folder.
+    pub fn read_config(dir: &Path) -> Result<ModelConfig> {
+        let path = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| depthfuse_core::Error::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: not a depthfuse model config: {e}", path.display())))
+    }
+
+    /// Loads a checkpoint folder written by [`Completer::save`].
+    pub fn load(dir: &Path, device: Device) -> Result<Self> {
+        let config = Self::read_config(dir)?;
+        let mut c = Completer::new(&config, device)?;
+        let weights = dir.join(WEIGHTS_FILE);
+        if !weights.exists() {
+            return Err(Error::Model(format!("{}: missing (not a checkpoint folder?)", weights.display())));
+        }
+        c.vs.load(&weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        Ok(c)
+    }
+
+    /// Copies from the checkpoint in `dir` every variable whose name starts with one of
+    /// `prefixes` (e.g. `context.`) and exists here with the same shape; returns how many.
+    /// Used by staged training to assemble the whole network from pre-trained parts.
+    ///
+    /// # Errors
+    /// An unreadable checkpoint, or one that provides none of the requested variables.
+    pub fn load_parts(&mut self, dir: &Path, prefixes: &[&str]) -> Result<usize> {
+        let weights = dir.join(WEIGHTS_FILE);
+        let src = Tensor::read_safetensors(&weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        let vars = self.vs.variables();
+        let mut n = 0;
+        tch::no_grad(|| {
+            for (name, t) in &src {
+                if !prefixes.iter().any(|p| name.starts_with(p)) {
+                    continue;
+                }
+                if let Some(dst) = vars.get(name).filter(|d| d.size() == t.size()) {
+                    dst.shallow_clone().copy_(t);
+                    n += 1;
+                }
+            }
+        });
+        if n == 0 {
+            return Err(Error::Model(format!("{}: holds no variables under {prefixes:?} that fit this network", weights.display())));
+        }
+        Ok(n)
+    }
+
+    /// Completes one frame: dense depth of the input's size. Runs in eval mode without gradients.
+    ///
+    /// # Errors
+    /// rgb and sparse of different sizes.
+    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<DepthMap> {
+        sparse.check_size(rgb.width, rgb.height, "sparse depth").map_err(Error::Core)?;
+        let device = self.vs.device();
+        let r = rgb_tensor(rgb).unsqueeze(0).to_device(device);
+        let s = depth_tensor(sparse).unsqueeze(0).to_device(device);
+        let out = tch::no_grad(|| self.model.forward_t(&r, &s, false));
+        tensor_to_depth(&out.squeeze_dim(0))
+    }
+}
+
+/// (3, H, W) float tensor of an image.
+pub fn rgb_tensor(rgb: &Rgb) -> Tensor {
+    Tensor::from_slice(&rgb.data).view([3, rgb.height as i64, rgb.width as i64])
+}
+
+/// (1, H, W) float tensor of a depth map.
+pub fn depth_tensor(d: &DepthMap) -> Tensor {
+    Tensor::from_slice(&d.data).view([1, d.height as i64, d.width as i64])
+}
+
+/// A depth map from a (1, H, W) or (H, W) tensor.
+pub fn tensor_to_depth(t: &Tensor) -> Result<DepthMap> {
+    let t = t.to_device(Device::Cpu).to_kind(Kind::Float).contiguous();
+    let size = t.size();
+    let (h, w) = match size.as_slice() {
+        [1, h, w] | [h, w] => (*h as usize, *w as usize),
+        other => return Err(Error::Invalid(format!("expected a (1, H, W) depth tensor, got {other:?}"))),
+    };
+    let data = Vec::<f32>::try_from(t.view([-1]))?;
+    Ok(DepthMap::new(w, h, data)?)
+}

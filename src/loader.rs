@@ -1,0 +1,148 @@
+//! Batches for training and evaluation: each sample is read, augmented and sparsified on a
+//! worker pool, as a pure function of (seed, epoch, sample index), so a batch is the same
+//! whatever the thread count and a resumed run sees the data it would have seen. The next batch
+//! is prepared in the background while the current one trains (at most two batches in memory).
+
+use crate::checkpoint::{depth_tensor, rgb_tensor};
+use crate::error::{Error, Result};
+use depthfuse_core::data::sparsify::Sparsifier;
+use depthfuse_core::data::transform::TransformConfig;
+use depthfuse_core::data::Dataset;
+use depthfuse_core::{DepthMap, Rng, Sample};
+use rayon::prelude::*;
+use std::sync::Arc;
+use tch::{Device, Tensor};
+
+/// A batch: rgb (N, 3, H, W) in [0, 1], sparse and ground truth (N, 1, H, W) metres.
+pub struct Batch {
+    /// Camera images.
+    pub rgb: Tensor,
+    /// Sparse input depth (0 = none).
+    pub sparse: Tensor,
+    /// Ground truth (0 = invalid).
+    pub depth: Tensor,
+    /// Frame ids.
+    pub ids: Vec<String>,
+}
+
+impl Batch {
+    /// Moves the batch to `device`.
+    pub fn to_device(self, device: Device) -> Batch {
+        Batch { rgb: self.rgb.to_device(device), sparse: self.sparse.to_device(device), depth: self.depth.to_device(device), ids: self.ids }
+    }
+}
+
+/// A prepared frame before batching.
+pub struct Prepared {
+    /// The transformed sample (rgb, ground truth, intrinsics, id).
+    pub sample: Sample,
+    /// The sparsifier's output.
+    pub sparse: DepthMap,
+}
+
+/// Reads, transforms and sparsifies samples of one dataset.
+pub struct Pipeline {
+    /// The frames.
+    pub dataset: Arc<dyn Dataset>,
+    /// Augmentation (or the val transform); None keeps frames at their native size.
+    pub transform: Option<TransformConfig>,
+    /// How sparse input is made.
+    pub sparsifier: Sparsifier,
+    /// Base seed.
+    pub seed: u64,
+    pool: Arc<rayon::ThreadPool>,
+}
+
+impl Pipeline {
+    /// A pipeline with `workers` threads preparing samples.
+    pub fn new(dataset: Arc<dyn Dataset>, transform: Option<TransformConfig>, sparsifier: Sparsifier, seed: u64, workers: usize) -> Result<Self> {
+        if dataset.is_empty() {
+            return Err(Error::Invalid(format!("{}: no frames", dataset.describe())));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(workers.max(1))
+            .thread_name(|i| format!("loader-{i}"))
+            .build()
+            .map_err(|e| Error::Invalid(format!("loader threads: {e}")))?;
+        Ok(Pipeline { dataset, transform, sparsifier, seed, pool: Arc::new(pool) })
+    }
+
+    /// Frame `index` as seen in `epoch`: read, transform and sparsify with the RNG stream of
+    /// (seed, epoch, index).
+    pub fn prepare(&self, epoch: usize, index: usize) -> Result<Prepared> {
+        let mut rng = Rng::fork(self.seed, ((epoch as u64) << 32) | index as u64);
+        let mut sample = self.dataset.get(index)?;
+        if let Some(t) = &self.transform {
+            sample = t.apply(sample, &mut rng)?;
+        }
+        let sparse = self.sparsifier.apply(&sample, &mut rng)?;
+        Ok(Prepared { sample, sparse })
+    }
+
+    /// Prepares `indices` in parallel, in order.
+    pub fn prepare_many(&self, epoch: usize, indices: &[usize]) -> Result<Vec<Prepared>> {
+        self.pool.install(|| indices.par_iter().map(|&i| self.prepare(epoch, i)).collect())
+    }
+
+    /// A batch of `indices` (all frames must have one size: use a transform to a fixed size).
+    pub fn batch(&self, epoch: usize, indices: &[usize]) -> Result<Batch> {
+        collate(&self.prepare_many(epoch, indices)?)
+    }
+
+    /// The order of the first `limit` frames in `epoch`: shuffled by (seed, epoch) when `shuffle`.
+    pub fn order(&self, epoch: usize, shuffle: bool, limit: usize) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.dataset.len().min(limit)).collect();
+        if shuffle {
+            Rng::fork(self.seed ^ 0x5EED, epoch as u64).shuffle(&mut order);
+        }
+        order
+    }
+}
+
+/// Stacks prepared frames into tensors.
+pub fn collate(items: &[Prepared]) -> Result<Batch> {
+    let first = items.first().ok_or_else(|| Error::Invalid("empty batch".into()))?;
+    let (w, h) = (first.sample.rgb.width, first.sample.rgb.height);
+    for p in items {
+        if p.sample.rgb.width != w || p.sample.rgb.height != h {
+            return Err(Error::Invalid(format!(
+                "frame {} is {}x{}, others {w}x{h}: give a fixed --size to batch frames of different sizes",
+                p.sample.id, p.sample.rgb.width, p.sample.rgb.height
+            )));
+        }
+    }
+    let rgb: Vec<Tensor> = items.iter().map(|p| rgb_tensor(&p.sample.rgb)).collect();
+    let sparse: Vec<Tensor> = items.iter().map(|p| depth_tensor(&p.sparse)).collect();
+    let depth: Vec<Tensor> = items.iter().map(|p| depth_tensor(&p.sample.depth)).collect();
+    Ok(Batch {
+        rgb: Tensor::stack(&rgb, 0),
+        sparse: Tensor::stack(&sparse, 0),
+        depth: Tensor::stack(&depth, 0),
+        ids: items.iter().map(|p| p.sample.id.clone()).collect(),
+    })
+}
+
+/// Iterates the batches of one epoch, preparing batch k+1 on a background thread while the
+/// caller uses batch k. Starts at batch `skip` (to resume inside an epoch) and uses the first
+/// `limit` frames.
+pub fn epoch_batches(pipeline: Arc<Pipeline>, epoch: usize, batch_size: usize, shuffle: bool, skip: usize, limit: usize) -> impl Iterator<Item = Result<Batch>> {
+    let order = pipeline.order(epoch, shuffle, limit);
+    // Drop the ragged last batch in training, as PyTorch's drop_last: BatchNorm dislikes size 1.
+    let chunks: Vec<Vec<usize>> = order.chunks(batch_size).filter(|c| !shuffle || c.len() == batch_size).map(|c| c.to_vec()).skip(skip).collect();
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Batch>>(1);
+    std::thread::spawn(move || {
+        for chunk in chunks {
+            let b = pipeline.batch(epoch, &chunk);
+            let stop = b.is_err();
+            if tx.send(b).is_err() || stop {
+                break;
+            }
+        }
+    });
+    rx.into_iter()
+}
+
+/// Number of batches `epoch_batches` yields for `n` frames.
+pub fn batches_per_epoch(n: usize, batch_size: usize, shuffle: bool) -> usize {
+    if shuffle { n / batch_size } else { n.div_ceil(batch_size) }
+}

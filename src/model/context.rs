@@ -1,0 +1,163 @@
+//! The context feature network (paper figure, red): a ResNet encoder, four residual
+//! up-projection blocks (ResUpProj) with three skip connections from the encoder, and a 3x3
+//! conv to the context features, brought to the input resolution. Also Ma et al.'s UpProj
+//! decoder for the `early-ma` baseline.
+
+use super::layers::{Conv, ConvBn};
+use super::resnet::ResNet;
+use super::ContextConfig;
+use tch::nn;
+use tch::Tensor;
+
+/// Unpooling as in Ma et al. (2x2, the value in the top-left corner, zeros elsewhere), then
+/// cropped to `size` (H, W) so odd encoder sizes line up with the skip features.
+pub fn unpool2x2(x: &Tensor, size: (i64, i64)) -> Tensor {
+    let (n, c, h, w) = x.size4().expect("4-d features");
+    x.view([n, c, h, 1, w, 1])
+        .constant_pad_nd([0, 1, 0, 0, 0, 1])
+        .view([n, c, 2 * h, 2 * w])
+        .narrow(2, 0, size.0)
+        .narrow(3, 0, size.1)
+}
+
+/// Residual up-projection block as drawn: UnPool(2x2) -> Conv5x5 -> ReLU -> Conv3x3 -> ReLU ->
+/// Conv3x3 -> Sum with the Conv5x5 output. BatchNorm after each conv when enabled.
+#[derive(Debug)]
+pub struct ResUpProj {
+    conv5: ConvBn,
+    conv3a: ConvBn,
+    conv3b: ConvBn,
+}
+
+impl ResUpProj {
+    /// A block from `c_in` to `c_out` channels.
+    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, batch_norm: bool) -> Self {
+        ResUpProj {
+            conv5: ConvBn::new(p, ("conv5", "bn5"), c_in, c_out, 5, 1, batch_norm),
+            conv3a: ConvBn::new(p, ("conv3a", "bn3a"), c_out, c_out, 3, 1, batch_norm),
+            conv3b: ConvBn::new(p, ("conv3b", "bn3b"), c_out, c_out, 3, 1, batch_norm),
+        }
+    }
+
+    /// Unpools `x` to `size`, concatenates `skip` (if any) and applies the block.
+    pub fn forward_t(&self, x: &Tensor, skip: Option<&Tensor>, size: (i64, i64), train: bool) -> Tensor {
+        let mut h = unpool2x2(x, size);
+        if let Some(s) = skip {
+            h = Tensor::cat(&[h, s.shallow_clone()], 1);
+        }
+        let r = self.conv5.forward_t(&h, train);
+        let y = self.conv3a.forward_t(&r.relu(), train).relu();
+        self.conv3b.forward_t(&y, train) + r
+    }
+}
+
+/// Encoder + 4 ResUpProj + 3 skips -> context features (N, out_channels, H, W).
+#[derive(Debug)]
+pub struct ContextNet {
+    encoder: ResNet,
+    reduce: ConvBn,
+    blocks: Vec<ResUpProj>,
+    out: Conv,
+    /// Number of output channels.
+    pub out_channels: i64,
+}
+
+impl ContextNet {
+    /// Builds it under `p` (`p / "encoder"` holds the torchvision-named ResNet).
+    pub fn new(p: &nn::Path, cfg: &ContextConfig, c_in: i64) -> Self {
+        let encoder = ResNet::new(&(p / "encoder"), cfg.resnet, c_in);
+        let [c1, c2, c3, c4] = encoder.stage_channels;
+        let d0 = cfg.decoder_channels;
+        // 1x1 conv + BN to the decoder width (Ma et al. use half the encoder's channels).
+        let reduce = ConvBn::new(&(p / "reduce"), ("conv", "bn"), c4, d0, 1, 1, cfg.batch_norm);
+        let widths = [d0 / 2, d0 / 4, d0 / 8, d0 / 16];
+        // Skips from layer3, layer2, layer1 into blocks 0, 1, 2; block 3 has none.
+        let skips = [c3, c2, c1, 0];
+        let mut c = d0;
+        let blocks = (0..4)
+            .map(|i| {
+                let b = ResUpProj::new(&(p / "decoder" / i), c + skips[i], widths[i], cfg.batch_norm);
+                c = widths[i];
+                b
+            })
+            .collect();
+        let out = Conv::new(p / "out", c, cfg.out_channels, 3, 1, true);
+        ContextNet { encoder, reduce, blocks, out, out_channels: cfg.out_channels }
+    }
+
+    /// Context features at the resolution of `x` (N, c_in, H, W).
+    pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        let (_, _, h, w) = x.size4().expect("4-d input");
+        let f = self.encoder.forward_t(x, train);
+        let [s1, s2, s3, _] = &f.stages;
+        let mut y = self.reduce.forward_t(&f.stages[3], train);
+        let targets = [spatial(s3), spatial(s2), spatial(s1), spatial(&f.stem)];
+        let skips = [Some(s3), Some(s2), Some(s1), None];
+        for (i, block) in self.blocks.iter().enumerate() {
+            y = block.forward_t(&y, skips[i], targets[i], train);
+        }
+        // Stride 2 -> input size; bilinear copes with odd sizes.
+        let y = y.relu().upsample_bilinear2d([h, w], false, None, None);
+        self.out.forward(&y)
+    }
+}
+
+/// Ma et al.'s UpProj: unpool -> [5x5 conv, BN, ReLU, 3x3 conv, BN] + [5x5 conv, BN], sum, ReLU.
+#[derive(Debug)]
+struct UpProj {
+    a5: ConvBn,
+    a3: ConvBn,
+    b5: ConvBn,
+}
+
+/// Ma et al. (ICRA 2018): RGB-D ResNet, 1x1 conv + BN to half the channels, 4 UpProj halving
+/// channels, 3x3 conv to one channel, bilinear upsample to the input size.
+#[derive(Debug)]
+pub struct MaNet {
+    encoder: ResNet,
+    reduce: ConvBn,
+    blocks: Vec<UpProj>,
+    head: Conv,
+}
+
+impl MaNet {
+    /// Builds it under `p` with a `resnet`-deep encoder on `c_in` channels.
+    pub fn new(p: &nn::Path, resnet: usize, c_in: i64, batch_norm: bool) -> Self {
+        let encoder = ResNet::new(&(p / "encoder"), resnet, c_in);
+        let c4 = encoder.stage_channels[3];
+        let mut c = c4 / 2;
+        let reduce = ConvBn::new(&(p / "reduce"), ("conv", "bn"), c4, c, 1, 1, batch_norm);
+        let blocks = (0..4)
+            .map(|i| {
+                let q = p / "decoder" / i;
+                let b = UpProj {
+                    a5: ConvBn::new(&q, ("a_conv5", "a_bn5"), c, c / 2, 5, 1, batch_norm),
+                    a3: ConvBn::new(&q, ("a_conv3", "a_bn3"), c / 2, c / 2, 3, 1, batch_norm),
+                    b5: ConvBn::new(&q, ("b_conv5", "b_bn5"), c, c / 2, 5, 1, batch_norm),
+                };
+                c /= 2;
+                b
+            })
+            .collect();
+        MaNet { encoder, reduce, blocks, head: Conv::new(p / "head", c, 1, 3, 1, true) }
+    }
+
+    /// One-channel pre-activation output at the resolution of `x`.
+    pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        let (_, _, h, w) = x.size4().expect("4-d input");
+        let f = self.encoder.forward_t(x, train);
+        let mut y = self.reduce.forward_t(&f.stages[3], train);
+        for b in &self.blocks {
+            let (_, _, yh, yw) = y.size4().expect("4-d");
+            let u = unpool2x2(&y, (2 * yh, 2 * yw));
+            let a = b.a3.forward_t(&b.a5.forward_t(&u, train).relu(), train);
+            y = (a + b.b5.forward_t(&u, train)).relu();
+        }
+        self.head.forward(&y).upsample_bilinear2d([h, w], false, None, None)
+    }
+}
+
+fn spatial(t: &Tensor) -> (i64, i64) {
+    let (_, _, h, w) = t.size4().expect("4-d features");
+    (h, w)
+}

@@ -1,0 +1,43 @@
+//! The depth feature network (paper figure, blue): a stack of sparsity-invariant convolutions
+//! (default 5 layers, kernels 7, 5, 3, 3, 3) on the sparse depth, without SCNN's final 1x1 layer,
+//! so it outputs a depth feature per pixel and the propagated observation mask.
+
+use super::layers::SparseConv;
+use super::DepthConfig;
+use tch::nn;
+use tch::Tensor;
+
+/// Sparse conv stack.
+#[derive(Debug)]
+pub struct DepthNet {
+    layers: Vec<SparseConv>,
+    /// Feature channels of the output.
+    pub out_channels: i64,
+}
+
+impl DepthNet {
+    /// Builds `cfg.kernels.len()` layers under `p / "layers" / i`.
+    pub fn new(p: &nn::Path, cfg: &DepthConfig) -> Self {
+        let c = cfg.channels;
+        let layers = cfg
+            .kernels
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| SparseConv::new(&(p / "layers" / i), if i == 0 { 1 } else { c }, c, k))
+            .collect();
+        DepthNet { layers, out_channels: c }
+    }
+
+    /// Features (N, C, H, W) and propagated mask (N, 1, H, W) from normalised sparse depth `d`
+    /// and its observation mask `m`.
+    pub fn forward(&self, d: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
+        let (mut x, mut mask) = (d.shallow_clone(), m.shallow_clone());
+        for layer in &self.layers {
+            let (y, m2) = layer.forward(&x, &mask);
+            // Zero the features where the propagated mask is empty: no observation reached them.
+            x = y.relu() * &m2;
+            mask = m2;
+        }
+        (x, mask)
+    }
+}

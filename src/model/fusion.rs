@@ -1,0 +1,91 @@
+//! The inductive late-fusion block (paper figure, yellow), after Conditional Neural Processes:
+//! a demonstration net h encodes each observed pixel (context x mask, depth feature) into r_i;
+//! the r_i are averaged per image patch (the CNP aggregation, permutation-invariant in the
+//! observations) and brought back to feature resolution; a prediction net g, conditioned on the
+//! context features and the aggregate, predicts depth everywhere. Also the plain late-fusion
+//! ablation (the same inputs through 9 residual blocks).
+
+use super::layers::{Conv, ResidualStack};
+use super::{Aggregation, FusionConfig};
+use tch::nn;
+use tch::Tensor;
+
+/// Averages `r` (N, C, H, W) over non-overlapping `patch` x `patch` windows and repeats the means
+/// back to H x W. Returns C + 1 channels: the means, then the fraction of observed pixels in the
+/// patch (so the prediction net can tell an empty patch from a zero representation).
+///
+/// `Masked` is the CNP mean over observed pixels (`m` = 1); `Mean` is the figure's AvgPool over
+/// all pixels. Windows at the right and bottom edges of odd sizes cover only in-bounds pixels.
+pub fn aggregate(r: &Tensor, m: &Tensor, patch: i64, mode: Aggregation) -> Tensor {
+    let (_, _, h, w) = r.size4().expect("4-d representation");
+    let pool = |t: &Tensor| t.avg_pool2d([patch, patch], [patch, patch], [0, 0], true, false, None::<i64>);
+    let density = pool(m);
+    let mean = match mode {
+        Aggregation::Mean => pool(r),
+        // Where no pixel is observed the numerator is 0 too, so the clamp gives 0, not NaN.
+        Aggregation::Masked => pool(&(r * m)) / density.clamp_min(1e-6),
+    };
+    Tensor::cat(&[mean, density], 1)
+        .repeat_interleave_self_int(patch, Some(2), None)
+        .narrow(2, 0, h)
+        .repeat_interleave_self_int(patch, Some(3), None)
+        .narrow(3, 0, w)
+}
+
+/// Demonstration net + aggregation + prediction net + 1x1 head.
+#[derive(Debug)]
+pub struct InductiveFusion {
+    demonstration: ResidualStack,
+    prediction: ResidualStack,
+    head: Conv,
+    patch: i64,
+    aggregation: Aggregation,
+}
+
+impl InductiveFusion {
+    /// Builds it for `c_ctx` context and `c_depth` depth feature channels.
+    pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64) -> Self {
+        let c = cfg.channels;
+        InductiveFusion {
+            demonstration: ResidualStack::new(&(p / "demonstration"), c_ctx + c_depth, c, &cfg.demonstration_kernels),
+            prediction: ResidualStack::new(&(p / "prediction"), c_ctx + c + 1, c, &cfg.prediction_kernels),
+            head: Conv::new(p / "head", c, 1, 1, 1, true),
+            patch: cfg.patch,
+            aggregation: cfg.aggregation,
+        }
+    }
+
+    /// One-channel pre-activation depth from context features, depth features and the
+    /// observation mask (N, 1, H, W).
+    pub fn forward(&self, ctx: &Tensor, depth: &Tensor, mask: &Tensor) -> Tensor {
+        let x = Tensor::cat(&[ctx * mask, depth.shallow_clone()], 1);
+        let r = self.demonstration.forward(&x);
+        let agg = aggregate(&r, mask, self.patch, self.aggregation);
+        let y = self.prediction.forward(&Tensor::cat(&[ctx.shallow_clone(), agg], 1));
+        self.head.forward(&y)
+    }
+}
+
+/// The plain late-fusion ablation: concatenated context and depth features through as many
+/// residual blocks as the inductive block has (demonstration + prediction), then a 1x1 head.
+#[derive(Debug)]
+pub struct LateFusion {
+    blocks: ResidualStack,
+    head: Conv,
+}
+
+impl LateFusion {
+    /// Builds it with the same widths and kernels as [`InductiveFusion`].
+    pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64) -> Self {
+        let kernels: Vec<i64> = cfg.demonstration_kernels.iter().chain(&cfg.prediction_kernels).copied().collect();
+        LateFusion {
+            blocks: ResidualStack::new(&(p / "blocks"), c_ctx + c_depth, cfg.channels, &kernels),
+            head: Conv::new(p / "head", cfg.channels, 1, 1, 1, true),
+        }
+    }
+
+    /// One-channel pre-activation depth.
+    pub fn forward(&self, ctx: &Tensor, depth: &Tensor) -> Tensor {
+        self.head.forward(&self.blocks.forward(&Tensor::cat(&[ctx.shallow_clone(), depth.shallow_clone()], 1)))
+    }
+}

@@ -1,0 +1,175 @@
+//! Building blocks shared by every network: a convolution that can count its multiply-adds,
+//! conv + optional BatchNorm, the paper's residual block (RB) and the sparsity-invariant
+//! convolution of Uhrig et al.
+
+use std::cell::Cell;
+use tch::nn::{self, ModuleT};
+use tch::Tensor;
+
+thread_local! {
+    /// Multiply-accumulates of the convolutions run on this thread while counting is enabled.
+    static MACS: Cell<Option<u64>> = const { Cell::new(None) };
+}
+
+/// Runs `f` and returns its result with the number of multiply-accumulates its convolutions did
+/// on this thread (FLOPs = 2 x MACs).
+pub fn count_macs<T>(f: impl FnOnce() -> T) -> (T, u64) {
+    MACS.with(|m| m.set(Some(0)));
+    let out = f();
+    let macs = MACS.with(|m| m.replace(None)).unwrap_or(0);
+    (out, macs)
+}
+
+fn add_macs(n: u64) {
+    MACS.with(|m| {
+        if let Some(v) = m.get() {
+            m.set(Some(v + n));
+        }
+    });
+}
+
+/// A 2-D convolution (stride, "same" padding) that reports its cost to [`count_macs`].
+#[derive(Debug)]
+pub struct Conv {
+    inner: nn::Conv2D,
+    per_output: u64,
+}
+
+impl Conv {
+    /// `k` x `k` convolution from `c_in` to `c_out` channels with padding `k / 2`.
+    pub fn new(p: nn::Path, c_in: i64, c_out: i64, k: i64, stride: i64, bias: bool) -> Self {
+        let cfg = nn::ConvConfig { stride, padding: k / 2, bias, ..Default::default() };
+        Conv { inner: nn::conv2d(p, c_in, c_out, k, cfg), per_output: (c_in * k * k) as u64 }
+    }
+
+    /// Applies the convolution.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        let y = x.apply(&self.inner);
+        add_macs(y.numel() as u64 * self.per_output);
+        y
+    }
+
+    /// The weight tensor (c_out, c_in, k, k).
+    pub fn weight(&self) -> &Tensor {
+        &self.inner.ws
+    }
+}
+
+/// Conv followed by BatchNorm when enabled (the conv then has no bias, as in torchvision).
+#[derive(Debug)]
+pub struct ConvBn {
+    conv: Conv,
+    bn: Option<nn::BatchNorm>,
+}
+
+impl ConvBn {
+    /// `p / "conv"` and `p / "bn"` unless `names` gives other sub-paths.
+    pub fn new(p: &nn::Path, names: (&str, &str), c_in: i64, c_out: i64, k: i64, stride: i64, batch_norm: bool) -> Self {
+        let conv = Conv::new(p / names.0, c_in, c_out, k, stride, !batch_norm);
+        let bn = batch_norm.then(|| nn::batch_norm2d(p / names.1, c_out, Default::default()));
+        ConvBn { conv, bn }
+    }
+
+    /// Conv then BatchNorm (in training mode when `train`).
+    pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        let y = self.conv.forward(x);
+        match &self.bn {
+            Some(bn) => bn.forward_t(&y, train),
+            None => y,
+        }
+    }
+}
+
+/// The paper's residual block RB(k): conv(k) -> conv1x1 -> conv(k), plus the identity
+/// (a 1x1 projection when the channel count changes), ReLU between and after.
+#[derive(Debug)]
+pub struct ResidualBlock {
+    c1: Conv,
+    c2: Conv,
+    c3: Conv,
+    proj: Option<Conv>,
+}
+
+impl ResidualBlock {
+    /// RB with kernel `k` from `c_in` to `c_out` channels.
+    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {
+        ResidualBlock {
+            c1: Conv::new(p / "conv1", c_in, c_out, k, 1, true),
+            c2: Conv::new(p / "conv2", c_out, c_out, 1, 1, true),
+            c3: Conv::new(p / "conv3", c_out, c_out, k, 1, true),
+            proj: (c_in != c_out).then(|| Conv::new(p / "proj", c_in, c_out, 1, 1, false)),
+        }
+    }
+
+    /// Applies the block.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        let y = self.c3.forward(&self.c2.forward(&self.c1.forward(x).relu()).relu());
+        let identity = match &self.proj {
+            Some(p) => p.forward(x),
+            None => x.shallow_clone(),
+        };
+        (y + identity).relu()
+    }
+}
+
+/// A chain of residual blocks with the given kernels, named `p / "0"`, `p / "1"`, ...
+#[derive(Debug)]
+pub struct ResidualStack {
+    blocks: Vec<ResidualBlock>,
+}
+
+impl ResidualStack {
+    /// Blocks of `kernels[i]`, the first from `c_in`, all to `c` channels.
+    pub fn new(p: &nn::Path, c_in: i64, c: i64, kernels: &[i64]) -> Self {
+        let blocks = kernels
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| ResidualBlock::new(&(p / i), if i == 0 { c_in } else { c }, c, k))
+            .collect();
+        ResidualStack { blocks }
+    }
+
+    /// Applies every block in order.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        self.blocks.iter().fold(x.shallow_clone(), |h, b| b.forward(&h))
+    }
+}
+
+/// Sparsity-invariant convolution (Uhrig et al., 3DV 2017):
+/// `out = conv(x * m) / (conv_ones(m) + eps) + b`, and the mask propagated by a stride-1
+/// max-pool of the same kernel. The normaliser counts observed pixels in each window, so the
+/// output is a weighted mean of the observed inputs, whatever the density.
+#[derive(Debug)]
+pub struct SparseConv {
+    conv: Conv,
+    bias: Tensor,
+    k: i64,
+}
+
+/// Added to the normaliser so windows without any observation give 0 rather than NaN.
+pub const SPARSE_EPS: f64 = 1e-8;
+
+impl SparseConv {
+    /// `k` x `k` sparse convolution from `c_in` to `c_out` channels.
+    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {
+        let conv = Conv::new(p / "conv", c_in, c_out, k, 1, false);
+        let bias = p.zeros("bias", &[1, c_out, 1, 1]);
+        SparseConv { conv, bias, k }
+    }
+
+    /// Applies it to features `x` (N, C, H, W) with mask `m` (N, 1, H, W, values 0/1); returns
+    /// the features (before any non-linearity) and the propagated mask.
+    pub fn forward(&self, x: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
+        let num = self.conv.forward(&(x * m));
+        let ones = Tensor::ones([1, 1, self.k, self.k], (m.kind(), m.device()));
+        let den = m.conv2d(&ones, None::<Tensor>, [1, 1], [self.k / 2, self.k / 2], [1, 1], 1);
+        let out = num / (den + SPARSE_EPS) + &self.bias;
+        let mask = m.max_pool2d([self.k, self.k], [1, 1], [self.k / 2, self.k / 2], [1, 1], false);
+        (out, mask)
+    }
+
+    /// The convolution weight (c_out, c_in, k, k).
+    pub fn weight(&self) -> &Tensor {
+        self.conv.weight()
+    }
+}
