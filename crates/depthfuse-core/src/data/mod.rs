@@ -1,5 +1,10 @@
 //! Datasets: readers for NYU-v2 (sparse-to-dense h5), KITTI depth completion and the depthfuse
 //! folder format (with its writer), the sparsifiers, and the field's augmentation.
+//!
+//! Every reader sets NaN, infinite and negative depth to 0 (invalid) with
+//! [`DepthMap::sanitize`](crate::image::DepthMap::sanitize) and counts the values it replaced:
+//! each reader type has an `invalid_depth_count()` method, and [`Dataset::describe`] reports the
+//! count so far, so a dataset that is silently full of NaN shows up in the logs.
 
 pub mod folder;
 pub mod kitti;
@@ -7,9 +12,17 @@ pub mod nyu;
 pub mod sparsify;
 pub mod transform;
 
-use crate::error::Result;
-use crate::image::Sample;
+use crate::error::{Error, Result};
+use crate::image::{DepthMap, Intrinsics, Sample};
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+pub use folder::{FolderDataset, FolderWriter, Manifest};
+pub use kitti::KittiDataset;
+pub use nyu::NyuDataset;
+pub use sparsify::Sparsifier;
+pub use transform::{CropAnchor, TransformConfig};
 
 /// Which part of a dataset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -48,4 +61,271 @@ pub trait Dataset: Send + Sync {
     fn has_sparse(&self) -> bool;
     /// One line for logs: format, root, split, frame count.
     fn describe(&self) -> String;
+}
+
+/// The on-disk dataset formats [`open`] understands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// The depthfuse folder format ([`folder`]): a `manifest.json` at the root.
+    Folder,
+    /// NYU Depth v2 as prepared by sparse-to-dense ([`nyu`]): `{train,val}/<scene>/<frame>.h5`.
+    Nyu,
+    /// KITTI depth completion ([`kitti`]): `proj_depth` trees or `val_selection_cropped`.
+    Kitti,
+}
+
+impl Format {
+    /// Every format with its name in `DIR:name` specs.
+    pub const ALL: [(Format, &'static str); 3] = [(Format::Folder, "folder"), (Format::Nyu, "nyu"), (Format::Kitti, "kitti")];
+
+    /// The name used in `DIR:name` specs.
+    pub fn name(self) -> &'static str {
+        Format::ALL.iter().find(|(f, _)| *f == self).map(|(_, n)| *n).expect("every format is listed")
+    }
+
+    /// The format called `name`, if any.
+    pub fn from_name(name: &str) -> Option<Format> {
+        Format::ALL.iter().find(|(_, n)| *n == name).map(|(f, _)| *f)
+    }
+
+    /// Guesses the format of the dataset at `root`: `manifest.json` -> folder; an `.h5` file in a
+    /// scene folder under `train/` or `val/` -> nyu; a `proj_depth` folder under
+    /// `{train,val}/<drive>/`, or `val_selection_cropped` (the root itself or a child) -> kitti.
+    ///
+    /// # Errors
+    /// [`Error::Dataset`] when `root` is not a folder or looks like none of them.
+    pub fn detect(root: &Path) -> Result<Format> {
+        if !root.is_dir() {
+            return Err(dataset_err(root, "not a folder (or does not exist)"));
+        }
+        if root.join("manifest.json").is_file() {
+            return Ok(Format::Folder);
+        }
+        if kitti::is_val_selection(root) || root.join(kitti::VAL_SELECTION).is_dir() {
+            return Ok(Format::Kitti);
+        }
+        for split in ["train", "val"] {
+            for child in sorted_entries(&root.join(split)).unwrap_or_default() {
+                if child.join("proj_depth").is_dir() {
+                    return Ok(Format::Kitti);
+                }
+                if child.is_dir() && sorted_entries(&child).unwrap_or_default().iter().any(|f| has_ext(f, "h5")) {
+                    return Ok(Format::Nyu);
+                }
+            }
+        }
+        Err(dataset_err(
+            root,
+            "unknown dataset format: no manifest.json (folder), no {train,val}/<scene>/*.h5 (nyu), no \
+             {train,val}/<drive>/proj_depth or val_selection_cropped (kitti); name it with DIR:folder|nyu|kitti",
+        ))
+    }
+}
+
+/// Splits a dataset spec `DIR` or `DIR:FMT` (`FMT` one of `folder`, `nyu`, `kitti`) into the
+/// folder and its format, detecting the format when it is not named (see [`Format::detect`]).
+/// A colon that belongs to an existing folder's name is kept in the folder.
+///
+/// # Errors
+/// [`Error::Dataset`] for an unknown format name, a missing folder or an undetectable layout.
+pub fn resolve(spec: &str) -> Result<(PathBuf, Format)> {
+    let (root, format) = match spec.rsplit_once(':') {
+        Some((dir, fmt)) if !dir.is_empty() && !fmt.contains(['/', '\\']) => match Format::from_name(fmt) {
+            Some(f) => (PathBuf::from(dir), Some(f)),
+            None if Path::new(spec).exists() => (PathBuf::from(spec), None),
+            None => {
+                return Err(dataset_err(
+                    Path::new(dir),
+                    format!("unknown dataset format `{fmt}` (expected one of: folder, nyu, kitti)"),
+                ));
+            }
+        },
+        _ => (PathBuf::from(spec), None),
+    };
+    if !root.is_dir() {
+        return Err(dataset_err(&root, "not a folder (or does not exist)"));
+    }
+    let format = match format {
+        Some(f) => f,
+        None => Format::detect(&root)?,
+    };
+    Ok((root, format))
+}
+
+/// Opens a dataset from a spec `DIR` (format detected, see [`Format::detect`]) or `DIR:FMT` with
+/// `FMT` one of `folder`, `nyu`, `kitti` (see [`resolve`]).
+///
+/// # Errors
+/// [`Error::Dataset`] for an unknown format, a missing folder or an empty split; the readers'
+/// errors otherwise.
+pub fn open(spec: &str, split: Split) -> Result<Box<dyn Dataset>> {
+    let (root, format) = resolve(spec)?;
+    Ok(match format {
+        Format::Folder => Box::new(FolderDataset::open(&root, split)?),
+        Format::Nyu => Box::new(NyuDataset::open(&root, split)?),
+        Format::Kitti => Box::new(KittiDataset::open(&root, split)?),
+    })
+}
+
+/// Parses an image size `HxW` (height first, as in `228x304`).
+///
+/// # Errors
+/// [`Error::Spec`] naming `height` or `width` when a part is missing, not a number or zero.
+pub fn parse_size(spec: &str) -> Result<(usize, usize)> {
+    let (h, w) = spec
+        .split_once(['x', 'X'])
+        .ok_or_else(|| Error::spec(spec, "size", "expected HEIGHTxWIDTH, e.g. 228x304"))?;
+    let part = |s: &str, field: &str| -> Result<usize> {
+        match s.trim().parse::<usize>() {
+            Ok(0) => Err(Error::spec(spec, field, "must be > 0")),
+            Ok(v) => Ok(v),
+            Err(_) => Err(Error::spec(spec, field, format!("`{s}` is not a whole number"))),
+        }
+    };
+    Ok((part(h, "height")?, part(w, "width")?))
+}
+
+/// Reads a camera matrix file: the 9 floats of K row-major (whitespace separated, any lines), as in
+/// KITTI's `intrinsics/*.txt` and the folder format.
+///
+/// # Errors
+/// [`Error::Io`] when unreadable, [`Error::Format`] when it does not hold 9 numbers with fx, fy > 0.
+pub fn read_intrinsics_txt(path: &Path) -> Result<Intrinsics> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let k = text
+        .split_whitespace()
+        .map(|t| t.parse::<f32>().map_err(|_| Error::format(path, format!("`{t}` is not a number"))))
+        .collect::<Result<Vec<f32>>>()?;
+    if k.len() != 9 {
+        return Err(Error::format(path, format!("expected the 9 numbers of K (row-major), found {}", k.len())));
+    }
+    Intrinsics::from_matrix(&k).ok_or_else(|| Error::format(path, format!("fx and fy must be > 0, found {} and {}", k[0], k[4])))
+}
+
+/// Writes K row-major as 9 floats on one line (the inverse of [`read_intrinsics_txt`]), atomically.
+/// Uses Rust's shortest round-trip float formatting, so reading back is exact.
+pub fn write_intrinsics_txt(path: &Path, k: &Intrinsics) -> Result<()> {
+    let line = k.to_matrix().iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(" ") + "\n";
+    crate::image::write_atomic(path, line.as_bytes())
+}
+
+/// Counter of depth values a reader replaced by 0 (NaN, infinite, negative); shared by all readers.
+#[derive(Debug, Default)]
+pub(crate) struct InvalidDepth(AtomicU64);
+
+impl InvalidDepth {
+    /// Sanitizes `map` and adds the number of replaced values.
+    pub(crate) fn sanitize(&self, map: &mut DepthMap) {
+        let n = map.sanitize();
+        if n > 0 {
+            self.0.fetch_add(n as u64, Ordering::Relaxed);
+        }
+    }
+
+    /// Values replaced so far.
+    pub(crate) fn get(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
+    }
+
+    /// A suffix for `describe()`: empty when nothing was replaced.
+    pub(crate) fn note(&self) -> String {
+        match self.get() {
+            0 => String::new(),
+            n => format!(", {n} NaN/negative depth values set to 0 so far"),
+        }
+    }
+}
+
+pub(crate) fn dataset_err(root: &Path, problem: impl Into<String>) -> Error {
+    Error::Dataset { root: root.to_path_buf(), problem: problem.into() }
+}
+
+/// The entries of a folder sorted by name; an I/O error names the folder.
+pub(crate) fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for entry in rd {
+        out.push(entry.map_err(|e| Error::io(dir, e))?.path());
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// True when `path` ends in `.ext` and is not hidden (so a writer's temporary files are skipped).
+pub(crate) fn has_ext(path: &Path, ext: &str) -> bool {
+    path.extension().is_some_and(|e| e == ext) && !path.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
+}
+
+/// The file stem as a String (lossy).
+pub(crate) fn stem(path: &Path) -> String {
+    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// Checks that a frame's depth (and sparse) maps match its rgb size; the error names `path`.
+pub(crate) fn check_same_size(path: &Path, what: &str, map: &DepthMap, width: usize, height: usize) -> Result<()> {
+    if map.width != width || map.height != height {
+        return Err(Error::format(
+            path,
+            format!("{what} is {}x{} but the rgb image is {width}x{height} (WxH)", map.width, map.height),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_size_reads_height_first_and_names_bad_fields() {
+        assert_eq!(parse_size("228x304").unwrap(), (228, 304));
+        assert_eq!(parse_size("352X1216").unwrap(), (352, 1216));
+        let e = parse_size("228").unwrap_err().to_string();
+        assert!(e.contains("`228`") && e.contains("size"), "{e}");
+        let e = parse_size("0x304").unwrap_err().to_string();
+        assert!(e.contains("height") && e.contains("> 0"), "{e}");
+        let e = parse_size("228xabc").unwrap_err().to_string();
+        assert!(e.contains("width") && e.contains("abc"), "{e}");
+    }
+
+    #[test]
+    fn intrinsics_txt_round_trip_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("k.txt");
+        let k = Intrinsics { fx: 721.5377, fy: 721.5377, cx: 596.5593, cy: 149.854 };
+        write_intrinsics_txt(&p, &k).unwrap();
+        assert_eq!(read_intrinsics_txt(&p).unwrap(), k);
+        std::fs::write(&p, "1 0 2\n0 3 4\n0 0 1\n").unwrap();
+        assert_eq!(read_intrinsics_txt(&p).unwrap(), Intrinsics { fx: 1.0, fy: 3.0, cx: 2.0, cy: 4.0 });
+        std::fs::write(&p, "1 0 2 0 3").unwrap();
+        let e = read_intrinsics_txt(&p).unwrap_err().to_string();
+        assert!(e.contains("k.txt") && e.contains("found 5"), "{e}");
+        std::fs::write(&p, "1 0 2 0 x 4 0 0 1").unwrap();
+        let e = read_intrinsics_txt(&p).unwrap_err().to_string();
+        assert!(e.contains("`x` is not a number"), "{e}");
+        let e = read_intrinsics_txt(&dir.path().join("none.txt")).unwrap_err();
+        assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("none.txt"), "{e}");
+    }
+
+    #[test]
+    fn open_rejects_missing_folder_and_unknown_format() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("nope");
+        let e = open(missing.to_str().unwrap(), Split::Train).err().unwrap();
+        assert!(matches!(e, Error::Dataset { .. }) && e.to_string().contains("does not exist"), "{e}");
+        let spec = format!("{}:tfrecord", dir.path().display());
+        let e = open(&spec, Split::Train).err().unwrap().to_string();
+        assert!(e.contains("unknown dataset format `tfrecord`"), "{e}");
+        // An empty folder has no recognisable layout.
+        let e = open(dir.path().to_str().unwrap(), Split::Train).err().unwrap().to_string();
+        assert!(e.contains("unknown dataset format") && e.contains("DIR:folder"), "{e}");
+        assert_eq!(Format::from_name("nyu"), Some(Format::Nyu));
+        // A colon that is part of an existing folder's name.
+        let odd = dir.path().join("run:1");
+        std::fs::create_dir_all(&odd).unwrap();
+        std::fs::write(odd.join("manifest.json"), "{}").unwrap();
+        assert_eq!(resolve(odd.to_str().unwrap()).unwrap(), (odd.clone(), Format::Folder));
+        assert_eq!(resolve(&format!("{}:kitti", odd.display())).unwrap(), (odd, Format::Kitti));
+        assert_eq!(Format::Kitti.name(), "kitti");
+    }
 }
