@@ -2,17 +2,20 @@
 //! "Depth Completion via Inductive Fusion of Planar LIDAR and Monocular Camera" (IROS 2020).
 //!
 //! This crate holds what runs on libtorch (through tch): the networks ([`model`]), checkpoints
-//! ([`checkpoint`]), and later training and evaluation. Everything else (datasets, sparsifiers,
+//! ([`checkpoint`]), training ([`train`]), evaluation ([`eval`]), the commands ([`app`], [`demo`], [`bench`]). Everything else (datasets, sparsifiers,
 //! the planar LIDAR, the scene generator, metrics, classical baselines, pictures) is in
 //! [`depthfuse_core`], re-exported as [`core`].
 
+pub mod app;
+pub mod bench;
 pub mod checkpoint;
+pub mod demo;
 pub mod error;
-// pub mod eval;
-// pub mod loader;
+pub mod eval;
+pub mod loader;
 pub mod model;
 pub mod optim;
-// pub mod train;
+pub mod train;
 
 pub use depthfuse_core as core;
 pub use error::{Error, Result};

@@ -1,1 +1,367 @@
-fn main(){}
+//! The depthfuse command line: a thin layer over the library. Flags are parsed here, turned into
+//! the library's typed configs, and every error reaches the user as one clear message.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use depthfuse::core::baselines::Baseline;
+use depthfuse::core::data::sparsify::Sparsifier;
+use depthfuse::core::synth::{SceneKind, SynthConfig};
+use depthfuse::model::{Preset, Variant};
+use depthfuse::optim::OptimizerKind;
+use depthfuse::{app, bench, demo};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "depthfuse", version, about = "Dense depth from a planar LIDAR and one camera (inductive late fusion, Fu et al. IROS 2020)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Synthesise a dataset (RGB, dense depth, planar LIDAR) in the depthfuse folder format.
+    Synth(SynthArgs),
+    /// Train a network (or one stage of the paper's staged training).
+    Train(TrainArgs),
+    /// Evaluate a checkpoint or a classical baseline: metrics.json, per_image.csv, density sweep.
+    Eval(EvalArgs),
+    /// Complete one frame: RGB + sparse PNG16 -> dense PNG16 (+ a colour picture).
+    Complete(CompleteArgs),
+    /// The embedded default: synthesise, train, evaluate and write report.html (minutes, no download).
+    Demo(DemoArgs),
+    /// Print speed tables: network forward/train step, loader, scene generator.
+    Bench(BenchArgs),
+    /// Print a network's parameter count and forward FLOPs at a size.
+    Info(InfoArgs),
+}
+
+#[derive(Args)]
+struct SynthArgs {
+    /// Scene family.
+    #[arg(long, value_parser = parse_scene_kind)]
+    kind: SceneKind,
+    /// Number of frames (train + val).
+    #[arg(long)]
+    count: usize,
+    /// Seed: the same seed gives byte-identical files.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Image size HxW (default 240x320 indoor, 256x832 outdoor).
+    #[arg(long)]
+    size: Option<String>,
+    /// Planar LIDAR spec, the part after `lidar:` (default: the scene kind's preset); see docs/lidar.md.
+    #[arg(long)]
+    lidar: Option<String>,
+    /// Fraction of scenes held out for val.
+    #[arg(long, default_value_t = 0.2)]
+    val_fraction: f32,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Stage {
+    /// The context network alone (variant `rgb`).
+    Context,
+    /// The depth network alone (variant `sparse`).
+    Depth,
+    /// The whole network from --init-context and --init-depth.
+    Fusion,
+    /// context, depth, then fusion, in RUN/context, RUN/depth, RUN/fusion.
+    All,
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// Dataset: DIR (format detected) or DIR:nyu|kitti|folder.
+    #[arg(long)]
+    data: String,
+    /// Network variant.
+    #[arg(long, value_enum, default_value_t = Variant::Inductive)]
+    model: Variant,
+    /// Sparse input: dataset, uniform:N, bernoulli:N, lidar[:...], band:N[,rows], lines:K.
+    #[arg(long, default_value = "dataset")]
+    sparsifier: String,
+    /// Run folder (checkpoints, log, config).
+    #[arg(long)]
+    out: PathBuf,
+    /// TOML training config (see `TrainConfig`); flags below override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Network size preset.
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Epochs.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Batch size.
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Training crop HxW (default: the dataset's convention).
+    #[arg(long)]
+    size: Option<String>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Continue RUN from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Staged training as in the paper.
+    #[arg(long, value_enum)]
+    stage: Option<Stage>,
+    /// Run (or checkpoint) whose context network initialises --stage fusion.
+    #[arg(long)]
+    init_context: Option<PathBuf>,
+    /// Run (or checkpoint) whose depth network initialises --stage fusion.
+    #[arg(long)]
+    init_depth: Option<PathBuf>,
+    /// Torchvision ResNet weights (safetensors) for the encoder.
+    #[arg(long)]
+    pretrained: Option<PathBuf>,
+    /// Optimizer.
+    #[arg(long, value_enum)]
+    optimizer: Option<OptimizerKind>,
+    /// Initial learning rate.
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Threads preparing samples.
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Use at most N training frames.
+    #[arg(long)]
+    train_limit: Option<usize>,
+    /// Validate on at most N frames.
+    #[arg(long)]
+    val_limit: Option<usize>,
+    /// Stop after N steps, leaving a resumable checkpoint (for testing --resume).
+    #[arg(long, hide = true)]
+    max_steps: Option<usize>,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Run folder or checkpoint folder of a trained network.
+    #[arg(long, conflicts_with = "model", required_unless_present = "model")]
+    checkpoint: Option<PathBuf>,
+    /// A classical baseline instead of a network.
+    #[arg(long, value_parser = parse_baseline)]
+    model: Option<Baseline>,
+    /// Dataset: DIR or DIR:nyu|kitti|folder (its val split).
+    #[arg(long)]
+    data: String,
+    /// One sparsifier or a comma-separated list for a density sweep (default: the dataset's own).
+    #[arg(long)]
+    sparsifier: Option<String>,
+    /// Evaluate at most N frames.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Evaluation crop HxW (default: the dataset's convention).
+    #[arg(long)]
+    size: Option<String>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Seed of the sparse sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Args)]
+struct CompleteArgs {
+    /// Run folder or checkpoint folder of a trained network.
+    #[arg(long, conflicts_with = "model", required_unless_present = "model")]
+    checkpoint: Option<PathBuf>,
+    /// A classical baseline instead of a network.
+    #[arg(long, value_parser = parse_baseline)]
+    model: Option<Baseline>,
+    /// Camera image (PNG).
+    #[arg(long)]
+    rgb: PathBuf,
+    /// Sparse depth, 16-bit PNG at value/256 m, 0 = none.
+    #[arg(long)]
+    sparse: PathBuf,
+    /// Intrinsics file (9 floats, K row-major); recorded, not needed by the networks.
+    #[arg(long)]
+    intrinsics: Option<PathBuf>,
+    /// Output dense depth, 16-bit PNG at value/256 m.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write a colourised picture here.
+    #[arg(long)]
+    color: Option<PathBuf>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    /// A much smaller run (a minute) that exercises every step.
+    #[arg(long)]
+    quick: bool,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// What to measure.
+    #[arg(value_enum, default_value_t = bench::Target::All)]
+    target: bench::Target,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args)]
+struct InfoArgs {
+    /// Network variant.
+    #[arg(long, value_enum, default_value_t = Variant::Inductive)]
+    model: Variant,
+    /// Size preset.
+    #[arg(long, value_enum, default_value_t = Preset::Paper)]
+    preset: Preset,
+    /// Input size HxW for the FLOP count.
+    #[arg(long, default_value = "228x304")]
+    size: String,
+}
+
+fn parse_scene_kind(s: &str) -> Result<SceneKind, String> {
+    s.parse().map_err(|e| format!("{e}"))
+}
+
+fn parse_baseline(s: &str) -> Result<Baseline, String> {
+    s.parse().map_err(|e| format!("{e}"))
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Synth(a) => {
+            let mut cfg = SynthConfig::new(a.kind, 0, 0, a.seed);
+            let (h, w) = match &a.size {
+                Some(s) => app::parse_size(s)?,
+                None => app::default_synth_size(a.kind),
+            };
+            cfg = SynthConfig { width: w, height: h, val_fraction: a.val_fraction, ..cfg };
+            if let Some(spec) = &a.lidar {
+                cfg.lidar = depthfuse::core::lidar::LidarSpec::parse(spec).context("--lidar")?;
+            }
+            let manifest = app::synthesise(&cfg, a.count, &a.out, true)?;
+            println!("wrote {} train + {} val frames ({}x{}) to {}", manifest.train, manifest.val, w, h, a.out.display());
+            Ok(())
+        }
+        Command::Train(a) => train(a),
+        Command::Eval(a) => {
+            let device = app::parse_device(&a.device)?;
+            let predictor_source = match (&a.checkpoint, a.model) {
+                (Some(c), _) => app::PredictorSource::Checkpoint(c.clone()),
+                (None, Some(b)) => app::PredictorSource::Classical(b),
+                (None, None) => bail!("give --checkpoint RUN or --model nearest|ipbasic"),
+            };
+            let size = a.size.as_deref().map(app::parse_size).transpose()?;
+            let sparsifiers = match &a.sparsifier {
+                Some(s) => app::split_sparsifiers(s)?,
+                None => vec![Sparsifier::Dataset],
+            };
+            let results = app::evaluate_command(&predictor_source, &a.data, &sparsifiers, a.limit, size, a.seed, device, &a.out, true)?;
+            app::print_results(&results);
+            println!("wrote {}", a.out.join("metrics.json").display());
+            Ok(())
+        }
+        Command::Complete(a) => {
+            let device = app::parse_device(&a.device)?;
+            let source = match (&a.checkpoint, a.model) {
+                (Some(c), _) => app::PredictorSource::Checkpoint(c.clone()),
+                (None, Some(b)) => app::PredictorSource::Classical(b),
+                (None, None) => bail!("give --checkpoint RUN or --model nearest|ipbasic"),
+            };
+            let stats = app::complete_command(&source, &a.rgb, &a.sparse, a.intrinsics.as_deref(), &a.out, a.color.as_deref(), device)?;
+            println!("{stats}");
+            Ok(())
+        }
+        Command::Demo(a) => {
+            let device = app::parse_device(&a.device)?;
+            let report = demo::run(&a.out, if a.quick { demo::Scale::Quick } else { demo::Scale::Full }, device)?;
+            println!("report: {}", report.display());
+            Ok(())
+        }
+        Command::Bench(a) => bench::run(a.target, app::parse_device(&a.device)?),
+        Command::Info(a) => {
+            let (h, w) = app::parse_size(&a.size)?;
+            println!("{}", app::model_info(a.model, a.preset, h, w)?);
+            Ok(())
+        }
+    }
+}
+
+fn train(a: TrainArgs) -> Result<()> {
+    let device = app::parse_device(&a.device)?;
+    let mut cfg = match &a.config {
+        Some(p) => app::read_train_config(p)?,
+        None => depthfuse::train::TrainConfig::default(),
+    };
+    if let Some(p) = a.preset {
+        cfg.model = depthfuse::model::ModelConfig::preset(p, a.model);
+    }
+    cfg.model.variant = a.model;
+    macro_rules! set {
+        ($field:expr, $value:expr) => {
+            if let Some(v) = $value {
+                $field = v;
+            }
+        };
+    }
+    set!(cfg.epochs, a.epochs);
+    set!(cfg.batch, a.batch);
+    set!(cfg.seed, a.seed);
+    set!(cfg.workers, a.workers);
+    set!(cfg.optimizer.kind, a.optimizer);
+    set!(cfg.optimizer.lr, a.lr);
+    if a.train_limit.is_some() {
+        cfg.train_limit = a.train_limit;
+    }
+    if a.val_limit.is_some() {
+        cfg.val_limit = a.val_limit;
+    }
+    let size = a.size.as_deref().map(app::parse_size).transpose()?;
+    let sparsifier = Sparsifier::parse(&a.sparsifier).context("--sparsifier")?;
+    let job = app::TrainJob { data: a.data.clone(), sparsifier, size, device, resume: a.resume, pretrained: a.pretrained.clone(), max_steps: a.max_steps, progress: true };
+    let stage = a.stage.map(|s| match s {
+        Stage::Context => app::StageKind::Context,
+        Stage::Depth => app::StageKind::Depth,
+        Stage::Fusion => app::StageKind::Fusion,
+        Stage::All => app::StageKind::All,
+    });
+    if stage.is_none() && (a.init_context.is_some() || a.init_depth.is_some()) {
+        bail!("--init-context / --init-depth only apply to --stage fusion");
+    }
+    let summary = app::train_command(&cfg, &job, stage, a.init_context.as_deref(), a.init_depth.as_deref(), &a.out)?;
+    println!(
+        "done: {} steps, best val RMSE {:.4} m (epoch {}), checkpoints in {}",
+        summary.steps,
+        summary.best_rmse,
+        summary.best_epoch + 1,
+        a.out.display()
+    );
+    Ok(())
+}

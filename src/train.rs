@@ -185,6 +185,8 @@ pub struct RunOptions<'a> {
     pub resume: bool,
     /// Checkpoints whose variables under the given prefixes initialise the network.
     pub init: Vec<(PathBuf, Vec<&'a str>)>,
+    /// Torchvision ResNet weights (safetensors) for the encoder of a fresh run.
+    pub pretrained: Option<PathBuf>,
     /// Show progress bars.
     pub progress: bool,
     /// Stop after this many optimizer steps in this invocation (tests of resume; None = run).
@@ -216,6 +218,14 @@ pub fn train(cfg: &TrainConfig, data: &TrainData, run: &RunDir, opts: &RunOption
         (false, _) => {
             if resumable(run).is_some() {
                 return Err(Error::Invalid(format!("{} already holds a run: pass --resume to continue it or choose another --out", run.0.display())));
+            }
+            if let Some(path) = &opts.pretrained {
+                let prefix = if cfg.model.variant == crate::model::Variant::EarlyMa { "ma.encoder" } else { "context.encoder" };
+                if cfg.model.variant == crate::model::Variant::Sparse {
+                    return Err(Error::Invalid("--pretrained: the sparse variant has no ResNet encoder".into()));
+                }
+                let n = crate::model::load_torchvision_encoder(&completer.vs, path, prefix)?;
+                eprintln!("loaded {n} encoder tensors from {}", path.display());
             }
             for (dir, prefixes) in &opts.init {
                 let n = completer.load_parts(dir, prefixes)?;

@@ -1,0 +1,360 @@
+//! What the command line does, as library functions (so tests and the demo call the same code):
+//! synthesising, staged training, evaluation, completing one frame, model info.
+
+use crate::checkpoint::Completer;
+use crate::error::{Error, Result};
+use crate::eval::{evaluate, write_results, EvalResult, Predictor};
+use crate::loader::Pipeline;
+use crate::model::{parameter_count, ModelConfig, Preset, Variant};
+use crate::train::{train, RunDir, RunOptions, TrainConfig, TrainData, TrainSummary};
+use depthfuse_core::baselines::Baseline;
+use depthfuse_core::data::folder::Manifest;
+use depthfuse_core::data::sparsify::Sparsifier;
+use depthfuse_core::data::transform::{CropAnchor, TransformConfig};
+use depthfuse_core::data::{self, Dataset, Format, Split};
+use depthfuse_core::synth::{SceneKind, SynthConfig};
+use depthfuse_core::viz::{colorize, depth_range, Colormap};
+use depthfuse_core::{DepthMap, Rgb};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tch::Device;
+
+/// Parses `HxW`.
+pub fn parse_size(s: &str) -> Result<(usize, usize)> {
+    Ok(data::parse_size(s)?)
+}
+
+/// Parses `cpu`, `cuda` or `cuda:N`, checking that CUDA is there.
+pub fn parse_device(s: &str) -> Result<Device> {
+    let device = match s {
+        "cpu" => Device::Cpu,
+        "cuda" => Device::Cuda(0),
+        other => match other.strip_prefix("cuda:").and_then(|n| n.parse().ok()) {
+            Some(n) => Device::Cuda(n),
+            None => return Err(Error::Invalid(format!("--device `{s}`: expected cpu, cuda or cuda:N"))),
+        },
+    };
+    if let Device::Cuda(n) = device
+        && (!tch::Cuda::is_available() || n as i64 >= tch::Cuda::device_count())
+    {
+        return Err(Error::Invalid(format!("--device {s}: CUDA device not available ({} found)", tch::Cuda::device_count())));
+    }
+    Ok(device)
+}
+
+/// Default synthetic image size (HxW) per scene kind: NYU-like 4:3, KITTI-like ~3.3:1.
+pub fn default_synth_size(kind: SceneKind) -> (usize, usize) {
+    match kind {
+        SceneKind::Indoor => (240, 320),
+        SceneKind::Outdoor => (192, 640),
+    }
+}
+
+/// A progress bar, or a hidden one.
+pub fn progress_bar(show: bool, len: u64, prefix: &str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}").expect("valid template").progress_chars("=> "));
+    bar.set_prefix(prefix.to_string());
+    bar
+}
+
+/// Writes `count` synthetic frames to `out` with a progress bar.
+pub fn synthesise(cfg: &SynthConfig, count: usize, out: &Path, progress: bool) -> Result<Manifest> {
+    if count == 0 {
+        return Err(Error::Invalid("--count must be at least 1".into()));
+    }
+    let bar = progress_bar(progress, count as u64, "synth");
+    let manifest = depthfuse_core::synth::write_dataset(cfg, count, out, &|n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    Ok(manifest)
+}
+
+/// Splits a comma-separated list of sparsifier specs. Commas also separate the fields of one
+/// spec (`band:200,16`, `lidar:pitch=1,fov=90`), so a piece that does not start with a
+/// sparsifier name continues the previous spec.
+pub fn split_sparsifiers(list: &str) -> Result<Vec<Sparsifier>> {
+    const NAMES: [&str; 6] = ["dataset", "uniform", "bernoulli", "lidar", "band", "lines"];
+    let mut specs: Vec<String> = Vec::new();
+    for piece in list.split(',') {
+        let name = piece.split(':').next().unwrap_or("").trim();
+        match specs.last_mut() {
+            Some(prev) if !NAMES.contains(&name) => {
+                prev.push(',');
+                prev.push_str(piece);
+            }
+            _ => specs.push(piece.trim().to_string()),
+        }
+    }
+    specs.iter().map(|s| Ok(Sparsifier::parse(s)?)).collect()
+}
+
+/// The transforms of the field for a dataset format: (train, val). An explicit `size` uses a
+/// covering resize + crop (bottom-anchored for KITTI, whose top rows have no LIDAR).
+pub fn transforms(format: Format, size: Option<(usize, usize)>, native: (usize, usize)) -> (TransformConfig, Option<TransformConfig>) {
+    match (format, size) {
+        (Format::Nyu, None) => (TransformConfig::nyu(true), Some(TransformConfig::nyu(false))),
+        (Format::Kitti, None) => (TransformConfig::kitti(true, 352, 1216), Some(TransformConfig::kitti(false, 352, 1216))),
+        (Format::Kitti, Some((h, w))) => (TransformConfig::fit(h, w, true, CropAnchor::Bottom), Some(TransformConfig::fit(h, w, false, CropAnchor::Bottom))),
+        (_, Some((h, w))) => (TransformConfig::fit(h, w, true, CropAnchor::Center), Some(TransformConfig::fit(h, w, false, CropAnchor::Center))),
+        // Folder data at its own size: augment in training, evaluate frames untouched.
+        (Format::Folder, None) => (TransformConfig::fit(native.0, native.1, true, CropAnchor::Center), None),
+    }
+}
+
+/// The dataset of `spec`, its format and its native frame size.
+pub fn open_dataset(spec: &str, split: Split) -> Result<(Arc<dyn Dataset>, Format, (usize, usize))> {
+    let (_, format) = data::resolve(spec)?;
+    let ds: Arc<dyn Dataset> = Arc::from(data::open(spec, split)?);
+    let first = ds.get(0)?;
+    Ok((ds, format, (first.rgb.height, first.rgb.width)))
+}
+
+/// Checks that a sparsifier can run on a dataset (e.g. `dataset` needs a sparse channel).
+fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
+    if matches!(s, Sparsifier::Dataset) && !ds.has_sparse() {
+        return Err(Error::Invalid(format!("sparsifier `dataset`: {} has no sparse channel; choose e.g. uniform:200 or lidar", ds.describe())));
+    }
+    Ok(())
+}
+
+/// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
+/// `RUN` itself when it holds `model.safetensors`.
+pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
+    let candidates = [path.join("best"), path.join("last"), path.join("fusion").join("best"), path.to_path_buf()];
+    candidates
+        .into_iter()
+        .find(|d| d.join(crate::checkpoint::WEIGHTS_FILE).is_file())
+        .ok_or_else(|| Error::Model(format!("{}: no checkpoint (expected best/, last/ or model.safetensors)", path.display())))
+}
+
+/// A network checkpoint or a classical method.
+pub enum PredictorSource {
+    /// A run or checkpoint folder.
+    Checkpoint(PathBuf),
+    /// Nearest-neighbour fill or IP-Basic.
+    Classical(Baseline),
+}
+
+impl PredictorSource {
+    fn load(&self, device: Device) -> Result<Option<Completer>> {
+        match self {
+            PredictorSource::Checkpoint(p) => Ok(Some(Completer::load(&resolve_checkpoint(p)?, device)?)),
+            PredictorSource::Classical(_) => Ok(None),
+        }
+    }
+}
+
+/// `depthfuse eval`: every sparsifier over the val split; writes the result files into `out`.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_command(
+    source: &PredictorSource,
+    data_spec: &str,
+    sparsifiers: &[Sparsifier],
+    limit: Option<usize>,
+    size: Option<(usize, usize)>,
+    seed: u64,
+    device: Device,
+    out: &Path,
+    progress: bool,
+) -> Result<Vec<EvalResult>> {
+    let (ds, format, native) = open_dataset(data_spec, Split::Val)?;
+    let completer = source.load(device)?;
+    let predictor = match (&completer, source) {
+        (Some(c), _) => Predictor::Network(c),
+        (None, PredictorSource::Classical(b)) => Predictor::Classical(*b),
+        (None, PredictorSource::Checkpoint(_)) => unreachable!("a checkpoint source loads a network"),
+    };
+    let (_, val_transform) = transforms(format, size, native);
+    let n = limit.map_or(ds.len(), |l| l.min(ds.len()));
+    let mut results = Vec::new();
+    for s in sparsifiers {
+        check_sparsifier(s, ds.as_ref())?;
+        let pipeline = Pipeline::new(ds.clone(), val_transform.clone(), s.clone(), seed, 2)?;
+        let bar = progress_bar(progress, n as u64, &format!("eval {} {s}", predictor.name()));
+        let r = evaluate(&predictor, &pipeline, limit, 4, &|k| bar.inc(k as u64))?;
+        bar.finish_and_clear();
+        if r.images == 0 {
+            return Err(Error::Invalid(format!("{}: no frame has valid ground truth", ds.describe())));
+        }
+        results.push(r);
+    }
+    write_results(out, &results)?;
+    Ok(results)
+}
+
+/// Prints a results table to stdout.
+pub fn print_results(results: &[EvalResult]) {
+    println!("{:<10} {:<22} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}", "model", "sparsifier", "points", "RMSE", "MAE", "REL", "delta1", "images");
+    for r in results {
+        println!(
+            "{:<10} {:<22} {:>7.0} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8}",
+            r.model, r.sparsifier, r.mean_points, r.metrics.rmse, r.metrics.mae, r.metrics.rel, r.metrics.delta1, r.images
+        );
+    }
+}
+
+/// `depthfuse complete`: one frame of any size. Returns a one-line description.
+pub fn complete_command(source: &PredictorSource, rgb_path: &Path, sparse_path: &Path, intrinsics: Option<&Path>, out: &Path, color: Option<&Path>, device: Device) -> Result<String> {
+    let rgb = Rgb::read_png(rgb_path)?;
+    let sparse = DepthMap::read_png16(sparse_path)?;
+    if (sparse.width, sparse.height) != (rgb.width, rgb.height) {
+        return Err(Error::Invalid(format!(
+            "{} is {}x{} but {} is {}x{} (WxH): they must match",
+            sparse_path.display(),
+            sparse.width,
+            sparse.height,
+            rgb_path.display(),
+            rgb.width,
+            rgb.height
+        )));
+    }
+    let points = sparse.count_valid();
+    if points == 0 {
+        return Err(Error::Invalid(format!("{}: no valid depth point (all zero)", sparse_path.display())));
+    }
+    if let Some(k) = intrinsics {
+        data::read_intrinsics_txt(k)?;
+    }
+    let completer = source.load(device)?;
+    let predictor = match (&completer, source) {
+        (Some(c), _) => Predictor::Network(c),
+        (None, PredictorSource::Classical(b)) => Predictor::Classical(*b),
+        (None, PredictorSource::Checkpoint(_)) => unreachable!("a checkpoint source loads a network"),
+    };
+    let dense = predictor.predict(&rgb, &sparse)?;
+    dense.write_png16(out)?;
+    if let Some(c) = color {
+        let (lo, hi) = depth_range(&[&dense]);
+        depthfuse_core::image::write_png_rgb8(c, dense.width, dense.height, &colorize(&dense, lo, hi, Colormap::Turbo))?;
+    }
+    Ok(format!("{}: {}x{} from {points} points -> {}", predictor.name(), rgb.width, rgb.height, out.display()))
+}
+
+/// Which part of the paper's staged training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StageKind {
+    /// The context network alone.
+    Context,
+    /// The depth network alone.
+    Depth,
+    /// The whole network from the two.
+    Fusion,
+    /// The three in order.
+    All,
+}
+
+/// The data side of a training invocation.
+pub struct TrainJob {
+    /// Dataset spec.
+    pub data: String,
+    /// Sparse input.
+    pub sparsifier: Sparsifier,
+    /// Crop size.
+    pub size: Option<(usize, usize)>,
+    /// Device.
+    pub device: Device,
+    /// Continue RUN.
+    pub resume: bool,
+    /// Torchvision encoder weights.
+    pub pretrained: Option<PathBuf>,
+    /// Stop after N steps (resume tests).
+    pub max_steps: Option<usize>,
+    /// Show progress.
+    pub progress: bool,
+}
+
+/// Reads a TOML training config.
+pub fn read_train_config(path: &Path) -> Result<TrainConfig> {
+    let text = std::fs::read_to_string(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
+    toml::from_str(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+}
+
+/// `depthfuse train`, with or without `--stage`.
+pub fn train_command(cfg: &TrainConfig, job: &TrainJob, stage: Option<StageKind>, init_context: Option<&Path>, init_depth: Option<&Path>, out: &Path) -> Result<TrainSummary> {
+    let (train_ds, format, native) = open_dataset(&job.data, Split::Train)?;
+    let (val_ds, _, _) = open_dataset(&job.data, Split::Val)?;
+    check_sparsifier(&job.sparsifier, train_ds.as_ref())?;
+    let data = TrainData::new(train_ds, val_ds, transforms(format, job.size, native), job.sparsifier.clone(), cfg)?;
+    let run_one = |variant: Variant, run: &Path, init: Vec<(PathBuf, Vec<&str>)>| -> Result<TrainSummary> {
+        let mut c = cfg.clone();
+        c.model.variant = variant;
+        if job.progress {
+            eprintln!("training {variant} on {} -> {}", data.train.dataset.describe(), run.display());
+        }
+        // ImageNet-style encoder weights go to the stage that trains the encoder from scratch.
+        let pretrained = if variant == Variant::Sparse || !init.is_empty() { None } else { job.pretrained.clone() };
+        let opts = RunOptions { device: job.device, resume: job.resume, init, pretrained, progress: job.progress, max_steps: job.max_steps };
+        train(&c, &data, &RunDir(run.to_path_buf()), &opts)
+    };
+    match stage {
+        None => run_one(cfg.model.variant, out, vec![]),
+        Some(StageKind::Context) => run_one(Variant::Rgb, out, vec![]),
+        Some(StageKind::Depth) => run_one(Variant::Sparse, out, vec![]),
+        Some(StageKind::Fusion) => {
+            let (Some(c), Some(d)) = (init_context, init_depth) else {
+                return Err(Error::Invalid("--stage fusion needs --init-context RUN1 and --init-depth RUN2".into()));
+            };
+            let init = vec![(resolve_checkpoint(c)?, vec!["context."]), (resolve_checkpoint(d)?, vec!["depth."])];
+            run_one(fusion_variant(cfg.model.variant)?, out, init)
+        }
+        Some(StageKind::All) => {
+            let (ctx, dep, fus) = (out.join("context"), out.join("depth"), out.join("fusion"));
+            for (variant, run) in [(Variant::Rgb, &ctx), (Variant::Sparse, &dep)] {
+                // A finished stage (summary.json written) is kept when resuming.
+                if !(job.resume && run.join("summary.json").exists()) {
+                    run_one(variant, run, vec![])?;
+                }
+            }
+            let init = vec![(resolve_checkpoint(&ctx)?, vec!["context."]), (resolve_checkpoint(&dep)?, vec!["depth."])];
+            run_one(fusion_variant(cfg.model.variant)?, &fus, init)
+        }
+    }
+}
+
+/// The fusion stage trains `inductive` or the `late` ablation, both built from the two parts.
+fn fusion_variant(v: Variant) -> Result<Variant> {
+    match v {
+        Variant::Inductive | Variant::Late => Ok(v),
+        other => Err(Error::Invalid(format!("--stage fusion trains inductive or late, not {other}"))),
+    }
+}
+
+/// Parameter count and forward FLOPs of a network at `h` x `w`.
+pub fn model_info(variant: Variant, preset: Preset, h: usize, w: usize) -> Result<String> {
+    let cfg = ModelConfig::preset(preset, variant);
+    let c = Completer::new(&cfg, Device::Cpu)?;
+    let macs = c.model.forward_macs(h as i64, w as i64, Device::Cpu);
+    Ok(format!(
+        "{variant} ({preset:?}): {:.2} M parameters, {:.2} GFLOPs forward at {h}x{w} (conv multiply-adds x 2)",
+        parameter_count(&c.vs) as f64 / 1e6,
+        2.0 * macs as f64 / 1e9
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sparsifier_lists_keep_commas_inside_specs() {
+        let v = split_sparsifiers("uniform:50,uniform:100,band:200,16,lines:4").unwrap();
+        let names: Vec<String> = v.iter().map(|s| s.to_string()).collect();
+        assert_eq!(names.len(), 4, "{names:?}");
+        assert_eq!(names[0], "uniform:50");
+        assert!(names[2].starts_with("band:200"), "{names:?}");
+        assert!(split_sparsifiers("uniform:abc").unwrap_err().to_string().contains("uniform:abc"));
+    }
+
+    #[test]
+    fn device_parsing() {
+        assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
+        assert!(parse_device("tpu").is_err());
+        if !tch::Cuda::is_available() {
+            assert!(parse_device("cuda").unwrap_err().to_string().contains("not available"));
+        }
+    }
+}

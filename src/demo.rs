@@ -1,0 +1,191 @@
+//! `depthfuse demo`, the embedded default: synthesise a small indoor set with a planar LIDAR,
+//! train a small inductive model and the early-fusion baseline of Ma et al. briefly, evaluate
+//! them with the classical baselines (nearest fill, IP-Basic) and across LIDAR densities, and
+//! write `report.html` and `summary.json`. No download; minutes on a 2-core CPU.
+
+use crate::app::{self, PredictorSource};
+use crate::checkpoint::Completer;
+use crate::error::Result;
+use crate::eval::{EvalResult, Predictor};
+use crate::loader::Pipeline;
+use crate::model::{ModelConfig, Preset, Variant};
+use crate::optim::OptimizerKind;
+use crate::train::TrainConfig;
+use depthfuse_core::baselines::Baseline;
+use depthfuse_core::data::sparsify::Sparsifier;
+use depthfuse_core::data::Split;
+use depthfuse_core::image::write_atomic;
+use depthfuse_core::lidar::LidarSpec;
+use depthfuse_core::metrics::Metrics;
+use depthfuse_core::report::{Report, Section};
+use depthfuse_core::synth::{SceneKind, SynthConfig};
+use depthfuse_core::viz::{colorize, depth_range, error_map, overlay_points, write_panel, Colormap, Tile};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+use tch::Device;
+
+/// How big a demo.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scale {
+    /// The README's demo (a few minutes on 2 cores).
+    Full,
+    /// Every step on tiny data (about a minute), for tests and smoke checks.
+    Quick,
+}
+
+struct Plan {
+    frames: usize,
+    height: usize,
+    width: usize,
+    epochs: usize,
+    preset: Preset,
+    /// LIDAR angular resolutions (deg) of the density sweep.
+    sweep: &'static [f32],
+    picture_rows: usize,
+}
+
+impl Scale {
+    fn plan(self) -> Plan {
+        match self {
+            Scale::Full => Plan { frames: 360, height: 96, width: 128, epochs: 8, preset: Preset::Small, sweep: &[4.0, 2.0, 1.0, 0.5], picture_rows: 4 },
+            Scale::Quick => Plan { frames: 24, height: 48, width: 64, epochs: 1, preset: Preset::Tiny, sweep: &[2.0, 0.5], picture_rows: 2 },
+        }
+    }
+}
+
+/// Runs the demo into `out`; returns the path of `report.html`.
+pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
+    let started = Instant::now();
+    let plan = scale.plan();
+    std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
+
+    // 1. Data: indoor rooms seen by a camera with a planar LIDAR 10 cm below it.
+    let data_dir = out.join("data");
+    let synth = SynthConfig::new(SceneKind::Indoor, plan.width, plan.height, 7);
+    eprintln!("[1/4] synthesising {} indoor frames at {}x{} -> {}", plan.frames, plan.height, plan.width, data_dir.display());
+    let _ = std::fs::remove_dir_all(&data_dir);
+    let manifest = app::synthesise(&synth, plan.frames, &data_dir, true)?;
+    let data_spec = format!("{}:folder", data_dir.display());
+
+    // 2. Train the paper's network and the early-fusion baseline on the LIDAR channel.
+    let mut cfg = TrainConfig { epochs: plan.epochs, batch: 8, seed: 1, checkpoint_every: 0, ..TrainConfig::default() };
+    // Adam converges far faster than the paper's SGD in a few hundred steps.
+    cfg.optimizer.kind = OptimizerKind::Adam;
+    cfg.optimizer.lr = 1e-3;
+    cfg.optimizer.lr_step_epochs = plan.epochs.div_ceil(2).max(1);
+    cfg.optimizer.lr_gamma = 0.3;
+    let job = app::TrainJob { data: data_spec.clone(), sparsifier: Sparsifier::Dataset, size: None, device, resume: false, pretrained: None, max_steps: None, progress: true };
+    let mut runs = Vec::new();
+    for (i, variant) in [Variant::Inductive, Variant::EarlyMa].into_iter().enumerate() {
+        cfg.model = ModelConfig::preset(plan.preset, variant);
+        let run = out.join("runs").join(variant.name());
+        let _ = std::fs::remove_dir_all(&run);
+        eprintln!("[2/4] training {variant} ({} of 2), {} epochs", i + 1, plan.epochs);
+        let summary = app::train_command(&cfg, &job, None, None, None, &run)?;
+        eprintln!("      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s", summary.best_rmse, summary.steps, summary.seconds);
+        runs.push((variant, run));
+    }
+
+    // 3. Evaluate everything on the val split: the dataset's LIDAR, then a density sweep.
+    eprintln!("[3/4] evaluating");
+    let mut sources: Vec<(String, PredictorSource)> = vec![
+        ("nearest".into(), PredictorSource::Classical(Baseline::Nearest)),
+        ("ipbasic".into(), PredictorSource::Classical(Baseline::IpBasic)),
+    ];
+    for (v, run) in &runs {
+        sources.push((v.name().into(), PredictorSource::Checkpoint(run.clone())));
+    }
+    let mut sweep_specs = vec![Sparsifier::Dataset];
+    for &res in plan.sweep {
+        let mut lidar = LidarSpec::indoor();
+        for p in &mut lidar.planes {
+            p.resolution_deg = res;
+        }
+        sweep_specs.push(Sparsifier::Lidar(lidar));
+    }
+    let mut summary: BTreeMap<String, Metrics> = BTreeMap::new();
+    let mut all_results: Vec<(String, Vec<EvalResult>)> = Vec::new();
+    for (name, src) in &sources {
+        let eval_dir = out.join("eval").join(name);
+        let results = app::evaluate_command(src, &data_spec, &sweep_specs, None, None, 0, device, &eval_dir, true)?;
+        summary.insert(name.clone(), results[0].metrics);
+        all_results.push((name.clone(), results));
+    }
+    app::print_results(&all_results.iter().map(|(_, r)| r[0].clone()).collect::<Vec<_>>());
+
+    // 4. Pictures, plot and report.
+    eprintln!("[4/4] writing the report");
+    let series: Vec<(String, Vec<(f64, f64)>)> = all_results
+        .iter()
+        .map(|(n, rs)| (n.clone(), rs[1..].iter().map(|r| (r.mean_points, r.metrics.rmse)).collect()))
+        .collect();
+    depthfuse_core::viz::plot_lines(&out.join("density.png"), "RMSE against LIDAR density (angular resolution)", "LIDAR points per image", "RMSE (m)", &series, true)?;
+    pictures(out, &data_spec, &runs, plan.picture_rows, device)?;
+    write_atomic(&out.join("summary.json"), &serde_json::to_vec_pretty(&summary).expect("json"))?;
+
+    let mut sweep_rows = Vec::new();
+    for (name, rs) in &all_results {
+        for r in &rs[1..] {
+            sweep_rows.push(vec![name.clone(), r.sparsifier.clone(), format!("{:.0}", r.mean_points), format!("{:.3}", r.metrics.rmse), format!("{:.3}", r.metrics.mae), format!("{:.3}", r.metrics.delta1)]);
+        }
+    }
+    let report = Report {
+        title: "depthfuse demo: planar LIDAR + camera depth completion".into(),
+        intro: format!(
+            "Synthetic indoor scenes ({} train / {} val frames at {}x{}), sparse input from a simulated planar LIDAR mounted 10 cm below the camera. \
+             Networks trained {} epochs with Adam on the CPU ({} preset); classical baselines need no training. Total time {:.0} s. \
+             Reproduce with `depthfuse demo --out {}`.",
+            manifest.train,
+            manifest.val,
+            plan.height,
+            plan.width,
+            plan.epochs,
+            format!("{:?}", plan.preset).to_lowercase(),
+            started.elapsed().as_secs_f64(),
+            out.display()
+        ),
+        sections: vec![
+            Section::MetricsTable { heading: "Validation metrics (dataset LIDAR, metres)".into(), rows: summary.iter().map(|(k, v)| (k.clone(), *v)).collect() },
+            Section::Image { heading: "Examples".into(), path: "examples.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | early fusion (Ma et al.) | inductive fusion | |error| of inductive".into() },
+            Section::Image { heading: "Density sweep".into(), path: "density.png".into(), caption: "RMSE against the number of LIDAR points (angular resolution 4, 2, 1, 0.5 deg)".into() },
+            Section::Table { heading: "Density sweep".into(), header: ["model", "sparsifier", "points", "RMSE", "MAE", "delta1"].map(String::from).to_vec(), rows: sweep_rows },
+        ],
+    };
+    let path = out.join("report.html");
+    report.write(&path)?;
+    Ok(path)
+}
+
+/// `examples.png`: rows of RGB+LIDAR | ground truth | IP-Basic | early-ma | inductive | error.
+fn pictures(out: &Path, data_spec: &str, runs: &[(Variant, PathBuf)], rows: usize, device: Device) -> Result<()> {
+    let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
+    let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
+    let nets: Vec<(Variant, Completer)> = runs.iter().map(|(v, r)| Ok((*v, Completer::load(&app::resolve_checkpoint(r)?, device)?))).collect::<Result<_>>()?;
+    let step = (ds.len() / rows.max(1)).max(1);
+    let mut grid = Vec::new();
+    for k in 0..rows.min(ds.len()) {
+        let p = pipeline.prepare(0, k * step)?;
+        let (w, h) = (p.sample.rgb.width, p.sample.rgb.height);
+        let gt = &p.sample.depth;
+        let (lo, hi) = depth_range(&[gt]);
+        let tile = |rgb8: Vec<u8>, label: &str| Tile { width: w, height: h, rgb8, label: label.to_string() };
+        let mut row = vec![tile(overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?, "RGB + LIDAR"), tile(colorize(gt, lo, hi, Colormap::Turbo), "ground truth")];
+        let mut inductive = None;
+        row.push(tile(colorize(&Predictor::Classical(Baseline::IpBasic).predict(&p.sample.rgb, &p.sparse)?, lo, hi, Colormap::Turbo), "IP-Basic"));
+        for (v, c) in &nets {
+            let pred = c.predict(&p.sample.rgb, &p.sparse)?;
+            row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), v.name()));
+            if *v == Variant::Inductive {
+                inductive = Some(pred);
+            }
+        }
+        if let Some(pred) = &inductive {
+            row.push(tile(error_map(pred, gt, (hi - lo) * 0.2)?, "|error| inductive"));
+        }
+        grid.push(row);
+    }
+    write_panel(&out.join("examples.png"), &grid, 4)?;
+    Ok(())
+}
