@@ -246,7 +246,20 @@ fn parse_baseline(s: &str) -> Result<Baseline, String> {
     s.parse().map_err(|e| format!("{e}"))
 }
 
+/// libtorch allocates and frees tensors of tens of MB every step. glibc serves those with fresh
+/// mmaps that the kernel must zero on first touch, which made a CPU training step 2x slower
+/// (most of it system time); keeping them on the heap lets freed blocks be reused.
+fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; called before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
 fn main() {
+    tune_allocator();
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("error: {e:#}");
