@@ -13,7 +13,7 @@ use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::{CropAnchor, TransformConfig};
 use depthfuse_core::data::{self, Dataset, Format, Split};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
-use depthfuse_core::viz::{colorize, depth_range, Colormap};
+use depthfuse_core::viz::{colorize, depth_range, overlay_points, write_panel, Colormap, Tile};
 use depthfuse_core::{DepthMap, Rgb};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -71,6 +71,25 @@ pub fn synthesise(cfg: &SynthConfig, count: usize, out: &Path, progress: bool) -
     let manifest = depthfuse_core::synth::write_dataset(cfg, count, out, &|n| bar.inc(n as u64))?;
     bar.finish_and_clear();
     Ok(manifest)
+}
+
+/// Writes a picture of the first `rows` frames of a synthetic set: rgb | colourised depth |
+/// LIDAR points over the image (what the README shows).
+pub fn synth_preview(cfg: &SynthConfig, rows: usize, path: &Path) -> Result<()> {
+    let mut grid = Vec::new();
+    // Frames of different scenes (each scene has FRAMES_PER_SCENE views).
+    for k in 0..rows {
+        let s = depthfuse_core::synth::try_render(cfg, k * depthfuse_core::synth::FRAMES_PER_SCENE)?;
+        let (lo, hi) = depth_range(&[&s.depth]);
+        let sparse = s.sparse.clone().unwrap_or_else(|| DepthMap::zeros(s.depth.width, s.depth.height));
+        let points = sparse.count_valid();
+        grid.push(vec![
+            Tile::from_rgb(&s.rgb, format!("rgb {}", s.id)),
+            Tile::from_depth(&s.depth, lo, hi, Colormap::Turbo, format!("depth {lo:.1}-{hi:.1} m")),
+            Tile::new(s.rgb.width, s.rgb.height, overlay_points(&s.rgb, &sparse, lo, hi, Colormap::Turbo)?, format!("LIDAR {points} points"))?,
+        ]);
+    }
+    Ok(write_panel(path, &grid, 4)?)
 }
 
 /// Splits a comma-separated list of sparsifier specs. Commas also separate the fields of one

@@ -59,6 +59,9 @@ struct SynthArgs {
     /// Fraction of scenes held out for val.
     #[arg(long, default_value_t = 0.2)]
     val_fraction: f32,
+    /// Also write a picture of a few frames (rgb | depth | LIDAR points) to this PNG.
+    #[arg(long)]
+    preview: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -280,6 +283,10 @@ fn run(cli: Cli) -> Result<()> {
                 cfg.lidar = depthfuse::core::lidar::LidarSpec::parse(spec).context("--lidar")?;
             }
             let manifest = app::synthesise(&cfg, a.count, &a.out, true)?;
+            if let Some(p) = &a.preview {
+                app::synth_preview(&cfg, 3, p)?;
+                println!("preview: {}", p.display());
+            }
             println!("wrote {} train + {} val frames ({}x{}) to {}", manifest.train, manifest.val, w, h, a.out.display());
             Ok(())
         }

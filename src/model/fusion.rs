@@ -8,7 +8,7 @@
 use super::layers::{Conv, ResidualStack};
 use super::{Aggregation, FusionConfig};
 use tch::nn;
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 /// Averages `r` (N, C, H, W) over non-overlapping `patch` x `patch` windows and repeats the means
 /// back to H x W. Returns C + 1 channels: the means, then the fraction of observed pixels in the
@@ -32,6 +32,15 @@ pub fn aggregate(r: &Tensor, m: &Tensor, patch: i64, mode: Aggregation) -> Tenso
         .narrow(3, 0, w)
 }
 
+/// The CNP's original aggregation: the mean of `r` over every observed pixel of the image,
+/// broadcast to every pixel (N, C, H, W). Patches far from a planar LIDAR's scan line see no
+/// observation; this gives them the scene's representation all the same.
+pub fn global_mean(r: &Tensor, m: &Tensor) -> Tensor {
+    let num = (r * m).sum_dim_intlist([2i64, 3].as_slice(), true, Kind::Float);
+    let den = m.sum_dim_intlist([2i64, 3].as_slice(), true, Kind::Float).clamp_min(1.0);
+    (num / den).expand_as(r)
+}
+
 /// Demonstration net + aggregation + prediction net + 1x1 head.
 #[derive(Debug)]
 pub struct InductiveFusion {
@@ -40,6 +49,7 @@ pub struct InductiveFusion {
     head: Conv,
     patch: i64,
     aggregation: Aggregation,
+    global: bool,
 }
 
 impl InductiveFusion {
@@ -48,10 +58,11 @@ impl InductiveFusion {
         let c = cfg.channels;
         InductiveFusion {
             demonstration: ResidualStack::new(&(p / "demonstration"), c_ctx + c_depth, c, &cfg.demonstration_kernels),
-            prediction: ResidualStack::new(&(p / "prediction"), c_ctx + c + 1, c, &cfg.prediction_kernels),
+            prediction: ResidualStack::new(&(p / "prediction"), c_ctx + c + 1 + if cfg.global { c } else { 0 }, c, &cfg.prediction_kernels),
             head: Conv::new(p / "head", c, 1, 1, 1, true),
             patch: cfg.patch,
             aggregation: cfg.aggregation,
+            global: cfg.global,
         }
     }
 
@@ -60,8 +71,11 @@ impl InductiveFusion {
     pub fn forward(&self, ctx: &Tensor, depth: &Tensor, mask: &Tensor) -> Tensor {
         let x = Tensor::cat(&[ctx * mask, depth.shallow_clone()], 1);
         let r = self.demonstration.forward(&x);
-        let agg = aggregate(&r, mask, self.patch, self.aggregation);
-        let y = self.prediction.forward(&Tensor::cat(&[ctx.shallow_clone(), agg], 1));
+        let mut parts = vec![ctx.shallow_clone(), aggregate(&r, mask, self.patch, self.aggregation)];
+        if self.global {
+            parts.push(global_mean(&r, mask));
+        }
+        let y = self.prediction.forward(&Tensor::cat(&parts, 1));
         self.head.forward(&y)
     }
 }

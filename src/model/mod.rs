@@ -72,6 +72,18 @@ pub enum Aggregation {
     Mean,
 }
 
+/// The unit of depth inside the network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthNorm {
+    /// `depth_scale` metres for every image.
+    Fixed,
+    /// The mean observed depth of each image (`depth_scale` when it has none): the network then
+    /// predicts depth relative to what the LIDAR measured, and the scale comes from the LIDAR.
+    /// Not in the paper; it makes short CPU trainings converge much faster.
+    Observed,
+}
+
 /// Context network settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -110,6 +122,9 @@ pub struct FusionConfig {
     pub demonstration_kernels: Vec<i64>,
     /// Prediction net kernels (paper: RB3x3 x3, RB1x1 x2).
     pub prediction_kernels: Vec<i64>,
+    /// Also give the prediction net the image-wide mean of the observations' representations
+    /// (the original CNP aggregation). Not in the paper; off in the `paper` preset.
+    pub global: bool,
 }
 
 /// The whole network's configuration, stored as `config.json` beside the weights.
@@ -120,6 +135,8 @@ pub struct ModelConfig {
     pub variant: Variant,
     /// Metres per network unit: sparse input is divided by it, the output multiplied.
     pub depth_scale: f64,
+    /// How the unit is chosen per image.
+    pub depth_norm: DepthNorm,
     /// Context network.
     pub context: ContextConfig,
     /// Depth network.
@@ -148,6 +165,7 @@ impl Default for FusionConfig {
             aggregation: Aggregation::Masked,
             demonstration_kernels: vec![3, 3, 3, 1],
             prediction_kernels: vec![3, 3, 3, 1, 1],
+            global: false,
         }
     }
 }
@@ -164,7 +182,8 @@ impl Default for ModelConfig {
 pub enum Preset {
     /// The paper's sizes (ResNet-50).
     Paper,
-    /// ResNet-18 and narrow heads: trains on a CPU in minutes.
+    /// ResNet-18, narrow heads, depth relative to the observations and global aggregation:
+    /// trains on a CPU in minutes.
     Small,
     /// The narrowest network that still has every part; for tests.
     Tiny,
@@ -176,6 +195,7 @@ impl ModelConfig {
         ModelConfig {
             variant,
             depth_scale: 10.0,
+            depth_norm: DepthNorm::Fixed,
             context: ContextConfig::default(),
             depth: DepthConfig::default(),
             fusion: FusionConfig::default(),
@@ -191,6 +211,10 @@ impl ModelConfig {
                 c.context = ContextConfig { resnet: 18, decoder_channels: 128, out_channels: 16, batch_norm: true };
                 c.depth.channels = 16;
                 c.fusion.channels = 16;
+                // Two extensions that make minutes of CPU training useful (see DepthNorm and
+                // FusionConfig::global); the paper preset keeps the paper's design.
+                c.depth_norm = DepthNorm::Observed;
+                c.fusion.global = true;
             }
             Preset::Tiny => {
                 c.context = ContextConfig { resnet: 18, decoder_channels: 32, out_channels: 4, batch_norm: true };
@@ -308,9 +332,17 @@ impl DepthModel {
     /// `sparse` (N, 1, H, W) in metres with 0 where nothing was observed. `train` selects
     /// BatchNorm's training behaviour.
     pub fn forward_t(&self, rgb: &Tensor, sparse: &Tensor, train: bool) -> Tensor {
-        let scale = self.config.depth_scale;
         let mask = sparse.gt(0.0).to_kind(Kind::Float);
-        let d = sparse / scale;
+        let scale = match self.config.depth_norm {
+            DepthNorm::Fixed => Tensor::full([1, 1, 1, 1], self.config.depth_scale, (Kind::Float, sparse.device())),
+            DepthNorm::Observed => {
+                let dims = [1i64, 2, 3];
+                let n = mask.sum_dim_intlist(dims.as_slice(), true, Kind::Float);
+                let mean = sparse.sum_dim_intlist(dims.as_slice(), true, Kind::Float) / n.clamp_min(1.0);
+                mean.where_self(&n.gt(0.0), &mean.full_like(self.config.depth_scale))
+            }
+        };
+        let d = sparse / &scale;
         let image = normalize_rgb(rgb);
         let rgbd = || Tensor::cat(&[image.shallow_clone(), d.shallow_clone()], 1);
         let raw = match &self.net {

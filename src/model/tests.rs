@@ -235,3 +235,35 @@ fn a_tiny_model_overfits_one_example() {
     let last = tch::no_grad(|| loss_at(true)).double_value(&[]);
     assert!(last < first / 10.0, "L1 went from {first} to {last}");
 }
+
+#[test]
+fn observed_depth_norm_makes_the_output_scale_with_the_lidar() {
+    // With the unit taken from the observations, scaling every measured depth by k scales the
+    // prediction by k: the network predicts relative depth and the LIDAR sets the scale.
+    let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+    cfg.depth_norm = DepthNorm::Observed;
+    cfg.fusion.global = true;
+    let c = Completer::new(&cfg, Device::Cpu).unwrap();
+    let (rgb, sparse) = inputs(2, 40, 52, 13);
+    let y1 = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
+    let y3 = tch::no_grad(|| c.model.forward_t(&rgb, &(&sparse * 3.0), false));
+    assert!((y1 * 3.0).allclose(&y3, 1e-4, 1e-4, false));
+    // An image without any observation falls back to depth_scale rather than dividing by zero.
+    let none = sparse.zeros_like();
+    let y0 = tch::no_grad(|| c.model.forward_t(&rgb, &none, false));
+    assert_eq!(i64::try_from(y0.isfinite().logical_not().sum(Kind::Int64)).unwrap(), 0);
+}
+
+#[test]
+fn global_mean_averages_every_observation_of_the_image() {
+    use super::fusion::global_mean;
+    let r = Tensor::from_slice(&[1.0f32, 2., 3., 4., 5., 6.]).view([1, 1, 2, 3]);
+    let m = Tensor::from_slice(&[1.0f32, 0., 1., 0., 0., 1.]).view([1, 1, 2, 3]);
+    let g = global_mean(&r, &m);
+    // (1 + 3 + 6) / 3 everywhere.
+    assert!(g.allclose(&Tensor::full([1, 1, 2, 3], 10.0 / 3.0, (Kind::Float, Device::Cpu)), 1e-6, 1e-6, false));
+    // Invariant to any permutation of the pixels.
+    let perm = Tensor::from_slice(&[5i64, 3, 1, 0, 4, 2]);
+    let gp = global_mean(&r.view([1, 1, 6]).index_select(2, &perm).view([1, 1, 2, 3]), &m.view([1, 1, 6]).index_select(2, &perm).view([1, 1, 2, 3]));
+    assert!(g.allclose(&gp, 1e-6, 1e-6, false));
+}

@@ -726,6 +726,7 @@ impl Scene {
                 }
             }
         }
+        auto_expose(&mut rgb);
         if sensor_noise {
             for v in &mut rgb.data {
                 // Approximately normal (sum of four uniforms from one draw, scaled to unit
@@ -905,5 +906,20 @@ mod tests {
         assert!(s.add(&[(Shape::Plane { normal: [0.0; 3], offset: 1.0 }, m)]).is_err());
         assert!(s.add(&[(Shape::Box { centre: [f32::NAN, 0.0, 0.0], half: [1.0; 3], yaw_deg: 0.0 }, m)]).is_err());
         assert_eq!(s.shape_count(), 0);
+    }
+}
+
+/// A camera's auto exposure: scales the linear image so that its 95th-percentile value maps to
+/// 0.9 (gain limited to 0.5..4), since a room lit by one lamp renders too dark to learn from.
+fn auto_expose(rgb: &mut Rgb) {
+    let mut values: Vec<f32> = rgb.data.iter().step_by(7).copied().filter(|v| v.is_finite()).collect();
+    if values.is_empty() {
+        return;
+    }
+    let k = ((values.len() * 95) / 100).min(values.len() - 1);
+    let p95 = *values.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1;
+    let gain = if p95 > 1e-6 { (0.9 / p95).clamp(0.5, 4.0) } else { 1.0 };
+    for v in &mut rgb.data {
+        *v *= gain;
     }
 }
