@@ -287,7 +287,10 @@ fn run(cli: Cli) -> Result<()> {
                 app::synth_preview(&cfg, 3, p)?;
                 println!("preview: {}", p.display());
             }
-            println!("wrote {} train + {} val frames ({}x{}) to {}", manifest.train, manifest.val, w, h, a.out.display());
+            println!("wrote {} train + {} val frames ({h}x{w}) to {}", manifest.train, manifest.val, a.out.display());
+            if manifest.val == 0 || manifest.train == 0 {
+                eprintln!("warning: a split is empty (scenes are assigned whole, {} frames each): raise --count or adjust --val-fraction", depthfuse::core::synth::FRAMES_PER_SCENE);
+            }
             Ok(())
         }
         Command::Train(a) => train(a),
