@@ -3,17 +3,17 @@
 
 use crate::checkpoint::Completer;
 use crate::error::{Error, Result};
-use crate::eval::{evaluate, write_results, EvalResult, Predictor};
+use crate::eval::{EvalResult, Predictor, evaluate, write_results};
 use crate::loader::Pipeline;
-use crate::model::{parameter_count, ModelConfig, Preset, Variant};
-use crate::train::{train, RunDir, RunOptions, TrainConfig, TrainData, TrainSummary};
+use crate::model::{ModelConfig, Preset, Variant, parameter_count};
+use crate::train::{RunDir, RunOptions, TrainConfig, TrainData, TrainSummary, train};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::{CropAnchor, TransformConfig};
 use depthfuse_core::data::{self, Dataset, Format, Split};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
-use depthfuse_core::viz::{colorize, depth_range, overlay_points, write_panel, Colormap, Tile};
+use depthfuse_core::viz::{Colormap, Tile, colorize, depth_range, overlay_points, write_panel};
 use depthfuse_core::{DepthMap, Rgb};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -32,13 +32,20 @@ pub fn parse_device(s: &str) -> Result<Device> {
         "cuda" => Device::Cuda(0),
         other => match other.strip_prefix("cuda:").and_then(|n| n.parse().ok()) {
             Some(n) => Device::Cuda(n),
-            None => return Err(Error::Invalid(format!("--device `{s}`: expected cpu, cuda or cuda:N"))),
+            None => {
+                return Err(Error::Invalid(format!(
+                    "--device `{s}`: expected cpu, cuda or cuda:N"
+                )));
+            }
         },
     };
     if let Device::Cuda(n) = device
         && (!tch::Cuda::is_available() || n as i64 >= tch::Cuda::device_count())
     {
-        return Err(Error::Invalid(format!("--device {s}: CUDA device not available ({} found)", tch::Cuda::device_count())));
+        return Err(Error::Invalid(format!(
+            "--device {s}: CUDA device not available ({} found)",
+            tch::Cuda::device_count()
+        )));
     }
     Ok(device)
 }
@@ -57,7 +64,11 @@ pub fn progress_bar(show: bool, len: u64, prefix: &str) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(len);
-    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}").expect("valid template").progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
     bar.set_prefix(prefix.to_string());
     bar
 }
@@ -79,14 +90,29 @@ pub fn synth_preview(cfg: &SynthConfig, rows: usize, path: &Path) -> Result<()> 
     let mut grid = Vec::new();
     // Frames of different scenes (each scene has FRAMES_PER_SCENE views).
     for k in 0..rows {
-        let s = depthfuse_core::synth::try_render(cfg, k * depthfuse_core::synth::FRAMES_PER_SCENE)?;
+        let s =
+            depthfuse_core::synth::try_render(cfg, k * depthfuse_core::synth::FRAMES_PER_SCENE)?;
         let (lo, hi) = depth_range(&[&s.depth]);
-        let sparse = s.sparse.clone().unwrap_or_else(|| DepthMap::zeros(s.depth.width, s.depth.height));
+        let sparse = s
+            .sparse
+            .clone()
+            .unwrap_or_else(|| DepthMap::zeros(s.depth.width, s.depth.height));
         let points = sparse.count_valid();
         grid.push(vec![
             Tile::from_rgb(&s.rgb, format!("rgb {}", s.id)),
-            Tile::from_depth(&s.depth, lo, hi, Colormap::Turbo, format!("depth {lo:.1}-{hi:.1} m")),
-            Tile::new(s.rgb.width, s.rgb.height, overlay_points(&s.rgb, &sparse, lo, hi, Colormap::Turbo)?, format!("LIDAR {points} points"))?,
+            Tile::from_depth(
+                &s.depth,
+                lo,
+                hi,
+                Colormap::Turbo,
+                format!("depth {lo:.1}-{hi:.1} m"),
+            ),
+            Tile::new(
+                s.rgb.width,
+                s.rgb.height,
+                overlay_points(&s.rgb, &sparse, lo, hi, Colormap::Turbo)?,
+                format!("LIDAR {points} points"),
+            )?,
         ]);
     }
     Ok(write_panel(path, &grid, 4)?)
@@ -113,19 +139,41 @@ pub fn split_sparsifiers(list: &str) -> Result<Vec<Sparsifier>> {
 
 /// The transforms of the field for a dataset format: (train, val). An explicit `size` uses a
 /// covering resize + crop (bottom-anchored for KITTI, whose top rows have no LIDAR).
-pub fn transforms(format: Format, size: Option<(usize, usize)>, native: (usize, usize)) -> (TransformConfig, Option<TransformConfig>) {
+pub fn transforms(
+    format: Format,
+    size: Option<(usize, usize)>,
+    native: (usize, usize),
+) -> (TransformConfig, Option<TransformConfig>) {
     match (format, size) {
-        (Format::Nyu, None) => (TransformConfig::nyu(true), Some(TransformConfig::nyu(false))),
-        (Format::Kitti, None) => (TransformConfig::kitti(true, 352, 1216), Some(TransformConfig::kitti(false, 352, 1216))),
-        (Format::Kitti, Some((h, w))) => (TransformConfig::fit(h, w, true, CropAnchor::Bottom), Some(TransformConfig::fit(h, w, false, CropAnchor::Bottom))),
-        (_, Some((h, w))) => (TransformConfig::fit(h, w, true, CropAnchor::Center), Some(TransformConfig::fit(h, w, false, CropAnchor::Center))),
+        (Format::Nyu, None) => (
+            TransformConfig::nyu(true),
+            Some(TransformConfig::nyu(false)),
+        ),
+        (Format::Kitti, None) => (
+            TransformConfig::kitti(true, 352, 1216),
+            Some(TransformConfig::kitti(false, 352, 1216)),
+        ),
+        (Format::Kitti, Some((h, w))) => (
+            TransformConfig::fit(h, w, true, CropAnchor::Bottom),
+            Some(TransformConfig::fit(h, w, false, CropAnchor::Bottom)),
+        ),
+        (_, Some((h, w))) => (
+            TransformConfig::fit(h, w, true, CropAnchor::Center),
+            Some(TransformConfig::fit(h, w, false, CropAnchor::Center)),
+        ),
         // Folder data at its own size: augment in training, evaluate frames untouched.
-        (Format::Folder, None) => (TransformConfig::fit(native.0, native.1, true, CropAnchor::Center), None),
+        (Format::Folder, None) => (
+            TransformConfig::fit(native.0, native.1, true, CropAnchor::Center),
+            None,
+        ),
     }
 }
 
 /// The dataset of `spec`, its format and its native frame size.
-pub fn open_dataset(spec: &str, split: Split) -> Result<(Arc<dyn Dataset>, Format, (usize, usize))> {
+pub fn open_dataset(
+    spec: &str,
+    split: Split,
+) -> Result<(Arc<dyn Dataset>, Format, (usize, usize))> {
     let (_, format) = data::resolve(spec)?;
     let ds: Arc<dyn Dataset> = Arc::from(data::open(spec, split)?);
     let first = ds.get(0)?;
@@ -135,7 +183,10 @@ pub fn open_dataset(spec: &str, split: Split) -> Result<(Arc<dyn Dataset>, Forma
 /// Checks that a sparsifier can run on a dataset (e.g. `dataset` needs a sparse channel).
 fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
     if matches!(s, Sparsifier::Dataset) && !ds.has_sparse() {
-        return Err(Error::Invalid(format!("sparsifier `dataset`: {} has no sparse channel; choose e.g. uniform:200 or lidar", ds.describe())));
+        return Err(Error::Invalid(format!(
+            "sparsifier `dataset`: {} has no sparse channel; choose e.g. uniform:200 or lidar",
+            ds.describe()
+        )));
     }
     Ok(())
 }
@@ -143,11 +194,21 @@ fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
 /// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
 /// `RUN` itself when it holds `model.safetensors`.
 pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
-    let candidates = [path.join("best"), path.join("last"), path.join("fusion").join("best"), path.to_path_buf()];
+    let candidates = [
+        path.join("best"),
+        path.join("last"),
+        path.join("fusion").join("best"),
+        path.to_path_buf(),
+    ];
     candidates
         .into_iter()
         .find(|d| d.join(crate::checkpoint::WEIGHTS_FILE).is_file())
-        .ok_or_else(|| Error::Model(format!("{}: no checkpoint (expected best/, last/ or model.safetensors)", path.display())))
+        .ok_or_else(|| {
+            Error::Model(format!(
+                "{}: no checkpoint (expected best/, last/ or model.safetensors)",
+                path.display()
+            ))
+        })
 }
 
 /// A network checkpoint or a classical method.
@@ -161,7 +222,9 @@ pub enum PredictorSource {
 impl PredictorSource {
     fn load(&self, device: Device) -> Result<Option<Completer>> {
         match self {
-            PredictorSource::Checkpoint(p) => Ok(Some(Completer::load(&resolve_checkpoint(p)?, device)?)),
+            PredictorSource::Checkpoint(p) => {
+                Ok(Some(Completer::load(&resolve_checkpoint(p)?, device)?))
+            }
             PredictorSource::Classical(_) => Ok(None),
         }
     }
@@ -185,7 +248,9 @@ pub fn evaluate_command(
     let predictor = match (&completer, source) {
         (Some(c), _) => Predictor::Network(c),
         (None, PredictorSource::Classical(b)) => Predictor::Classical(*b),
-        (None, PredictorSource::Checkpoint(_)) => unreachable!("a checkpoint source loads a network"),
+        (None, PredictorSource::Checkpoint(_)) => {
+            unreachable!("a checkpoint source loads a network")
+        }
     };
     let (_, val_transform) = transforms(format, size, native);
     let n = limit.map_or(ds.len(), |l| l.min(ds.len()));
@@ -193,11 +258,18 @@ pub fn evaluate_command(
     for s in sparsifiers {
         check_sparsifier(s, ds.as_ref())?;
         let pipeline = Pipeline::new(ds.clone(), val_transform.clone(), s.clone(), seed, 2)?;
-        let bar = progress_bar(progress, n as u64, &format!("eval {} {s}", predictor.name()));
+        let bar = progress_bar(
+            progress,
+            n as u64,
+            &format!("eval {} {s}", predictor.name()),
+        );
         let r = evaluate(&predictor, &pipeline, limit, 4, &|k| bar.inc(k as u64))?;
         bar.finish_and_clear();
         if r.images == 0 {
-            return Err(Error::Invalid(format!("{}: no frame has valid ground truth", ds.describe())));
+            return Err(Error::Invalid(format!(
+                "{}: no frame has valid ground truth",
+                ds.describe()
+            )));
         }
         results.push(r);
     }
@@ -207,17 +279,35 @@ pub fn evaluate_command(
 
 /// Prints a results table to stdout.
 pub fn print_results(results: &[EvalResult]) {
-    println!("{:<10} {:<22} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}", "model", "sparsifier", "points", "RMSE", "MAE", "REL", "delta1", "images");
+    println!(
+        "{:<10} {:<22} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "model", "sparsifier", "points", "RMSE", "MAE", "REL", "delta1", "images"
+    );
     for r in results {
         println!(
             "{:<10} {:<22} {:>7.0} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8}",
-            r.model, r.sparsifier, r.mean_points, r.metrics.rmse, r.metrics.mae, r.metrics.rel, r.metrics.delta1, r.images
+            r.model,
+            r.sparsifier,
+            r.mean_points,
+            r.metrics.rmse,
+            r.metrics.mae,
+            r.metrics.rel,
+            r.metrics.delta1,
+            r.images
         );
     }
 }
 
 /// `depthfuse complete`: one frame of any size. Returns a one-line description.
-pub fn complete_command(source: &PredictorSource, rgb_path: &Path, sparse_path: &Path, intrinsics: Option<&Path>, out: &Path, color: Option<&Path>, device: Device) -> Result<String> {
+pub fn complete_command(
+    source: &PredictorSource,
+    rgb_path: &Path,
+    sparse_path: &Path,
+    intrinsics: Option<&Path>,
+    out: &Path,
+    color: Option<&Path>,
+    device: Device,
+) -> Result<String> {
     let rgb = Rgb::read_png(rgb_path)?;
     let sparse = DepthMap::read_png16(sparse_path)?;
     if (sparse.width, sparse.height) != (rgb.width, rgb.height) {
@@ -233,7 +323,10 @@ pub fn complete_command(source: &PredictorSource, rgb_path: &Path, sparse_path: 
     }
     let points = sparse.count_valid();
     if points == 0 {
-        return Err(Error::Invalid(format!("{}: no valid depth point (all zero)", sparse_path.display())));
+        return Err(Error::Invalid(format!(
+            "{}: no valid depth point (all zero)",
+            sparse_path.display()
+        )));
     }
     if let Some(k) = intrinsics {
         data::read_intrinsics_txt(k)?;
@@ -242,15 +335,28 @@ pub fn complete_command(source: &PredictorSource, rgb_path: &Path, sparse_path: 
     let predictor = match (&completer, source) {
         (Some(c), _) => Predictor::Network(c),
         (None, PredictorSource::Classical(b)) => Predictor::Classical(*b),
-        (None, PredictorSource::Checkpoint(_)) => unreachable!("a checkpoint source loads a network"),
+        (None, PredictorSource::Checkpoint(_)) => {
+            unreachable!("a checkpoint source loads a network")
+        }
     };
     let dense = predictor.predict(&rgb, &sparse)?;
     dense.write_png16(out)?;
     if let Some(c) = color {
         let (lo, hi) = depth_range(&[&dense]);
-        depthfuse_core::image::write_png_rgb8(c, dense.width, dense.height, &colorize(&dense, lo, hi, Colormap::Turbo))?;
+        depthfuse_core::image::write_png_rgb8(
+            c,
+            dense.width,
+            dense.height,
+            &colorize(&dense, lo, hi, Colormap::Turbo),
+        )?;
     }
-    Ok(format!("{}: {}x{} from {points} points -> {}", predictor.name(), rgb.width, rgb.height, out.display()))
+    Ok(format!(
+        "{}: {}x{} from {points} points -> {}",
+        predictor.name(),
+        rgb.width,
+        rgb.height,
+        out.display()
+    ))
 }
 
 /// Which part of the paper's staged training.
@@ -293,31 +399,65 @@ pub fn read_train_config(path: &Path) -> Result<TrainConfig> {
 }
 
 /// `depthfuse train`, with or without `--stage`.
-pub fn train_command(cfg: &TrainConfig, job: &TrainJob, stage: Option<StageKind>, init_context: Option<&Path>, init_depth: Option<&Path>, out: &Path) -> Result<TrainSummary> {
+pub fn train_command(
+    cfg: &TrainConfig,
+    job: &TrainJob,
+    stage: Option<StageKind>,
+    init_context: Option<&Path>,
+    init_depth: Option<&Path>,
+    out: &Path,
+) -> Result<TrainSummary> {
     let (train_ds, format, native) = open_dataset(&job.data, Split::Train)?;
     let (val_ds, _, _) = open_dataset(&job.data, Split::Val)?;
     check_sparsifier(&job.sparsifier, train_ds.as_ref())?;
-    let data = TrainData::new(train_ds, val_ds, transforms(format, job.size, native), job.sparsifier.clone(), cfg)?;
-    let run_one = |variant: Variant, run: &Path, init: Vec<(PathBuf, Vec<&str>)>| -> Result<TrainSummary> {
-        let mut c = cfg.clone();
-        c.model.variant = variant;
-        if job.progress {
-            eprintln!("training {variant} on {} -> {}", data.train.dataset.describe(), run.display());
-        }
-        // ImageNet-style encoder weights go to the stage that trains the encoder from scratch.
-        let pretrained = if variant == Variant::Sparse || !init.is_empty() { None } else { job.pretrained.clone() };
-        let opts = RunOptions { device: job.device, resume: job.resume, init, pretrained, progress: job.progress, max_steps: job.max_steps };
-        train(&c, &data, &RunDir(run.to_path_buf()), &opts)
-    };
+    let data = TrainData::new(
+        train_ds,
+        val_ds,
+        transforms(format, job.size, native),
+        job.sparsifier.clone(),
+        cfg,
+    )?;
+    let run_one =
+        |variant: Variant, run: &Path, init: Vec<(PathBuf, Vec<&str>)>| -> Result<TrainSummary> {
+            let mut c = cfg.clone();
+            c.model.variant = variant;
+            if job.progress {
+                eprintln!(
+                    "training {variant} on {} -> {}",
+                    data.train.dataset.describe(),
+                    run.display()
+                );
+            }
+            // ImageNet-style encoder weights go to the stage that trains the encoder from scratch.
+            let pretrained = if variant == Variant::Sparse || !init.is_empty() {
+                None
+            } else {
+                job.pretrained.clone()
+            };
+            let opts = RunOptions {
+                device: job.device,
+                resume: job.resume,
+                init,
+                pretrained,
+                progress: job.progress,
+                max_steps: job.max_steps,
+            };
+            train(&c, &data, &RunDir(run.to_path_buf()), &opts)
+        };
     match stage {
         None => run_one(cfg.model.variant, out, vec![]),
         Some(StageKind::Context) => run_one(Variant::Rgb, out, vec![]),
         Some(StageKind::Depth) => run_one(Variant::Sparse, out, vec![]),
         Some(StageKind::Fusion) => {
             let (Some(c), Some(d)) = (init_context, init_depth) else {
-                return Err(Error::Invalid("--stage fusion needs --init-context RUN1 and --init-depth RUN2".into()));
+                return Err(Error::Invalid(
+                    "--stage fusion needs --init-context RUN1 and --init-depth RUN2".into(),
+                ));
             };
-            let init = vec![(resolve_checkpoint(c)?, vec!["context."]), (resolve_checkpoint(d)?, vec!["depth."])];
+            let init = vec![
+                (resolve_checkpoint(c)?, vec!["context."]),
+                (resolve_checkpoint(d)?, vec!["depth."]),
+            ];
             run_one(fusion_variant(cfg.model.variant)?, out, init)
         }
         Some(StageKind::All) => {
@@ -328,7 +468,10 @@ pub fn train_command(cfg: &TrainConfig, job: &TrainJob, stage: Option<StageKind>
                     run_one(variant, run, vec![])?;
                 }
             }
-            let init = vec![(resolve_checkpoint(&ctx)?, vec!["context."]), (resolve_checkpoint(&dep)?, vec!["depth."])];
+            let init = vec![
+                (resolve_checkpoint(&ctx)?, vec!["context."]),
+                (resolve_checkpoint(&dep)?, vec!["depth."]),
+            ];
             run_one(fusion_variant(cfg.model.variant)?, &fus, init)
         }
     }
@@ -338,7 +481,9 @@ pub fn train_command(cfg: &TrainConfig, job: &TrainJob, stage: Option<StageKind>
 fn fusion_variant(v: Variant) -> Result<Variant> {
     match v {
         Variant::Inductive | Variant::Late => Ok(v),
-        other => Err(Error::Invalid(format!("--stage fusion trains inductive or late, not {other}"))),
+        other => Err(Error::Invalid(format!(
+            "--stage fusion trains inductive or late, not {other}"
+        ))),
     }
 }
 
@@ -365,7 +510,12 @@ mod tests {
         assert_eq!(names.len(), 4, "{names:?}");
         assert_eq!(names[0], "uniform:50");
         assert!(names[2].starts_with("band:200"), "{names:?}");
-        assert!(split_sparsifiers("uniform:abc").unwrap_err().to_string().contains("uniform:abc"));
+        assert!(
+            split_sparsifiers("uniform:abc")
+                .unwrap_err()
+                .to_string()
+                .contains("uniform:abc")
+        );
     }
 
     #[test]
@@ -373,7 +523,12 @@ mod tests {
         assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
         assert!(parse_device("tpu").is_err());
         if !tch::Cuda::is_available() {
-            assert!(parse_device("cuda").unwrap_err().to_string().contains("not available"));
+            assert!(
+                parse_device("cuda")
+                    .unwrap_err()
+                    .to_string()
+                    .contains("not available")
+            );
         }
     }
 }

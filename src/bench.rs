@@ -4,12 +4,12 @@
 use crate::checkpoint::Completer;
 use crate::error::Result;
 use crate::loader::Pipeline;
-use crate::model::{parameter_count, ModelConfig, Preset, Variant};
+use crate::model::{ModelConfig, Preset, Variant, parameter_count};
 use crate::optim::{Optimizer, OptimizerConfig};
 use crate::train::masked_l1;
+use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
-use depthfuse_core::data::Split;
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use std::sync::Arc;
 use std::time::Instant;
@@ -42,12 +42,22 @@ fn time_it(warmup: usize, reps: usize, mut f: impl FnMut()) -> f64 {
 }
 
 /// Seconds per training step of `variant` (`preset`) at batch `batch`, `h` x `w`.
-pub fn train_step_seconds(variant: Variant, preset: Preset, batch: i64, h: i64, w: i64, device: Device) -> Result<f64> {
+pub fn train_step_seconds(
+    variant: Variant,
+    preset: Preset,
+    batch: i64,
+    h: i64,
+    w: i64,
+    device: Device,
+) -> Result<f64> {
     let c = Completer::new(&ModelConfig::preset(preset, variant), device)?;
     let mut opt = Optimizer::new(&c.vs, OptimizerConfig::default());
     let rgb = Tensor::rand([batch, 3, h, w], (Kind::Float, device));
     let gt = Tensor::rand([batch, 1, h, w], (Kind::Float, device)) * 5.0 + 0.5;
-    let sparse = &gt * Tensor::rand([batch, 1, h, w], (Kind::Float, device)).lt(0.01).to_kind(Kind::Float);
+    let sparse = &gt
+        * Tensor::rand([batch, 1, h, w], (Kind::Float, device))
+            .lt(0.01)
+            .to_kind(Kind::Float);
     Ok(time_it(1, 3, || {
         let loss = masked_l1(&c.model.forward_t(&rgb, &sparse, true), &gt);
         opt.backward_step(&loss, 1e-4);
@@ -57,12 +67,18 @@ pub fn train_step_seconds(variant: Variant, preset: Preset, batch: i64, h: i64, 
 /// Prints the tables for `target`.
 pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
     let all = target == Target::All;
-    println!("device: {device:?}, libtorch threads: {}", tch::get_num_threads());
+    println!(
+        "device: {device:?}, libtorch threads: {}",
+        tch::get_num_threads()
+    );
     if all || target == Target::Model {
         println!("\n## forward, batch 1, eval mode");
         println!("| variant | preset | size | parameters (M) | GFLOPs | ms |");
         println!("|---|---|---|---|---|---|");
-        for (preset, sizes) in [(Preset::Paper, &[(228i64, 304i64)][..]), (Preset::Small, &[(228, 304), (352, 1216)][..])] {
+        for (preset, sizes) in [
+            (Preset::Paper, &[(228i64, 304i64)][..]),
+            (Preset::Small, &[(228, 304), (352, 1216)][..]),
+        ] {
             for variant in Variant::ALL {
                 let c = Completer::new(&ModelConfig::preset(preset, variant), device)?;
                 for &(h, w) in sizes {
@@ -72,7 +88,12 @@ pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
                     let s = time_it(1, 3, || {
                         let _ = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
                     });
-                    println!("| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} | {:.1} |", parameter_count(&c.vs) as f64 / 1e6, 2.0 * macs as f64 / 1e9, s * 1e3);
+                    println!(
+                        "| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} | {:.1} |",
+                        parameter_count(&c.vs) as f64 / 1e6,
+                        2.0 * macs as f64 / 1e9,
+                        s * 1e3
+                    );
                 }
             }
         }
@@ -82,12 +103,19 @@ pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
         println!("\n## training step (forward + backward + SGD), 228x304");
         println!("| variant | preset | batch | s/step | samples/s |");
         println!("|---|---|---|---|---|");
-        for (variant, preset, batch) in [(Variant::Inductive, Preset::Small, 8), (Variant::EarlyMa, Preset::Small, 8), (Variant::Inductive, Preset::Paper, 4)] {
+        for (variant, preset, batch) in [
+            (Variant::Inductive, Preset::Small, 8),
+            (Variant::EarlyMa, Preset::Small, 8),
+            (Variant::Inductive, Preset::Paper, 4),
+        ] {
             if target == Target::Loader && preset == Preset::Paper {
                 continue;
             }
             let s = train_step_seconds(variant, preset, batch, 228, 304, device)?;
-            println!("| {variant} | {preset:?} | {batch} | {s:.3} | {:.1} |", batch as f64 / s);
+            println!(
+                "| {variant} | {preset:?} | {batch} | {s:.3} | {:.1} |",
+                batch as f64 / s
+            );
             if variant == Variant::Inductive && preset == Preset::Small {
                 step_rate = Some(batch as f64 / s);
             }
@@ -96,13 +124,27 @@ pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
     if all || target == Target::Loader {
         let dir = tempfile_dir()?;
         let n = 48;
-        crate::app::synthesise(&SynthConfig::new(SceneKind::Indoor, 640, 480, 3), n, &dir, false)?;
-        let ds: Arc<dyn depthfuse_core::data::Dataset> = Arc::from(depthfuse_core::data::open(&dir.to_string_lossy(), Split::Train)?);
+        crate::app::synthesise(
+            &SynthConfig::new(SceneKind::Indoor, 640, 480, 3),
+            n,
+            &dir,
+            false,
+        )?;
+        let ds: Arc<dyn depthfuse_core::data::Dataset> = Arc::from(depthfuse_core::data::open(
+            &dir.to_string_lossy(),
+            Split::Train,
+        )?);
         println!("\n## loader: 480x640 PNG frames -> NYU train transform (228x304) + uniform:200");
         println!("| workers | samples/s | x training consumption (inductive small, batch 8) |");
         println!("|---|---|---|");
         for workers in [1, 2] {
-            let p = Pipeline::new(Arc::clone(&ds), Some(TransformConfig::nyu(true)), Sparsifier::Uniform(200), 0, workers)?;
+            let p = Pipeline::new(
+                Arc::clone(&ds),
+                Some(TransformConfig::nyu(true)),
+                Sparsifier::Uniform(200),
+                0,
+                workers,
+            )?;
             let idx: Vec<usize> = (0..ds.len()).collect();
             let t = Instant::now();
             let reps = 2;
@@ -120,7 +162,10 @@ pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
         println!("| kind | frames/s |");
         println!("|---|---|");
         for kind in [SceneKind::Indoor, SceneKind::Outdoor] {
-            println!("| {kind:?} | {:.1} |", depthfuse_core::synth::bench(kind, 320, 240, 40)?);
+            println!(
+                "| {kind:?} | {:.1} |",
+                depthfuse_core::synth::bench(kind, 320, 240, 40)?
+            );
         }
     }
     Ok(())

@@ -6,7 +6,7 @@ use crate::model::{DepthModel, ModelConfig};
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::{DepthMap, Rgb};
 use std::path::Path;
-use tch::{nn, Device, Kind, Tensor};
+use tch::{Device, Kind, Tensor, nn};
 
 /// Weights file inside a checkpoint folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
@@ -36,7 +36,8 @@ impl Completer {
         // The temp name must keep the .safetensors suffix: tch picks the format from it.
         let tmp = dir.join(format!(".tmp-{}-{WEIGHTS_FILE}", std::process::id()));
         self.vs.save(&tmp)?;
-        std::fs::rename(&tmp, dir.join(WEIGHTS_FILE)).map_err(|e| depthfuse_core::Error::io(dir.join(WEIGHTS_FILE), e))?;
+        std::fs::rename(&tmp, dir.join(WEIGHTS_FILE))
+            .map_err(|e| depthfuse_core::Error::io(dir.join(WEIGHTS_FILE), e))?;
         let json = serde_json::to_vec_pretty(&self.model.config).expect("config serialises");
         write_atomic(&dir.join(CONFIG_FILE), &json)?;
         Ok(())
@@ -45,8 +46,14 @@ impl Completer {
     /// Reads the config of a checkpoint folder.
     pub fn read_config(dir: &Path) -> Result<ModelConfig> {
         let path = dir.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| depthfuse_core::Error::io(&path, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: not a depthfuse model config: {e}", path.display())))
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| depthfuse_core::Error::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| {
+            Error::Model(format!(
+                "{}: not a depthfuse model config: {e}",
+                path.display()
+            ))
+        })
     }
 
     /// Loads a checkpoint folder written by [`Completer::save`].
@@ -55,9 +62,13 @@ impl Completer {
         let mut c = Completer::new(&config, device)?;
         let weights = dir.join(WEIGHTS_FILE);
         if !weights.exists() {
-            return Err(Error::Model(format!("{}: missing (not a checkpoint folder?)", weights.display())));
+            return Err(Error::Model(format!(
+                "{}: missing (not a checkpoint folder?)",
+                weights.display()
+            )));
         }
-        c.vs.load(&weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        c.vs.load(&weights)
+            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
         Ok(c)
     }
 
@@ -69,7 +80,8 @@ impl Completer {
     /// An unreadable checkpoint, or one that provides none of the requested variables.
     pub fn load_parts(&mut self, dir: &Path, prefixes: &[&str]) -> Result<usize> {
         let weights = dir.join(WEIGHTS_FILE);
-        let src = Tensor::read_safetensors(&weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        let src = Tensor::read_safetensors(&weights)
+            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
         let vars = self.vs.variables();
         let mut n = 0;
         tch::no_grad(|| {
@@ -84,7 +96,10 @@ impl Completer {
             }
         });
         if n == 0 {
-            return Err(Error::Model(format!("{}: holds no variables under {prefixes:?} that fit this network", weights.display())));
+            return Err(Error::Model(format!(
+                "{}: holds no variables under {prefixes:?} that fit this network",
+                weights.display()
+            )));
         }
         Ok(n)
     }
@@ -94,7 +109,9 @@ impl Completer {
     /// # Errors
     /// rgb and sparse of different sizes.
     pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<DepthMap> {
-        sparse.check_size(rgb.width, rgb.height, "sparse depth").map_err(Error::Core)?;
+        sparse
+            .check_size(rgb.width, rgb.height, "sparse depth")
+            .map_err(Error::Core)?;
         let device = self.vs.device();
         let r = rgb_tensor(rgb).unsqueeze(0).to_device(device);
         let s = depth_tensor(sparse).unsqueeze(0).to_device(device);
@@ -119,7 +136,11 @@ pub fn tensor_to_depth(t: &Tensor) -> Result<DepthMap> {
     let size = t.size();
     let (h, w) = match size.as_slice() {
         [1, h, w] | [h, w] => (*h as usize, *w as usize),
-        other => return Err(Error::Invalid(format!("expected a (1, H, W) depth tensor, got {other:?}"))),
+        other => {
+            return Err(Error::Invalid(format!(
+                "expected a (1, H, W) depth tensor, got {other:?}"
+            )));
+        }
     };
     let data = Vec::<f32>::try_from(t.view([-1]))?;
     Ok(DepthMap::new(w, h, data)?)

@@ -12,14 +12,16 @@ use crate::model::{ModelConfig, Preset, Variant};
 use crate::optim::OptimizerKind;
 use crate::train::TrainConfig;
 use depthfuse_core::baselines::Baseline;
-use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::Split;
+use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::lidar::LidarSpec;
 use depthfuse_core::metrics::Metrics;
 use depthfuse_core::report::{Report, Section};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
-use depthfuse_core::viz::{colorize, depth_range, error_map, overlay_points, write_panel, Colormap, Tile};
+use depthfuse_core::viz::{
+    Colormap, Tile, colorize, depth_range, error_map, overlay_points, write_panel,
+};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -49,8 +51,24 @@ struct Plan {
 impl Scale {
     fn plan(self) -> Plan {
         match self {
-            Scale::Full => Plan { frames: 360, height: 96, width: 128, epochs: 8, preset: Preset::Small, sweep: &[4.0, 2.0, 1.0, 0.5], picture_rows: 4 },
-            Scale::Quick => Plan { frames: 24, height: 48, width: 64, epochs: 1, preset: Preset::Tiny, sweep: &[2.0, 0.5], picture_rows: 2 },
+            Scale::Full => Plan {
+                frames: 360,
+                height: 96,
+                width: 128,
+                epochs: 8,
+                preset: Preset::Small,
+                sweep: &[4.0, 2.0, 1.0, 0.5],
+                picture_rows: 4,
+            },
+            Scale::Quick => Plan {
+                frames: 24,
+                height: 48,
+                width: 64,
+                epochs: 1,
+                preset: Preset::Tiny,
+                sweep: &[2.0, 0.5],
+                picture_rows: 2,
+            },
         }
     }
 }
@@ -64,35 +82,72 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     // 1. Data: indoor rooms seen by a camera with a planar LIDAR 10 cm below it.
     let data_dir = out.join("data");
     let synth = SynthConfig::new(SceneKind::Indoor, plan.width, plan.height, 7);
-    eprintln!("[1/4] synthesising {} indoor frames at {}x{} -> {}", plan.frames, plan.height, plan.width, data_dir.display());
+    eprintln!(
+        "[1/4] synthesising {} indoor frames at {}x{} -> {}",
+        plan.frames,
+        plan.height,
+        plan.width,
+        data_dir.display()
+    );
     let _ = std::fs::remove_dir_all(&data_dir);
     let manifest = app::synthesise(&synth, plan.frames, &data_dir, true)?;
     let data_spec = format!("{}:folder", data_dir.display());
 
     // 2. Train the paper's network and the early-fusion baseline on the LIDAR channel.
-    let mut cfg = TrainConfig { epochs: plan.epochs, batch: 8, seed: 1, checkpoint_every: 0, ..TrainConfig::default() };
+    let mut cfg = TrainConfig {
+        epochs: plan.epochs,
+        batch: 8,
+        seed: 1,
+        checkpoint_every: 0,
+        ..TrainConfig::default()
+    };
     // Adam converges far faster than the paper's SGD in a few hundred steps.
     cfg.optimizer.kind = OptimizerKind::Adam;
     cfg.optimizer.lr = 1e-3;
     cfg.optimizer.lr_step_epochs = plan.epochs.div_ceil(2).max(1);
     cfg.optimizer.lr_gamma = 0.3;
-    let job = app::TrainJob { data: data_spec.clone(), sparsifier: Sparsifier::Dataset, size: None, device, resume: false, pretrained: None, max_steps: None, progress: true };
+    let job = app::TrainJob {
+        data: data_spec.clone(),
+        sparsifier: Sparsifier::Dataset,
+        size: None,
+        device,
+        resume: false,
+        pretrained: None,
+        max_steps: None,
+        progress: true,
+    };
     let mut runs = Vec::new();
-    for (i, variant) in [Variant::Inductive, Variant::EarlyMa].into_iter().enumerate() {
+    for (i, variant) in [Variant::Inductive, Variant::EarlyMa]
+        .into_iter()
+        .enumerate()
+    {
         cfg.model = ModelConfig::preset(plan.preset, variant);
         let run = out.join("runs").join(variant.name());
         let _ = std::fs::remove_dir_all(&run);
-        eprintln!("[2/4] training {variant} ({} of 2), {} epochs", i + 1, plan.epochs);
+        eprintln!(
+            "[2/4] training {variant} ({} of 2), {} epochs",
+            i + 1,
+            plan.epochs
+        );
         let summary = app::train_command(&cfg, &job, None, None, None, &run)?;
-        eprintln!("      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s", summary.best_rmse, summary.steps, summary.seconds);
+        eprintln!(
+            "      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s",
+            summary.best_rmse, summary.steps, summary.seconds
+        );
         runs.push((variant, run));
     }
 
     // 3. Evaluate everything on the val split: the dataset's LIDAR, then a density sweep.
     eprintln!("[3/4] evaluating");
     let mut sources: Vec<(String, PredictorSource)> = vec![
-        ("nearest".into(), PredictorSource::Classical(Baseline::Nearest)),
-        ("ipbasic".into(), PredictorSource::Classical(Baseline::IpBasic)),
+        (
+            "nearest".into(),
+            PredictorSource::Classical(Baseline::Nearest),
+        ),
+        (
+            "ipbasic".into(),
+            PredictorSource::Classical(Baseline::IpBasic),
+        ),
     ];
     for (v, run) in &runs {
         sources.push((v.name().into(), PredictorSource::Checkpoint(run.clone())));
@@ -109,26 +164,66 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     let mut all_results: Vec<(String, Vec<EvalResult>)> = Vec::new();
     for (name, src) in &sources {
         let eval_dir = out.join("eval").join(name);
-        let results = app::evaluate_command(src, &data_spec, &sweep_specs, None, None, 0, device, &eval_dir, true)?;
+        let results = app::evaluate_command(
+            src,
+            &data_spec,
+            &sweep_specs,
+            None,
+            None,
+            0,
+            device,
+            &eval_dir,
+            true,
+        )?;
         summary.insert(name.clone(), results[0].metrics);
         all_results.push((name.clone(), results));
     }
-    app::print_results(&all_results.iter().map(|(_, r)| r[0].clone()).collect::<Vec<_>>());
+    app::print_results(
+        &all_results
+            .iter()
+            .map(|(_, r)| r[0].clone())
+            .collect::<Vec<_>>(),
+    );
 
     // 4. Pictures, plot and report.
     eprintln!("[4/4] writing the report");
     let series: Vec<(String, Vec<(f64, f64)>)> = all_results
         .iter()
-        .map(|(n, rs)| (n.clone(), rs[1..].iter().map(|r| (r.mean_points, r.metrics.rmse)).collect()))
+        .map(|(n, rs)| {
+            (
+                n.clone(),
+                rs[1..]
+                    .iter()
+                    .map(|r| (r.mean_points, r.metrics.rmse))
+                    .collect(),
+            )
+        })
         .collect();
-    depthfuse_core::viz::plot_lines(&out.join("density.png"), "RMSE against LIDAR density (angular resolution)", "LIDAR points per image", "RMSE (m)", &series, true)?;
+    depthfuse_core::viz::plot_lines(
+        &out.join("density.png"),
+        "RMSE against LIDAR density (angular resolution)",
+        "LIDAR points per image",
+        "RMSE (m)",
+        &series,
+        true,
+    )?;
     pictures(out, &data_spec, &runs, plan.picture_rows, device)?;
-    write_atomic(&out.join("summary.json"), &serde_json::to_vec_pretty(&summary).expect("json"))?;
+    write_atomic(
+        &out.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).expect("json"),
+    )?;
 
     let mut sweep_rows = Vec::new();
     for (name, rs) in &all_results {
         for r in &rs[1..] {
-            sweep_rows.push(vec![name.clone(), r.sparsifier.clone(), format!("{:.0}", r.mean_points), format!("{:.3}", r.metrics.rmse), format!("{:.3}", r.metrics.mae), format!("{:.3}", r.metrics.delta1)]);
+            sweep_rows.push(vec![
+                name.clone(),
+                r.sparsifier.clone(),
+                format!("{:.0}", r.mean_points),
+                format!("{:.3}", r.metrics.rmse),
+                format!("{:.3}", r.metrics.mae),
+                format!("{:.3}", r.metrics.delta1),
+            ]);
         }
     }
     let report = Report {
@@ -147,6 +242,7 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
             out.display()
         ),
         sections: vec![
+            Section::Text { heading: "Reading the numbers".into(), body: reading(&summary) },
             Section::MetricsTable { heading: "Validation metrics (dataset LIDAR, metres)".into(), rows: summary.iter().map(|(k, v)| (k.clone(), *v)).collect() },
             Section::Image { heading: "Examples".into(), path: "examples.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | early fusion (Ma et al.) | inductive fusion | |error| of inductive".into() },
             Section::Image { heading: "Density sweep".into(), path: "density.png".into(), caption: "RMSE against the number of LIDAR points (angular resolution 4, 2, 1, 0.5 deg)".into() },
@@ -158,11 +254,48 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     Ok(path)
 }
 
+/// A plain-words comparison of the best learned and the best classical method.
+fn reading(summary: &BTreeMap<String, Metrics>) -> String {
+    let best = |names: &[&str]| {
+        names
+            .iter()
+            .filter_map(|n| summary.get(*n).map(|m| (*n, m.rmse)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or(("none", f64::NAN))
+    };
+    let (net, net_rmse) = best(&["inductive", "early-ma"]);
+    let (classic, classic_rmse) = best(&["nearest", "ipbasic"]);
+    let verdict = if net_rmse < classic_rmse {
+        format!(
+            "The best network ({net}, RMSE {net_rmse:.3} m) beats the best classical method ({classic}, {classic_rmse:.3} m)."
+        )
+    } else {
+        format!(
+            "The best classical method ({classic}, RMSE {classic_rmse:.3} m) beats the best network ({net}, {net_rmse:.3} m): \
+             a few minutes of CPU training from scratch teach the networks the scene's scale from the LIDAR, not yet its structure."
+        )
+    };
+    format!(
+        "{verdict} The small preset predicts depth relative to the mean observed depth and adds the image-wide CNP aggregation \
+         (both options of ModelConfig, off in the paper preset). For the paper's setting train the paper preset with ImageNet \
+         weights (--pretrained) on a GPU: depthfuse train --preset paper --device cuda ..."
+    )
+}
+
 /// `examples.png`: rows of RGB+LIDAR | ground truth | IP-Basic | early-ma | inductive | error.
-fn pictures(out: &Path, data_spec: &str, runs: &[(Variant, PathBuf)], rows: usize, device: Device) -> Result<()> {
+fn pictures(
+    out: &Path,
+    data_spec: &str,
+    runs: &[(Variant, PathBuf)],
+    rows: usize,
+    device: Device,
+) -> Result<()> {
     let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
-    let nets: Vec<(Variant, Completer)> = runs.iter().map(|(v, r)| Ok((*v, Completer::load(&app::resolve_checkpoint(r)?, device)?))).collect::<Result<_>>()?;
+    let nets: Vec<(Variant, Completer)> = runs
+        .iter()
+        .map(|(v, r)| Ok((*v, Completer::load(&app::resolve_checkpoint(r)?, device)?)))
+        .collect::<Result<_>>()?;
     let step = (ds.len() / rows.max(1)).max(1);
     let mut grid = Vec::new();
     for k in 0..rows.min(ds.len()) {
@@ -170,10 +303,29 @@ fn pictures(out: &Path, data_spec: &str, runs: &[(Variant, PathBuf)], rows: usiz
         let (w, h) = (p.sample.rgb.width, p.sample.rgb.height);
         let gt = &p.sample.depth;
         let (lo, hi) = depth_range(&[gt]);
-        let tile = |rgb8: Vec<u8>, label: &str| Tile { width: w, height: h, rgb8, label: label.to_string() };
-        let mut row = vec![tile(overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?, "RGB + LIDAR"), tile(colorize(gt, lo, hi, Colormap::Turbo), "ground truth")];
+        let tile = |rgb8: Vec<u8>, label: &str| Tile {
+            width: w,
+            height: h,
+            rgb8,
+            label: label.to_string(),
+        };
+        let mut row = vec![
+            tile(
+                overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?,
+                "RGB + LIDAR",
+            ),
+            tile(colorize(gt, lo, hi, Colormap::Turbo), "ground truth"),
+        ];
         let mut inductive = None;
-        row.push(tile(colorize(&Predictor::Classical(Baseline::IpBasic).predict(&p.sample.rgb, &p.sparse)?, lo, hi, Colormap::Turbo), "IP-Basic"));
+        row.push(tile(
+            colorize(
+                &Predictor::Classical(Baseline::IpBasic).predict(&p.sample.rgb, &p.sparse)?,
+                lo,
+                hi,
+                Colormap::Turbo,
+            ),
+            "IP-Basic",
+        ));
         for (v, c) in &nets {
             let pred = c.predict(&p.sample.rgb, &p.sparse)?;
             row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), v.name()));
@@ -182,7 +334,10 @@ fn pictures(out: &Path, data_spec: &str, runs: &[(Variant, PathBuf)], rows: usiz
             }
         }
         if let Some(pred) = &inductive {
-            row.push(tile(error_map(pred, gt, (hi - lo) * 0.2)?, "|error| inductive"));
+            row.push(tile(
+                error_map(pred, gt, (hi - lo) * 0.2)?,
+                "|error| inductive",
+            ));
         }
         grid.push(row);
     }

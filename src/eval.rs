@@ -3,9 +3,9 @@
 //! `metrics.json`, `per_image.csv` and, for several sparsifiers, the density sweep
 //! (`density.csv`, `density.json`, `density.png`).
 
-use crate::checkpoint::{tensor_to_depth, Completer};
+use crate::checkpoint::{Completer, tensor_to_depth};
 use crate::error::Result;
-use crate::loader::{collate, Pipeline, Prepared};
+use crate::loader::{Pipeline, Prepared, collate};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
@@ -47,15 +47,29 @@ impl Predictor<'_> {
     /// Dense depth for prepared frames, in order; a network runs them as one batch when their
     /// sizes agree.
     pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<DepthMap>> {
-        let same_size = items.windows(2).all(|w| (w[0].sample.rgb.width, w[0].sample.rgb.height) == (w[1].sample.rgb.width, w[1].sample.rgb.height));
+        let same_size = items.windows(2).all(|w| {
+            (w[0].sample.rgb.width, w[0].sample.rgb.height)
+                == (w[1].sample.rgb.width, w[1].sample.rgb.height)
+        });
         match self {
             Predictor::Network(c) if same_size && items.len() > 1 => {
                 let dev = c.vs.device();
                 let batch = collate(items)?;
-                let out = tch::no_grad(|| c.model.forward_t(&batch.rgb.to_device(dev), &batch.sparse.to_device(dev), false));
-                (0..items.len() as i64).map(|i| tensor_to_depth(&out.get(i))).collect()
+                let out = tch::no_grad(|| {
+                    c.model.forward_t(
+                        &batch.rgb.to_device(dev),
+                        &batch.sparse.to_device(dev),
+                        false,
+                    )
+                });
+                (0..items.len() as i64)
+                    .map(|i| tensor_to_depth(&out.get(i)))
+                    .collect()
             }
-            _ => items.iter().map(|p| self.predict(&p.sample.rgb, &p.sparse)).collect(),
+            _ => items
+                .iter()
+                .map(|p| self.predict(&p.sample.rgb, &p.sparse))
+                .collect(),
         }
     }
 }
@@ -95,7 +109,13 @@ pub struct EvalResult {
 
 /// Runs `predictor` over the first `limit` frames of `pipeline` (epoch 0: fixed sparse samples),
 /// `batch` frames at a time; `on_batch` is told how many frames were done (for progress bars).
-pub fn evaluate(predictor: &Predictor, pipeline: &Pipeline, limit: Option<usize>, batch: usize, on_batch: &dyn Fn(usize)) -> Result<EvalResult> {
+pub fn evaluate(
+    predictor: &Predictor,
+    pipeline: &Pipeline,
+    limit: Option<usize>,
+    batch: usize,
+    on_batch: &dyn Fn(usize),
+) -> Result<EvalResult> {
     let n = limit.map_or(pipeline.dataset.len(), |l| l.min(pipeline.dataset.len()));
     let indices: Vec<usize> = (0..n).collect();
     let mut per_image = Vec::with_capacity(n);
@@ -105,13 +125,18 @@ pub fn evaluate(predictor: &Predictor, pipeline: &Pipeline, limit: Option<usize>
         for (item, pred) in items.iter().zip(&preds) {
             // Frames without valid ground truth have no metrics; they are skipped, as in the field.
             if let Some(metrics) = Metrics::compute(pred, &item.sample.depth)? {
-                per_image.push(ImageResult { id: item.sample.id.clone(), points: item.sparse.count_valid(), metrics });
+                per_image.push(ImageResult {
+                    id: item.sample.id.clone(),
+                    points: item.sparse.count_valid(),
+                    metrics,
+                });
             }
         }
         on_batch(chunk.len());
     }
     let all: Vec<Metrics> = per_image.iter().map(|r| r.metrics).collect();
-    let mean_points = per_image.iter().map(|r| r.points as f64).sum::<f64>() / per_image.len().max(1) as f64;
+    let mean_points =
+        per_image.iter().map(|r| r.points as f64).sum::<f64>() / per_image.len().max(1) as f64;
     Ok(EvalResult {
         model: predictor.name(),
         sparsifier: pipeline.sparsifier.to_string(),
@@ -126,7 +151,9 @@ pub fn evaluate(predictor: &Predictor, pipeline: &Pipeline, limit: Option<usize>
 /// `sweep`), `per_image.csv` (every sparsifier) and, with two or more sparsifiers, `density.csv`,
 /// `density.json` and `density.png` (RMSE against input points).
 pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
-    let Some(first) = results.first() else { return Ok(()) };
+    let Some(first) = results.first() else {
+        return Ok(());
+    };
     #[derive(Serialize)]
     struct Sweep<'a> {
         sparsifier: &'a str,
@@ -135,32 +162,79 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
         #[serde(flatten)]
         metrics: Metrics,
     }
-    let sweep: Vec<Sweep> = results.iter().map(|r| Sweep { sparsifier: &r.sparsifier, images: r.images, mean_points: r.mean_points, metrics: r.metrics }).collect();
+    let sweep: Vec<Sweep> = results
+        .iter()
+        .map(|r| Sweep {
+            sparsifier: &r.sparsifier,
+            images: r.images,
+            mean_points: r.mean_points,
+            metrics: r.metrics,
+        })
+        .collect();
     let mut top = serde_json::to_value(first.metrics).expect("metrics serialise");
     let obj = top.as_object_mut().expect("an object");
     obj.insert("model".into(), first.model.clone().into());
     obj.insert("sparsifier".into(), first.sparsifier.clone().into());
     obj.insert("images".into(), first.images.into());
-    obj.insert("sweep".into(), serde_json::to_value(&sweep).expect("sweep serialises"));
-    write_atomic(&out.join("metrics.json"), &serde_json::to_vec_pretty(&top).expect("json"))?;
+    obj.insert(
+        "sweep".into(),
+        serde_json::to_value(&sweep).expect("sweep serialises"),
+    );
+    write_atomic(
+        &out.join("metrics.json"),
+        &serde_json::to_vec_pretty(&top).expect("json"),
+    )?;
 
     let mut csv = format!("model,sparsifier,id,points,{}\n", Metrics::csv_header());
     for r in results {
         for i in &r.per_image {
-            csv.push_str(&format!("{},{},{},{},{}\n", r.model, r.sparsifier, i.id, i.points, i.metrics.csv_row()));
+            csv.push_str(&format!(
+                "{},{},{},{},{}\n",
+                r.model,
+                r.sparsifier,
+                i.id,
+                i.points,
+                i.metrics.csv_row()
+            ));
         }
     }
     write_atomic(&out.join("per_image.csv"), csv.as_bytes())?;
 
     if results.len() > 1 {
-        let mut dcsv = format!("model,sparsifier,mean_points,images,{}\n", Metrics::csv_header());
+        let mut dcsv = format!(
+            "model,sparsifier,mean_points,images,{}\n",
+            Metrics::csv_header()
+        );
         for r in results {
-            dcsv.push_str(&format!("{},{},{:.1},{},{}\n", r.model, r.sparsifier, r.mean_points, r.images, r.metrics.csv_row()));
+            dcsv.push_str(&format!(
+                "{},{},{:.1},{},{}\n",
+                r.model,
+                r.sparsifier,
+                r.mean_points,
+                r.images,
+                r.metrics.csv_row()
+            ));
         }
         write_atomic(&out.join("density.csv"), dcsv.as_bytes())?;
-        write_atomic(&out.join("density.json"), &serde_json::to_vec_pretty(&sweep).expect("json"))?;
-        let series = vec![(first.model.clone(), results.iter().map(|r| (r.mean_points, r.metrics.rmse)).collect())];
-        depthfuse_core::viz::plot_lines(&out.join("density.png"), "RMSE against input density", "sparse depth points per image", "RMSE (m)", &series, true)?;
+        write_atomic(
+            &out.join("density.json"),
+            &serde_json::to_vec_pretty(&sweep).expect("json"),
+        )?;
+        let series = vec![(
+            first.model.clone(),
+            results
+                .iter()
+                .map(|r| (r.mean_points, r.metrics.rmse))
+                .collect(),
+        )];
+        depthfuse_core::viz::plot_lines(
+            &out.join("density.png"),
+            "RMSE against input density",
+            "sparse depth points per image",
+            "RMSE (m)",
+            &series,
+            true,
+        )?;
     }
     Ok(())
 }

@@ -5,9 +5,9 @@
 
 use crate::checkpoint::{depth_tensor, rgb_tensor};
 use crate::error::{Error, Result};
+use depthfuse_core::data::Dataset;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
-use depthfuse_core::data::Dataset;
 use depthfuse_core::{DepthMap, Rng, Sample};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -28,7 +28,12 @@ pub struct Batch {
 impl Batch {
     /// Moves the batch to `device`.
     pub fn to_device(self, device: Device) -> Batch {
-        Batch { rgb: self.rgb.to_device(device), sparse: self.sparse.to_device(device), depth: self.depth.to_device(device), ids: self.ids }
+        Batch {
+            rgb: self.rgb.to_device(device),
+            sparse: self.sparse.to_device(device),
+            depth: self.depth.to_device(device),
+            ids: self.ids,
+        }
     }
 }
 
@@ -55,7 +60,13 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// A pipeline with `workers` threads preparing samples.
-    pub fn new(dataset: Arc<dyn Dataset>, transform: Option<TransformConfig>, sparsifier: Sparsifier, seed: u64, workers: usize) -> Result<Self> {
+    pub fn new(
+        dataset: Arc<dyn Dataset>,
+        transform: Option<TransformConfig>,
+        sparsifier: Sparsifier,
+        seed: u64,
+        workers: usize,
+    ) -> Result<Self> {
         if dataset.is_empty() {
             return Err(Error::Invalid(format!("{}: no frames", dataset.describe())));
         }
@@ -64,7 +75,13 @@ impl Pipeline {
             .thread_name(|i| format!("loader-{i}"))
             .build()
             .map_err(|e| Error::Invalid(format!("loader threads: {e}")))?;
-        Ok(Pipeline { dataset, transform, sparsifier, seed, pool: Arc::new(pool) })
+        Ok(Pipeline {
+            dataset,
+            transform,
+            sparsifier,
+            seed,
+            pool: Arc::new(pool),
+        })
     }
 
     /// Frame `index` as seen in `epoch`: read, transform and sparsify with the RNG stream of
@@ -81,7 +98,12 @@ impl Pipeline {
 
     /// Prepares `indices` in parallel, in order.
     pub fn prepare_many(&self, epoch: usize, indices: &[usize]) -> Result<Vec<Prepared>> {
-        self.pool.install(|| indices.par_iter().map(|&i| self.prepare(epoch, i)).collect())
+        self.pool.install(|| {
+            indices
+                .par_iter()
+                .map(|&i| self.prepare(epoch, i))
+                .collect()
+        })
     }
 
     /// A batch of `indices` (all frames must have one size: use a transform to a fixed size).
@@ -101,7 +123,9 @@ impl Pipeline {
 
 /// Stacks prepared frames into tensors.
 pub fn collate(items: &[Prepared]) -> Result<Batch> {
-    let first = items.first().ok_or_else(|| Error::Invalid("empty batch".into()))?;
+    let first = items
+        .first()
+        .ok_or_else(|| Error::Invalid("empty batch".into()))?;
     let (w, h) = (first.sample.rgb.width, first.sample.rgb.height);
     for p in items {
         if p.sample.rgb.width != w || p.sample.rgb.height != h {
@@ -113,7 +137,10 @@ pub fn collate(items: &[Prepared]) -> Result<Batch> {
     }
     let rgb: Vec<Tensor> = items.iter().map(|p| rgb_tensor(&p.sample.rgb)).collect();
     let sparse: Vec<Tensor> = items.iter().map(|p| depth_tensor(&p.sparse)).collect();
-    let depth: Vec<Tensor> = items.iter().map(|p| depth_tensor(&p.sample.depth)).collect();
+    let depth: Vec<Tensor> = items
+        .iter()
+        .map(|p| depth_tensor(&p.sample.depth))
+        .collect();
     Ok(Batch {
         rgb: Tensor::stack(&rgb, 0),
         sparse: Tensor::stack(&sparse, 0),
@@ -125,10 +152,22 @@ pub fn collate(items: &[Prepared]) -> Result<Batch> {
 /// Iterates the batches of one epoch, preparing batch k+1 on a background thread while the
 /// caller uses batch k. Starts at batch `skip` (to resume inside an epoch) and uses the first
 /// `limit` frames.
-pub fn epoch_batches(pipeline: Arc<Pipeline>, epoch: usize, batch_size: usize, shuffle: bool, skip: usize, limit: usize) -> impl Iterator<Item = Result<Batch>> {
+pub fn epoch_batches(
+    pipeline: Arc<Pipeline>,
+    epoch: usize,
+    batch_size: usize,
+    shuffle: bool,
+    skip: usize,
+    limit: usize,
+) -> impl Iterator<Item = Result<Batch>> {
     let order = pipeline.order(epoch, shuffle, limit);
     // Drop the ragged last batch in training, as PyTorch's drop_last: BatchNorm dislikes size 1.
-    let chunks: Vec<Vec<usize>> = order.chunks(batch_size).filter(|c| !shuffle || c.len() == batch_size).map(|c| c.to_vec()).skip(skip).collect();
+    let chunks: Vec<Vec<usize>> = order
+        .chunks(batch_size)
+        .filter(|c| !shuffle || c.len() == batch_size)
+        .map(|c| c.to_vec())
+        .skip(skip)
+        .collect();
     let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Batch>>(1);
     std::thread::spawn(move || {
         for chunk in chunks {
@@ -144,5 +183,9 @@ pub fn epoch_batches(pipeline: Arc<Pipeline>, epoch: usize, batch_size: usize, s
 
 /// Number of batches `epoch_batches` yields for `n` frames.
 pub fn batches_per_epoch(n: usize, batch_size: usize, shuffle: bool) -> usize {
-    if shuffle { n / batch_size } else { n.div_ceil(batch_size) }
+    if shuffle {
+        n / batch_size
+    } else {
+        n.div_ceil(batch_size)
+    }
 }

@@ -1,7 +1,7 @@
 //! The depthfuse command line: a thin layer over the library. Flags are parsed here, turned into
 //! the library's typed configs, and every error reaches the user as one clear message.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use depthfuse::core::baselines::Baseline;
 use depthfuse::core::data::sparsify::Sparsifier;
@@ -12,7 +12,11 @@ use depthfuse::{app, bench, demo};
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "depthfuse", version, about = "Dense depth from a planar LIDAR and one camera (inductive late fusion, Fu et al. IROS 2020)")]
+#[command(
+    name = "depthfuse",
+    version,
+    about = "Dense depth from a planar LIDAR and one camera (inductive late fusion, Fu et al. IROS 2020)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -278,7 +282,12 @@ fn run(cli: Cli) -> Result<()> {
                 Some(s) => app::parse_size(s)?,
                 None => app::default_synth_size(a.kind),
             };
-            cfg = SynthConfig { width: w, height: h, val_fraction: a.val_fraction, ..cfg };
+            cfg = SynthConfig {
+                width: w,
+                height: h,
+                val_fraction: a.val_fraction,
+                ..cfg
+            };
             if let Some(spec) = &a.lidar {
                 cfg.lidar = depthfuse::core::lidar::LidarSpec::parse(spec).context("--lidar")?;
             }
@@ -287,9 +296,17 @@ fn run(cli: Cli) -> Result<()> {
                 app::synth_preview(&cfg, 3, p)?;
                 println!("preview: {}", p.display());
             }
-            println!("wrote {} train + {} val frames ({h}x{w}) to {}", manifest.train, manifest.val, a.out.display());
+            println!(
+                "wrote {} train + {} val frames ({h}x{w}) to {}",
+                manifest.train,
+                manifest.val,
+                a.out.display()
+            );
             if manifest.val == 0 || manifest.train == 0 {
-                eprintln!("warning: a split is empty (scenes are assigned whole, {} frames each): raise --count or adjust --val-fraction", depthfuse::core::synth::FRAMES_PER_SCENE);
+                eprintln!(
+                    "warning: a split is empty (scenes are assigned whole, {} frames each): raise --count or adjust --val-fraction",
+                    depthfuse::core::synth::FRAMES_PER_SCENE
+                );
             }
             Ok(())
         }
@@ -306,7 +323,17 @@ fn run(cli: Cli) -> Result<()> {
                 Some(s) => app::split_sparsifiers(s)?,
                 None => vec![Sparsifier::Dataset],
             };
-            let results = app::evaluate_command(&predictor_source, &a.data, &sparsifiers, a.limit, size, a.seed, device, &a.out, true)?;
+            let results = app::evaluate_command(
+                &predictor_source,
+                &a.data,
+                &sparsifiers,
+                a.limit,
+                size,
+                a.seed,
+                device,
+                &a.out,
+                true,
+            )?;
             app::print_results(&results);
             println!("wrote {}", a.out.join("metrics.json").display());
             Ok(())
@@ -318,13 +345,29 @@ fn run(cli: Cli) -> Result<()> {
                 (None, Some(b)) => app::PredictorSource::Classical(b),
                 (None, None) => bail!("give --checkpoint RUN or --model nearest|ipbasic"),
             };
-            let stats = app::complete_command(&source, &a.rgb, &a.sparse, a.intrinsics.as_deref(), &a.out, a.color.as_deref(), device)?;
+            let stats = app::complete_command(
+                &source,
+                &a.rgb,
+                &a.sparse,
+                a.intrinsics.as_deref(),
+                &a.out,
+                a.color.as_deref(),
+                device,
+            )?;
             println!("{stats}");
             Ok(())
         }
         Command::Demo(a) => {
             let device = app::parse_device(&a.device)?;
-            let report = demo::run(&a.out, if a.quick { demo::Scale::Quick } else { demo::Scale::Full }, device)?;
+            let report = demo::run(
+                &a.out,
+                if a.quick {
+                    demo::Scale::Quick
+                } else {
+                    demo::Scale::Full
+                },
+                device,
+            )?;
             println!("report: {}", report.display());
             Ok(())
         }
@@ -368,7 +411,16 @@ fn train(a: TrainArgs) -> Result<()> {
     }
     let size = a.size.as_deref().map(app::parse_size).transpose()?;
     let sparsifier = Sparsifier::parse(&a.sparsifier).context("--sparsifier")?;
-    let job = app::TrainJob { data: a.data.clone(), sparsifier, size, device, resume: a.resume, pretrained: a.pretrained.clone(), max_steps: a.max_steps, progress: true };
+    let job = app::TrainJob {
+        data: a.data.clone(),
+        sparsifier,
+        size,
+        device,
+        resume: a.resume,
+        pretrained: a.pretrained.clone(),
+        max_steps: a.max_steps,
+        progress: true,
+    };
     let stage = a.stage.map(|s| match s {
         Stage::Context => app::StageKind::Context,
         Stage::Depth => app::StageKind::Depth,
@@ -378,7 +430,14 @@ fn train(a: TrainArgs) -> Result<()> {
     if stage.is_none() && (a.init_context.is_some() || a.init_depth.is_some()) {
         bail!("--init-context / --init-depth only apply to --stage fusion");
     }
-    let summary = app::train_command(&cfg, &job, stage, a.init_context.as_deref(), a.init_depth.as_deref(), &a.out)?;
+    let summary = app::train_command(
+        &cfg,
+        &job,
+        stage,
+        a.init_context.as_deref(),
+        a.init_depth.as_deref(),
+        &a.out,
+    )?;
     println!(
         "done: {} steps, best val RMSE {:.4} m (epoch {}), checkpoints in {}",
         summary.steps,

@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
-use tch::{nn, Tensor};
+use tch::{Tensor, nn};
 
 /// Which update rule.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -55,7 +55,11 @@ impl Default for OptimizerConfig {
 impl OptimizerConfig {
     /// The step schedule: lr x gamma^(epoch / step), epochs counted from 0.
     pub fn learning_rate(&self, epoch: usize) -> f64 {
-        let decays = if self.lr_step_epochs == 0 { 0 } else { epoch / self.lr_step_epochs };
+        let decays = if self.lr_step_epochs == 0 {
+            0
+        } else {
+            epoch / self.lr_step_epochs
+        };
         self.lr * self.lr_gamma.powi(decays as i32)
     }
 }
@@ -71,9 +75,18 @@ pub struct Optimizer {
 impl Optimizer {
     /// An optimizer over every trainable variable of `vs`.
     pub fn new(vs: &nn::VarStore, cfg: OptimizerConfig) -> Self {
-        let mut params: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        let mut params: Vec<(String, Tensor)> = vs
+            .variables()
+            .into_iter()
+            .filter(|(_, t)| t.requires_grad())
+            .collect();
         params.sort_by(|a, b| a.0.cmp(&b.0));
-        Optimizer { cfg, params, state: BTreeMap::new(), steps: 0 }
+        Optimizer {
+            cfg,
+            params,
+            state: BTreeMap::new(),
+            steps: 0,
+        }
     }
 
     /// Zeroes the gradients, back-propagates `loss` and applies one update at learning rate `lr`.
@@ -90,19 +103,32 @@ impl Optimizer {
                 if !g.defined() {
                     continue;
                 }
-                let g = if c.weight_decay != 0.0 { g + &*p * c.weight_decay } else { g.shallow_clone() };
+                let g = if c.weight_decay != 0.0 {
+                    g + &*p * c.weight_decay
+                } else {
+                    g.shallow_clone()
+                };
                 match c.kind {
                     OptimizerKind::Sgd => {
-                        let buf = self.state.entry(format!("{name}.momentum")).or_insert_with(|| g.zeros_like());
+                        let buf = self
+                            .state
+                            .entry(format!("{name}.momentum"))
+                            .or_insert_with(|| g.zeros_like());
                         let _ = buf.g_mul_scalar_(c.momentum).g_add_(&g);
                         let _ = p.g_sub_(&(&*buf * lr));
                     }
                     OptimizerKind::Adam => {
                         let (b1, b2) = c.betas;
-                        let m = self.state.entry(format!("{name}.m")).or_insert_with(|| g.zeros_like());
+                        let m = self
+                            .state
+                            .entry(format!("{name}.m"))
+                            .or_insert_with(|| g.zeros_like());
                         let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
                         let m_hat = &*m / (1.0 - b1.powi(self.steps as i32));
-                        let v = self.state.entry(format!("{name}.v")).or_insert_with(|| g.zeros_like());
+                        let v = self
+                            .state
+                            .entry(format!("{name}.v"))
+                            .or_insert_with(|| g.zeros_like());
                         let _ = v.g_mul_scalar_(b2).g_add_(&(&g * &g * (1.0 - b2)));
                         let v_hat = &*v / (1.0 - b2.powi(self.steps as i32));
                         let _ = p.g_sub_(&(m_hat / (v_hat.sqrt() + 1e-8) * lr));
@@ -114,15 +140,25 @@ impl Optimizer {
 
     /// Writes the state (buffers and step count) as safetensors at `path` (a `.safetensors` name).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let mut named: Vec<(String, Tensor)> = self.state.iter().map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
+        let mut named: Vec<(String, Tensor)> = self
+            .state
+            .iter()
+            .map(|(k, v)| (k.clone(), v.shallow_clone()))
+            .collect();
         named.push(("__steps".into(), Tensor::from(self.steps)));
-        Tensor::write_safetensors(&named, path).map_err(|e| Error::Model(format!("{}: {e}", path.display())))
+        Tensor::write_safetensors(&named, path)
+            .map_err(|e| Error::Model(format!("{}: {e}", path.display())))
     }
 
     /// Restores the state written by [`Optimizer::save`].
     pub fn load(&mut self, path: &Path) -> Result<()> {
-        let named = Tensor::read_safetensors(path).map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
-        let device = self.params.first().map(|(_, p)| p.device()).unwrap_or(tch::Device::Cpu);
+        let named = Tensor::read_safetensors(path)
+            .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+        let device = self
+            .params
+            .first()
+            .map(|(_, p)| p.device())
+            .unwrap_or(tch::Device::Cpu);
         self.state.clear();
         for (k, v) in named {
             if k == "__steps" {
@@ -144,7 +180,11 @@ mod tests {
     fn setup(kind: OptimizerKind) -> (nn::VarStore, Tensor, Optimizer) {
         let vs = nn::VarStore::new(Device::Cpu);
         let w = vs.root().var("w", &[2], nn::Init::Const(1.0));
-        let cfg = OptimizerConfig { kind, weight_decay: 0.0, ..Default::default() };
+        let cfg = OptimizerConfig {
+            kind,
+            weight_decay: 0.0,
+            ..Default::default()
+        };
         let opt = Optimizer::new(&vs, cfg);
         (vs, w, opt)
     }
@@ -159,7 +199,10 @@ mod tests {
         opt.backward_step(&(&w * &x).sum(Kind::Float), 0.1);
         // buf = 0.9 x + x = 1.9 x; w = 1 - 0.1 x - 0.19 x = 1 - 0.29 x
         let got = Vec::<f32>::try_from(&w).unwrap();
-        assert!((got[0] - 0.71).abs() < 1e-6 && (got[1] - 0.42).abs() < 1e-6, "{got:?}");
+        assert!(
+            (got[0] - 0.71).abs() < 1e-6 && (got[1] - 0.42).abs() < 1e-6,
+            "{got:?}"
+        );
     }
 
     #[test]
@@ -169,7 +212,10 @@ mod tests {
         opt.backward_step(&(&w * &x).sum(Kind::Float), 0.01);
         // Bias-corrected first step is lr * sign(g).
         let got = Vec::<f32>::try_from(&w).unwrap();
-        assert!((got[0] - 0.99).abs() < 1e-5 && (got[1] - 1.01).abs() < 1e-5, "{got:?}");
+        assert!(
+            (got[0] - 0.99).abs() < 1e-5 && (got[1] - 1.01).abs() < 1e-5,
+            "{got:?}"
+        );
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("opt.safetensors");
         opt.save(&path).unwrap();

@@ -6,18 +6,18 @@
 //! `depth` the depth network alone (`sparse`), `fusion` the whole inductive network initialised
 //! from the two; `all` runs the three in order.
 
+use crate::app::progress_bar;
 use crate::checkpoint::Completer;
 use crate::error::{Error, Result};
-use crate::eval::{evaluate, Predictor};
-use crate::loader::{batches_per_epoch, epoch_batches, Pipeline};
+use crate::eval::{Predictor, evaluate};
+use crate::loader::{Pipeline, batches_per_epoch, epoch_batches};
 use crate::model::ModelConfig;
 use crate::optim::{Optimizer, OptimizerConfig};
+use depthfuse_core::data::Dataset;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
-use depthfuse_core::data::Dataset;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -83,8 +83,20 @@ impl TrainData {
         cfg: &TrainConfig,
     ) -> Result<Self> {
         Ok(TrainData {
-            train: Arc::new(Pipeline::new(train, Some(transforms.0), sparsifier.clone(), cfg.seed, cfg.workers)?),
-            val: Arc::new(Pipeline::new(val, transforms.1, sparsifier, cfg.seed ^ 0x0A11, cfg.workers)?),
+            train: Arc::new(Pipeline::new(
+                train,
+                Some(transforms.0),
+                sparsifier.clone(),
+                cfg.seed,
+                cfg.workers,
+            )?),
+            val: Arc::new(Pipeline::new(
+                val,
+                transforms.1,
+                sparsifier,
+                cfg.seed ^ 0x0A11,
+                cfg.workers,
+            )?),
         })
     }
 }
@@ -100,7 +112,7 @@ pub struct TrainState {
     pub step: usize,
     /// Best validation RMSE so far.
     pub best_rmse: Option<f64>,
-    /// Validation metrics of the epoch that gave `best`.
+    /// The epoch (0-based) that gave `best`.
     pub best_epoch: Option<usize>,
 }
 
@@ -148,7 +160,12 @@ impl RunDir {
 
 /// Writes a checkpoint folder atomically as a whole: everything goes to `DIR.tmp`, then the
 /// old folder is moved aside and the new one renamed into place.
-fn save_checkpoint(dir: &Path, completer: &Completer, opt: Option<&Optimizer>, state: &TrainState) -> Result<()> {
+fn save_checkpoint(
+    dir: &Path,
+    completer: &Completer,
+    opt: Option<&Optimizer>,
+    state: &TrainState,
+) -> Result<()> {
     let tmp = dir.with_extension("tmp");
     let old = dir.with_extension("old");
     let _ = std::fs::remove_dir_all(&tmp);
@@ -156,7 +173,10 @@ fn save_checkpoint(dir: &Path, completer: &Completer, opt: Option<&Optimizer>, s
     if let Some(o) = opt {
         o.save(&tmp.join("optimizer.safetensors"))?;
     }
-    write_atomic(&tmp.join("state.json"), &serde_json::to_vec_pretty(state).expect("json"))?;
+    write_atomic(
+        &tmp.join("state.json"),
+        &serde_json::to_vec_pretty(state).expect("json"),
+    )?;
     let io = |p: &Path, e| Error::Core(depthfuse_core::Error::io(p, e));
     let _ = std::fs::remove_dir_all(&old);
     if dir.exists() {
@@ -169,11 +189,17 @@ fn save_checkpoint(dir: &Path, completer: &Completer, opt: Option<&Optimizer>, s
 
 /// The checkpoint folder to resume from: `last`, or `last.old` if a kill hit between renames.
 fn resumable(run: &RunDir) -> Option<PathBuf> {
-    [run.last(), run.last().with_extension("old")].into_iter().find(|d| d.join("state.json").exists())
+    [run.last(), run.last().with_extension("old")]
+        .into_iter()
+        .find(|d| d.join("state.json").exists())
 }
 
 fn append_log(path: &Path, value: serde_json::Value) -> Result<()> {
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| depthfuse_core::Error::io(path, e))?;
     writeln!(f, "{value}").map_err(|e| Error::Core(depthfuse_core::Error::io(path, e)))
 }
 
@@ -195,7 +221,12 @@ pub struct RunOptions<'a> {
 
 /// Trains `cfg.model` on `data` into `run`. Returns the summary; writes `RUN/train.json`,
 /// `RUN/log.jsonl`, `RUN/last/`, `RUN/best/` and `RUN/summary.json`.
-pub fn train(cfg: &TrainConfig, data: &TrainData, run: &RunDir, opts: &RunOptions) -> Result<TrainSummary> {
+pub fn train(
+    cfg: &TrainConfig,
+    data: &TrainData,
+    run: &RunDir,
+    opts: &RunOptions,
+) -> Result<TrainSummary> {
     let started = Instant::now();
     std::fs::create_dir_all(&run.0).map_err(|e| depthfuse_core::Error::io(&run.0, e))?;
     let config_path = run.0.join("train.json");
@@ -207,39 +238,68 @@ pub fn train(cfg: &TrainConfig, data: &TrainData, run: &RunDir, opts: &RunOption
         (true, Some(dir)) => {
             let saved: TrainConfig = read_json(&config_path)?;
             if saved.model != cfg.model {
-                return Err(Error::Config(format!("{}: --resume with a different model config than the run's", config_path.display())));
+                return Err(Error::Config(format!(
+                    "{}: --resume with a different model config than the run's",
+                    config_path.display()
+                )));
             }
-            completer.vs.load(dir.join(crate::checkpoint::WEIGHTS_FILE)).map_err(|e| Error::Model(format!("{}: {e}", dir.display())))?;
+            completer
+                .vs
+                .load(dir.join(crate::checkpoint::WEIGHTS_FILE))
+                .map_err(|e| Error::Model(format!("{}: {e}", dir.display())))?;
             opt.load(&dir.join("optimizer.safetensors"))?;
             state = read_json(&dir.join("state.json"))?;
-            eprintln!("resuming {} at epoch {} batch {} (step {})", run.0.display(), state.epoch + 1, state.batch_in_epoch, state.step);
+            eprintln!(
+                "resuming {} at epoch {} batch {} (step {})",
+                run.0.display(),
+                state.epoch + 1,
+                state.batch_in_epoch,
+                state.step
+            );
         }
         (true, None) => eprintln!("nothing to resume in {}: starting afresh", run.0.display()),
         (false, _) => {
             if resumable(run).is_some() {
-                return Err(Error::Invalid(format!("{} already holds a run: pass --resume to continue it or choose another --out", run.0.display())));
+                return Err(Error::Invalid(format!(
+                    "{} already holds a run: pass --resume to continue it or choose another --out",
+                    run.0.display()
+                )));
             }
             if let Some(path) = &opts.pretrained {
-                let prefix = if cfg.model.variant == crate::model::Variant::EarlyMa { "ma.encoder" } else { "context.encoder" };
+                let prefix = if cfg.model.variant == crate::model::Variant::EarlyMa {
+                    "ma.encoder"
+                } else {
+                    "context.encoder"
+                };
                 if cfg.model.variant == crate::model::Variant::Sparse {
-                    return Err(Error::Invalid("--pretrained: the sparse variant has no ResNet encoder".into()));
+                    return Err(Error::Invalid(
+                        "--pretrained: the sparse variant has no ResNet encoder".into(),
+                    ));
                 }
                 let n = crate::model::load_torchvision_encoder(&completer.vs, path, prefix)?;
                 eprintln!("loaded {n} encoder tensors from {}", path.display());
             }
             for (dir, prefixes) in &opts.init {
                 let n = completer.load_parts(dir, prefixes)?;
-                eprintln!("initialised {n} tensors under {prefixes:?} from {}", dir.display());
+                eprintln!(
+                    "initialised {n} tensors under {prefixes:?} from {}",
+                    dir.display()
+                );
             }
             let _ = std::fs::remove_file(run.log());
         }
     }
     write_atomic(&config_path, &serde_json::to_vec_pretty(cfg).expect("json"))?;
 
-    let n_train = cfg.train_limit.map_or(data.train.dataset.len(), |l| l.min(data.train.dataset.len()));
+    let n_train = cfg.train_limit.map_or(data.train.dataset.len(), |l| {
+        l.min(data.train.dataset.len())
+    });
     let per_epoch = batches_per_epoch(n_train, cfg.batch, true);
     if per_epoch == 0 {
-        return Err(Error::Invalid(format!("{} training frames are fewer than one batch of {}", n_train, cfg.batch)));
+        return Err(Error::Invalid(format!(
+            "{} training frames are fewer than one batch of {}",
+            n_train, cfg.batch
+        )));
     }
     let mut last_val = Metrics::default();
     let mut epoch_loss = f64::NAN;
@@ -247,18 +307,32 @@ pub fn train(cfg: &TrainConfig, data: &TrainData, run: &RunDir, opts: &RunOption
     while state.epoch < cfg.epochs {
         let epoch = state.epoch;
         let lr = cfg.optimizer.learning_rate(epoch);
-        let bar = progress_bar(opts.progress, per_epoch as u64, &format!("epoch {}/{}", epoch + 1, cfg.epochs));
+        let bar = progress_bar(
+            opts.progress,
+            per_epoch as u64,
+            &format!("epoch {}/{}", epoch + 1, cfg.epochs),
+        );
         bar.set_position(state.batch_in_epoch as u64);
         let (mut loss_sum, mut loss_n) = (0.0, 0usize);
         let t0 = Instant::now();
-        for batch in epoch_batches(data.train.clone(), epoch, cfg.batch, true, state.batch_in_epoch, n_train) {
+        for batch in epoch_batches(
+            data.train.clone(),
+            epoch,
+            cfg.batch,
+            true,
+            state.batch_in_epoch,
+            n_train,
+        ) {
             let b = batch?.to_device(opts.device);
             let pred = completer.model.forward_t(&b.rgb, &b.sparse, true);
             let loss = masked_l1(&pred, &b.depth);
             opt.backward_step(&loss, lr);
             let l = loss.double_value(&[]);
             if !l.is_finite() {
-                return Err(Error::Invalid(format!("training diverged at step {}: loss {l} (lower the learning rate)", state.step)));
+                return Err(Error::Invalid(format!(
+                    "training diverged at step {}: loss {l} (lower the learning rate)",
+                    state.step
+                )));
             }
             loss_sum += l;
             loss_n += 1;
@@ -271,16 +345,31 @@ pub fn train(cfg: &TrainConfig, data: &TrainData, run: &RunDir, opts: &RunOption
             if cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
                 save_checkpoint(&run.last(), &completer, Some(&opt), &state)?;
             }
-            append_log(&run.log(), serde_json::json!({"event": "step", "epoch": epoch, "step": state.step, "loss": l, "lr": lr, "samples_per_s": rate}))?;
+            append_log(
+                &run.log(),
+                serde_json::json!({"event": "step", "epoch": epoch, "step": state.step, "loss": l, "lr": lr, "samples_per_s": rate}),
+            )?;
             if opts.max_steps.is_some_and(|m| steps_here >= m) {
                 save_checkpoint(&run.last(), &completer, Some(&opt), &state)?;
                 bar.abandon();
-                return Err(Error::Invalid(format!("stopped after {steps_here} steps as asked (resume with --resume)")));
+                return Err(Error::Invalid(format!(
+                    "stopped after {steps_here} steps as asked (resume with --resume)"
+                )));
             }
         }
         bar.finish_and_clear();
-        epoch_loss = if loss_n > 0 { loss_sum / loss_n as f64 } else { f64::NAN };
-        let val = evaluate(&Predictor::Network(&completer), &data.val, cfg.val_limit, cfg.batch, &|_| {})?;
+        epoch_loss = if loss_n > 0 {
+            loss_sum / loss_n as f64
+        } else {
+            f64::NAN
+        };
+        let val = evaluate(
+            &Predictor::Network(&completer),
+            &data.val,
+            cfg.val_limit,
+            cfg.batch,
+            &|_| {},
+        )?;
         last_val = val.metrics;
         let improved = state.best_rmse.is_none_or(|b| val.metrics.rmse < b);
         state.epoch += 1;
@@ -320,7 +409,10 @@ pub fn train(cfg: &TrainConfig, data: &TrainData, run: &RunDir, opts: &RunOption
         last_val,
         seconds: started.elapsed().as_secs_f64(),
     };
-    write_atomic(&run.0.join("summary.json"), &serde_json::to_vec_pretty(&summary).expect("json"))?;
+    write_atomic(
+        &run.0.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).expect("json"),
+    )?;
     plot_losses(run)?;
     Ok(summary)
 }
@@ -330,7 +422,9 @@ fn plot_losses(run: &RunDir) -> Result<()> {
     let text = std::fs::read_to_string(run.log()).unwrap_or_default();
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
         if v["event"] == "epoch" {
             let e = v["epoch"].as_f64().unwrap_or(0.0) + 1.0;
             if let Some(l) = v["train_loss"].as_f64() {
@@ -344,26 +438,22 @@ fn plot_losses(run: &RunDir) -> Result<()> {
     if train.len() < 2 {
         return Ok(());
     }
-    let series = vec![("train L1".to_string(), train), ("val MAE".to_string(), val)];
-    depthfuse_core::viz::plot_lines(&run.0.join("loss.png"), "training", "epoch", "metres", &series, false)?;
+    let series = vec![
+        ("train L1".to_string(), train),
+        ("val MAE".to_string(), val),
+    ];
+    depthfuse_core::viz::plot_lines(
+        &run.0.join("loss.png"),
+        "training",
+        "epoch",
+        "metres",
+        &series,
+        false,
+    )?;
     Ok(())
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: {e}", path.display())))
-}
-
-fn progress_bar(show: bool, len: u64, prefix: &str) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(prefix.to_string());
-    bar
 }

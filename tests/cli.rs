@@ -10,8 +10,18 @@ fn bin() -> &'static str {
 }
 
 fn run(dir: &Path, args: &[&str]) -> Output {
-    let out = Command::new(bin()).args(args).current_dir(dir).output().expect("binary runs");
-    eprintln!("$ (cd {}) depthfuse {}\n--- stdout\n{}--- stderr\n{}", dir.display(), args.join(" "), String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(bin())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("binary runs");
+    eprintln!(
+        "$ (cd {}) depthfuse {}\n--- stdout\n{}--- stderr\n{}",
+        dir.display(),
+        args.join(" "),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     out
 }
 
@@ -23,9 +33,16 @@ fn ok(dir: &Path, args: &[&str]) -> String {
 
 fn fails(dir: &Path, args: &[&str]) -> String {
     let out = run(dir, args);
-    assert!(!out.status.success(), "depthfuse {} should fail", args.join(" "));
+    assert!(
+        !out.status.success(),
+        "depthfuse {} should fail",
+        args.join(" ")
+    );
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(!err.contains("panicked"), "a panic instead of an error: {err}");
+    assert!(
+        !err.contains("panicked"),
+        "a panic instead of an error: {err}"
+    );
     err
 }
 
@@ -36,14 +53,36 @@ fn dataset() -> &'static Path {
         let dir = std::env::temp_dir().join(format!("depthfuse-cli-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        ok(&dir, &["synth", "--kind", "indoor", "--count", "24", "--seed", "5", "--size", "48x64", "--out", "data"]);
+        ok(
+            &dir,
+            &[
+                "synth", "--kind", "indoor", "--count", "24", "--seed", "5", "--size", "48x64",
+                "--out", "data",
+            ],
+        );
         dir.join("data")
     })
 }
 
 fn tiny_train(dir: &Path, out: &str, extra: &[&str]) -> Output {
     let data = dataset().to_string_lossy().into_owned();
-    let mut args = vec!["train", "--data", &data, "--preset", "tiny", "--epochs", "2", "--batch", "4", "--optimizer", "adam", "--lr", "0.002", "--out", out];
+    let mut args = vec![
+        "train",
+        "--data",
+        &data,
+        "--preset",
+        "tiny",
+        "--epochs",
+        "2",
+        "--batch",
+        "4",
+        "--optimizer",
+        "adam",
+        "--lr",
+        "0.002",
+        "--out",
+        out,
+    ];
     args.extend_from_slice(extra);
     run(dir, &args)
 }
@@ -61,8 +100,13 @@ fn log_steps(run: &Path) -> Vec<(u64, f64)> {
 #[test]
 fn synth_writes_the_folder_format_with_a_manifest() {
     let data = dataset();
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(data.join("manifest.json")).unwrap()).unwrap();
-    let (train, val) = (manifest["train"].as_u64().unwrap(), manifest["val"].as_u64().unwrap());
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("manifest.json")).unwrap())
+            .unwrap();
+    let (train, val) = (
+        manifest["train"].as_u64().unwrap(),
+        manifest["val"].as_u64().unwrap(),
+    );
     assert_eq!(train + val, 24);
     assert!(val > 0 && train > 0);
     let images = std::fs::read_dir(data.join("train/image")).unwrap().count() as u64;
@@ -82,19 +126,41 @@ fn training_lowers_the_loss_writes_loadable_checkpoints_and_resumes_at_the_right
     let late: f64 = full[full.len() - k..].iter().map(|s| s.1).sum::<f64>() / k as f64;
     assert!(late < early, "loss did not fall: {early} -> {late}");
     for sub in ["best", "last"] {
-        assert!(dir.path().join("full").join(sub).join("model.safetensors").is_file());
+        assert!(
+            dir.path()
+                .join("full")
+                .join(sub)
+                .join("model.safetensors")
+                .is_file()
+        );
     }
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("full/summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("full/summary.json")).unwrap(),
+    )
+    .unwrap();
     assert_eq!(summary["steps"].as_u64().unwrap(), full.last().unwrap().0);
 
     // Killed after 3 steps, then resumed: the same steps, the same losses.
     let stopped = tiny_train(dir.path(), "resumed", &["--max-steps", "3"]);
     assert!(!stopped.status.success());
-    assert!(tiny_train(dir.path(), "resumed", &["--resume"]).status.success());
+    assert!(
+        tiny_train(dir.path(), "resumed", &["--resume"])
+            .status
+            .success()
+    );
     let resumed = log_steps(&dir.path().join("resumed"));
-    assert_eq!(resumed.iter().map(|s| s.0).collect::<Vec<_>>(), full.iter().map(|s| s.0).collect::<Vec<_>>());
+    assert_eq!(
+        resumed.iter().map(|s| s.0).collect::<Vec<_>>(),
+        full.iter().map(|s| s.0).collect::<Vec<_>>()
+    );
     for (a, b) in full.iter().zip(&resumed) {
-        assert!((a.1 - b.1).abs() <= 1e-4 * a.1.abs().max(1.0), "step {}: {} vs {}", a.0, a.1, b.1);
+        assert!(
+            (a.1 - b.1).abs() <= 1e-4 * a.1.abs().max(1.0),
+            "step {}: {} vs {}",
+            a.0,
+            a.1,
+            b.1
+        );
     }
     // A second fresh run into the same folder refuses to overwrite it.
     let again = tiny_train(dir.path(), "full", &[]);
@@ -103,20 +169,64 @@ fn training_lowers_the_loss_writes_loadable_checkpoints_and_resumes_at_the_right
     // The checkpoint evaluates and completes an odd-sized frame.
     let data = dataset().to_string_lossy().into_owned();
     let run_dir = dir.path().join("full").to_string_lossy().into_owned();
-    ok(dir.path(), &["eval", "--checkpoint", &run_dir, "--data", &data, "--out", "eval_net"]);
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval_net/metrics.json")).unwrap()).unwrap();
+    ok(
+        dir.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            &run_dir,
+            "--data",
+            &data,
+            "--out",
+            "eval_net",
+        ],
+    );
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("eval_net/metrics.json")).unwrap(),
+    )
+    .unwrap();
     assert!(m["rmse"].as_f64().unwrap() > 0.0);
     let (rgb, sparse) = odd_frame(dir.path(), 53, 37);
-    ok(dir.path(), &["complete", "--checkpoint", &run_dir, "--rgb", &rgb, "--sparse", &sparse, "--out", "dense.png", "--color", "dense_color.png"]);
+    ok(
+        dir.path(),
+        &[
+            "complete",
+            "--checkpoint",
+            &run_dir,
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            "dense.png",
+            "--color",
+            "dense_color.png",
+        ],
+    );
     let dense = image::open(dir.path().join("dense.png")).unwrap();
     assert_eq!((dense.width(), dense.height()), (53, 37));
     assert!(matches!(dense, image::DynamicImage::ImageLuma16(_)));
     assert!(dir.path().join("dense_color.png").is_file());
 
     // A checkpoint of another variant cannot initialise the fusion stage's context network.
-    assert!(tiny_train(dir.path(), "depth_only", &["--stage", "depth"]).status.success());
+    assert!(
+        tiny_train(dir.path(), "depth_only", &["--stage", "depth"])
+            .status
+            .success()
+    );
     let depth_run = dir.path().join("depth_only").to_string_lossy().into_owned();
-    let out = tiny_train(dir.path(), "fusion", &["--stage", "fusion", "--init-context", &depth_run, "--init-depth", &depth_run]);
+    let out = tiny_train(
+        dir.path(),
+        "fusion",
+        &[
+            "--stage",
+            "fusion",
+            "--init-context",
+            &depth_run,
+            "--init-depth",
+            &depth_run,
+        ],
+    );
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("context."));
 }
@@ -125,19 +235,45 @@ fn training_lowers_the_loss_writes_loadable_checkpoints_and_resumes_at_the_right
 fn odd_frame(dir: &Path, w: u32, h: u32) -> (String, String) {
     let rgb = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 4) as u8, (y * 6) as u8, 90]));
     rgb.save(dir.join("odd_rgb.png")).unwrap();
-    let sparse = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |x, y| image::Luma([if (x * 7 + y * 3) % 23 == 0 { 512 + x as u16 * 10 } else { 0 }]));
+    let sparse = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |x, y| {
+        image::Luma([if (x * 7 + y * 3) % 23 == 0 {
+            512 + x as u16 * 10
+        } else {
+            0
+        }])
+    });
     sparse.save(dir.join("odd_sparse.png")).unwrap();
-    (dir.join("odd_rgb.png").to_string_lossy().into_owned(), dir.join("odd_sparse.png").to_string_lossy().into_owned())
+    (
+        dir.join("odd_rgb.png").to_string_lossy().into_owned(),
+        dir.join("odd_sparse.png").to_string_lossy().into_owned(),
+    )
 }
 
 #[test]
 fn classical_baselines_evaluate_with_a_density_sweep_and_complete_odd_sizes() {
     let dir = tempfile::tempdir().unwrap();
     let data = dataset().to_string_lossy().into_owned();
-    let stdout = ok(dir.path(), &["eval", "--model", "ipbasic", "--data", &data, "--sparsifier", "uniform:50,uniform:200,band:100,8", "--out", "ev"]);
+    let stdout = ok(
+        dir.path(),
+        &[
+            "eval",
+            "--model",
+            "ipbasic",
+            "--data",
+            &data,
+            "--sparsifier",
+            "uniform:50,uniform:200,band:100,8",
+            "--out",
+            "ev",
+        ],
+    );
     assert!(stdout.contains("ipbasic"));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("ev/metrics.json")).unwrap()).unwrap();
-    for key in ["rmse", "mae", "rel", "lg10", "delta1", "delta2", "delta3", "irmse", "imae"] {
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("ev/metrics.json")).unwrap())
+            .unwrap();
+    for key in [
+        "rmse", "mae", "rel", "lg10", "delta1", "delta2", "delta3", "irmse", "imae",
+    ] {
         assert!(m[key].is_number(), "metrics.json lacks {key}");
     }
     assert_eq!(m["sweep"].as_array().unwrap().len(), 3);
@@ -148,9 +284,19 @@ fn classical_baselines_evaluate_with_a_density_sweep_and_complete_odd_sizes() {
     let sweep = m["sweep"].as_array().unwrap();
     assert!(sweep[1]["rmse"].as_f64().unwrap() < sweep[0]["rmse"].as_f64().unwrap());
 
-    ok(dir.path(), &["eval", "--model", "nearest", "--data", &data, "--limit", "3", "--out", "ev_nn"]);
+    ok(
+        dir.path(),
+        &[
+            "eval", "--model", "nearest", "--data", &data, "--limit", "3", "--out", "ev_nn",
+        ],
+    );
     let (rgb, sparse) = odd_frame(dir.path(), 41, 29);
-    ok(dir.path(), &["complete", "--model", "nearest", "--rgb", &rgb, "--sparse", &sparse, "--out", "nn.png"]);
+    ok(
+        dir.path(),
+        &[
+            "complete", "--model", "nearest", "--rgb", &rgb, "--sparse", &sparse, "--out", "nn.png",
+        ],
+    );
     let img = image::open(dir.path().join("nn.png")).unwrap();
     assert_eq!((img.width(), img.height()), (41, 29));
 }
@@ -159,30 +305,104 @@ fn classical_baselines_evaluate_with_a_density_sweep_and_complete_odd_sizes() {
 fn bad_input_gives_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let data = dataset().to_string_lossy().into_owned();
-    let err = fails(dir.path(), &["train", "--data", "no/such/dir", "--out", "r"]);
+    let err = fails(
+        dir.path(),
+        &["train", "--data", "no/such/dir", "--out", "r"],
+    );
     assert!(err.contains("no/such/dir"), "{err}");
-    let err = fails(dir.path(), &["train", "--data", &data, "--sparsifier", "uniform:abc", "--out", "r"]);
+    let err = fails(
+        dir.path(),
+        &[
+            "train",
+            "--data",
+            &data,
+            "--sparsifier",
+            "uniform:abc",
+            "--out",
+            "r",
+        ],
+    );
     assert!(err.contains("uniform:abc"), "{err}");
-    let err = fails(dir.path(), &["eval", "--model", "nearest", "--data", &data, "--sparsifier", "bogus:3", "--out", "e"]);
+    let err = fails(
+        dir.path(),
+        &[
+            "eval",
+            "--model",
+            "nearest",
+            "--data",
+            &data,
+            "--sparsifier",
+            "bogus:3",
+            "--out",
+            "e",
+        ],
+    );
     assert!(err.contains("bogus"), "{err}");
     // rgb and sparse of different sizes.
     let (rgb, _) = odd_frame(dir.path(), 40, 30);
-    let small = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(20, 10, image::Luma([300]));
+    let small =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(20, 10, image::Luma([300]));
     small.save(dir.path().join("small.png")).unwrap();
-    let err = fails(dir.path(), &["complete", "--model", "ipbasic", "--rgb", &rgb, "--sparse", "small.png", "--out", "o.png"]);
-    assert!(err.contains("small.png") && err.contains("must match"), "{err}");
+    let err = fails(
+        dir.path(),
+        &[
+            "complete",
+            "--model",
+            "ipbasic",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            "small.png",
+            "--out",
+            "o.png",
+        ],
+    );
+    assert!(
+        err.contains("small.png") && err.contains("must match"),
+        "{err}"
+    );
     // No valid point.
-    let empty = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(40, 30, image::Luma([0]));
+    let empty =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(40, 30, image::Luma([0]));
     empty.save(dir.path().join("empty.png")).unwrap();
-    let err = fails(dir.path(), &["complete", "--model", "ipbasic", "--rgb", &rgb, "--sparse", "empty.png", "--out", "o.png"]);
+    let err = fails(
+        dir.path(),
+        &[
+            "complete",
+            "--model",
+            "ipbasic",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            "empty.png",
+            "--out",
+            "o.png",
+        ],
+    );
     assert!(err.contains("no valid depth"), "{err}");
     // A corrupt PNG.
     std::fs::write(dir.path().join("corrupt.png"), b"not a png").unwrap();
-    let err = fails(dir.path(), &["complete", "--model", "ipbasic", "--rgb", "corrupt.png", "--sparse", "empty.png", "--out", "o.png"]);
+    let err = fails(
+        dir.path(),
+        &[
+            "complete",
+            "--model",
+            "ipbasic",
+            "--rgb",
+            "corrupt.png",
+            "--sparse",
+            "empty.png",
+            "--out",
+            "o.png",
+        ],
+    );
     assert!(err.contains("corrupt.png"), "{err}");
     assert!(!dir.path().join("o.png").exists(), "no output on failure");
     // A checkpoint folder that is not one.
-    let err = fails(dir.path(), &["eval", "--checkpoint", ".", "--data", &data, "--out", "e"]);
+    let err = fails(
+        dir.path(),
+        &["eval", "--checkpoint", ".", "--data", &data, "--out", "e"],
+    );
     assert!(err.contains("no checkpoint"), "{err}");
 }
 
@@ -192,10 +412,20 @@ fn quick_demo_writes_the_report_and_summary() {
     let stdout = ok(dir.path(), &["demo", "--quick", "--out", "demo"]);
     assert!(stdout.contains("report.html"));
     let html = std::fs::read_to_string(dir.path().join("demo/report.html")).unwrap();
-    for needle in ["inductive", "early-ma", "ipbasic", "nearest", "examples.png", "density.png"] {
+    for needle in [
+        "inductive",
+        "early-ma",
+        "ipbasic",
+        "nearest",
+        "examples.png",
+        "density.png",
+    ] {
         assert!(html.contains(needle), "report lacks {needle}");
     }
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("demo/summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("demo/summary.json")).unwrap(),
+    )
+    .unwrap();
     for model in ["inductive", "early-ma", "ipbasic", "nearest"] {
         assert!(summary[model]["rmse"].as_f64().unwrap() > 0.0, "{model}");
     }

@@ -3,11 +3,11 @@
 //! conv to the context features, brought to the input resolution. Also Ma et al.'s UpProj
 //! decoder for the `early-ma` baseline.
 
+use super::ContextConfig;
 use super::layers::{Conv, ConvBn};
 use super::resnet::ResNet;
-use super::ContextConfig;
-use tch::nn;
 use tch::Tensor;
+use tch::nn;
 
 /// Unpooling as in Ma et al. (2x2, the value in the top-left corner, zeros elsewhere), then
 /// cropped to `size` (H, W) so odd encoder sizes line up with the skip features.
@@ -40,7 +40,13 @@ impl ResUpProj {
     }
 
     /// Unpools `x` to `size`, concatenates `skip` (if any) and applies the block.
-    pub fn forward_t(&self, x: &Tensor, skip: Option<&Tensor>, size: (i64, i64), train: bool) -> Tensor {
+    pub fn forward_t(
+        &self,
+        x: &Tensor,
+        skip: Option<&Tensor>,
+        size: (i64, i64),
+        train: bool,
+    ) -> Tensor {
         let mut h = unpool2x2(x, size);
         if let Some(s) = skip {
             h = Tensor::cat(&[h, s.shallow_clone()], 1);
@@ -69,20 +75,39 @@ impl ContextNet {
         let [c1, c2, c3, c4] = encoder.stage_channels;
         let d0 = cfg.decoder_channels;
         // 1x1 conv + BN to the decoder width (Ma et al. use half the encoder's channels).
-        let reduce = ConvBn::new(&(p / "reduce"), ("conv", "bn"), c4, d0, 1, 1, cfg.batch_norm);
+        let reduce = ConvBn::new(
+            &(p / "reduce"),
+            ("conv", "bn"),
+            c4,
+            d0,
+            1,
+            1,
+            cfg.batch_norm,
+        );
         let widths = [d0 / 2, d0 / 4, d0 / 8, d0 / 16];
         // Skips from layer3, layer2, layer1 into blocks 0, 1, 2; block 3 has none.
         let skips = [c3, c2, c1, 0];
         let mut c = d0;
         let blocks = (0..4)
             .map(|i| {
-                let b = ResUpProj::new(&(p / "decoder" / i), c + skips[i], widths[i], cfg.batch_norm);
+                let b = ResUpProj::new(
+                    &(p / "decoder" / i),
+                    c + skips[i],
+                    widths[i],
+                    cfg.batch_norm,
+                );
                 c = widths[i];
                 b
             })
             .collect();
         let out = Conv::new(p / "out", c, cfg.out_channels, 3, 1, true);
-        ContextNet { encoder, reduce, blocks, out, out_channels: cfg.out_channels }
+        ContextNet {
+            encoder,
+            reduce,
+            blocks,
+            out,
+            out_channels: cfg.out_channels,
+        }
     }
 
     /// Context features at the resolution of `x` (N, c_in, H, W).
@@ -139,7 +164,12 @@ impl MaNet {
                 b
             })
             .collect();
-        MaNet { encoder, reduce, blocks, head: Conv::new(p / "head", c, 1, 3, 1, true) }
+        MaNet {
+            encoder,
+            reduce,
+            blocks,
+            head: Conv::new(p / "head", c, 1, 3, 1, true),
+        }
     }
 
     /// One-channel pre-activation output at the resolution of `x`.
@@ -153,7 +183,9 @@ impl MaNet {
             let a = b.a3.forward_t(&b.a5.forward_t(&u, train).relu(), train);
             y = (a + b.b5.forward_t(&u, train)).relu();
         }
-        self.head.forward(&y).upsample_bilinear2d([h, w], false, None, None)
+        self.head
+            .forward(&y)
+            .upsample_bilinear2d([h, w], false, None, None)
     }
 }
 

@@ -2,10 +2,10 @@
 //! (default 5 layers, kernels 7, 5, 3, 3, 3) on the sparse depth, without SCNN's final 1x1 layer,
 //! so it outputs a depth feature per pixel and the propagated observation mask.
 
-use super::layers::SparseConv;
 use super::DepthConfig;
-use tch::nn;
+use super::layers::SparseConv;
 use tch::Tensor;
+use tch::nn;
 
 /// Sparse conv stack.
 #[derive(Debug)]
@@ -25,7 +25,10 @@ impl DepthNet {
             .enumerate()
             .map(|(i, &k)| SparseConv::new(&(p / "layers" / i), if i == 0 { 1 } else { c }, c, k))
             .collect();
-        DepthNet { layers, out_channels: c }
+        DepthNet {
+            layers,
+            out_channels: c,
+        }
     }
 
     /// Features (N, C, H, W) and propagated mask (N, 1, H, W) from normalised sparse depth `d`

@@ -18,7 +18,16 @@ use tch::{Kind, Tensor};
 /// all pixels. Windows at the right and bottom edges of odd sizes cover only in-bounds pixels.
 pub fn aggregate(r: &Tensor, m: &Tensor, patch: i64, mode: Aggregation) -> Tensor {
     let (_, _, h, w) = r.size4().expect("4-d representation");
-    let pool = |t: &Tensor| t.avg_pool2d([patch, patch], [patch, patch], [0, 0], true, false, None::<i64>);
+    let pool = |t: &Tensor| {
+        t.avg_pool2d(
+            [patch, patch],
+            [patch, patch],
+            [0, 0],
+            true,
+            false,
+            None::<i64>,
+        )
+    };
     let density = pool(m);
     let mean = match mode {
         Aggregation::Mean => pool(r),
@@ -37,7 +46,9 @@ pub fn aggregate(r: &Tensor, m: &Tensor, patch: i64, mode: Aggregation) -> Tenso
 /// observation; this gives them the scene's representation all the same.
 pub fn global_mean(r: &Tensor, m: &Tensor) -> Tensor {
     let num = (r * m).sum_dim_intlist([2i64, 3].as_slice(), true, Kind::Float);
-    let den = m.sum_dim_intlist([2i64, 3].as_slice(), true, Kind::Float).clamp_min(1.0);
+    let den = m
+        .sum_dim_intlist([2i64, 3].as_slice(), true, Kind::Float)
+        .clamp_min(1.0);
     (num / den).expand_as(r)
 }
 
@@ -57,8 +68,18 @@ impl InductiveFusion {
     pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64) -> Self {
         let c = cfg.channels;
         InductiveFusion {
-            demonstration: ResidualStack::new(&(p / "demonstration"), c_ctx + c_depth, c, &cfg.demonstration_kernels),
-            prediction: ResidualStack::new(&(p / "prediction"), c_ctx + c + 1 + if cfg.global { c } else { 0 }, c, &cfg.prediction_kernels),
+            demonstration: ResidualStack::new(
+                &(p / "demonstration"),
+                c_ctx + c_depth,
+                c,
+                &cfg.demonstration_kernels,
+            ),
+            prediction: ResidualStack::new(
+                &(p / "prediction"),
+                c_ctx + c + 1 + if cfg.global { c } else { 0 },
+                c,
+                &cfg.prediction_kernels,
+            ),
             head: Conv::new(p / "head", c, 1, 1, 1, true),
             patch: cfg.patch,
             aggregation: cfg.aggregation,
@@ -71,7 +92,10 @@ impl InductiveFusion {
     pub fn forward(&self, ctx: &Tensor, depth: &Tensor, mask: &Tensor) -> Tensor {
         let x = Tensor::cat(&[ctx * mask, depth.shallow_clone()], 1);
         let r = self.demonstration.forward(&x);
-        let mut parts = vec![ctx.shallow_clone(), aggregate(&r, mask, self.patch, self.aggregation)];
+        let mut parts = vec![
+            ctx.shallow_clone(),
+            aggregate(&r, mask, self.patch, self.aggregation),
+        ];
         if self.global {
             parts.push(global_mean(&r, mask));
         }
@@ -91,7 +115,12 @@ pub struct LateFusion {
 impl LateFusion {
     /// Builds it with the same widths and kernels as [`InductiveFusion`].
     pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64) -> Self {
-        let kernels: Vec<i64> = cfg.demonstration_kernels.iter().chain(&cfg.prediction_kernels).copied().collect();
+        let kernels: Vec<i64> = cfg
+            .demonstration_kernels
+            .iter()
+            .chain(&cfg.prediction_kernels)
+            .copied()
+            .collect();
         LateFusion {
             blocks: ResidualStack::new(&(p / "blocks"), c_ctx + c_depth, cfg.channels, &kernels),
             head: Conv::new(p / "head", cfg.channels, 1, 1, 1, true),
@@ -100,6 +129,9 @@ impl LateFusion {
 
     /// One-channel pre-activation depth.
     pub fn forward(&self, ctx: &Tensor, depth: &Tensor) -> Tensor {
-        self.head.forward(&self.blocks.forward(&Tensor::cat(&[ctx.shallow_clone(), depth.shallow_clone()], 1)))
+        self.head.forward(&self.blocks.forward(&Tensor::cat(
+            &[ctx.shallow_clone(), depth.shallow_clone()],
+            1,
+        )))
     }
 }

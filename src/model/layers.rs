@@ -3,8 +3,8 @@
 //! convolution of Uhrig et al.
 
 use std::cell::Cell;
-use tch::nn::{self, ModuleT};
 use tch::Tensor;
+use tch::nn::{self, ModuleT};
 
 thread_local! {
     /// Multiply-accumulates of the convolutions run on this thread while counting is enabled.
@@ -38,8 +38,16 @@ pub struct Conv {
 impl Conv {
     /// `k` x `k` convolution from `c_in` to `c_out` channels with padding `k / 2`.
     pub fn new(p: nn::Path, c_in: i64, c_out: i64, k: i64, stride: i64, bias: bool) -> Self {
-        let cfg = nn::ConvConfig { stride, padding: k / 2, bias, ..Default::default() };
-        Conv { inner: nn::conv2d(p, c_in, c_out, k, cfg), per_output: (c_in * k * k) as u64 }
+        let cfg = nn::ConvConfig {
+            stride,
+            padding: k / 2,
+            bias,
+            ..Default::default()
+        };
+        Conv {
+            inner: nn::conv2d(p, c_in, c_out, k, cfg),
+            per_output: (c_in * k * k) as u64,
+        }
     }
 
     /// Applies the convolution.
@@ -64,7 +72,15 @@ pub struct ConvBn {
 
 impl ConvBn {
     /// `p / "conv"` and `p / "bn"` unless `names` gives other sub-paths.
-    pub fn new(p: &nn::Path, names: (&str, &str), c_in: i64, c_out: i64, k: i64, stride: i64, batch_norm: bool) -> Self {
+    pub fn new(
+        p: &nn::Path,
+        names: (&str, &str),
+        c_in: i64,
+        c_out: i64,
+        k: i64,
+        stride: i64,
+        batch_norm: bool,
+    ) -> Self {
         let conv = Conv::new(p / names.0, c_in, c_out, k, stride, !batch_norm);
         let bn = batch_norm.then(|| nn::batch_norm2d(p / names.1, c_out, Default::default()));
         ConvBn { conv, bn }
@@ -103,7 +119,9 @@ impl ResidualBlock {
 
     /// Applies the block.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        let y = self.c3.forward(&self.c2.forward(&self.c1.forward(x).relu()).relu());
+        let y = self
+            .c3
+            .forward(&self.c2.forward(&self.c1.forward(x).relu()).relu());
         let identity = match &self.proj {
             Some(p) => p.forward(x),
             None => x.shallow_clone(),
@@ -131,7 +149,9 @@ impl ResidualStack {
 
     /// Applies every block in order.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        self.blocks.iter().fold(x.shallow_clone(), |h, b| b.forward(&h))
+        self.blocks
+            .iter()
+            .fold(x.shallow_clone(), |h, b| b.forward(&h))
     }
 }
 
@@ -162,9 +182,22 @@ impl SparseConv {
     pub fn forward(&self, x: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
         let num = self.conv.forward(&(x * m));
         let ones = Tensor::ones([1, 1, self.k, self.k], (m.kind(), m.device()));
-        let den = m.conv2d(&ones, None::<Tensor>, [1, 1], [self.k / 2, self.k / 2], [1, 1], 1);
+        let den = m.conv2d(
+            &ones,
+            None::<Tensor>,
+            [1, 1],
+            [self.k / 2, self.k / 2],
+            [1, 1],
+            1,
+        );
         let out = num / (den + SPARSE_EPS) + &self.bias;
-        let mask = m.max_pool2d([self.k, self.k], [1, 1], [self.k / 2, self.k / 2], [1, 1], false);
+        let mask = m.max_pool2d(
+            [self.k, self.k],
+            [1, 1],
+            [self.k / 2, self.k / 2],
+            [1, 1],
+            false,
+        );
         (out, mask)
     }
 

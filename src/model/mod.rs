@@ -19,7 +19,7 @@ use fusion::{InductiveFusion, LateFusion};
 use layers::Conv;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use tch::{nn, Device, Kind, Tensor};
+use tch::{Device, Kind, Tensor, nn};
 
 /// The networks this crate can build, named as on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
@@ -41,7 +41,14 @@ pub enum Variant {
 
 impl Variant {
     /// Every variant, in a fixed order.
-    pub const ALL: [Variant; 6] = [Variant::Inductive, Variant::Late, Variant::EarlyMa, Variant::EarlyFu, Variant::Rgb, Variant::Sparse];
+    pub const ALL: [Variant; 6] = [
+        Variant::Inductive,
+        Variant::Late,
+        Variant::EarlyMa,
+        Variant::EarlyFu,
+        Variant::Rgb,
+        Variant::Sparse,
+    ];
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
@@ -147,13 +154,21 @@ pub struct ModelConfig {
 
 impl Default for ContextConfig {
     fn default() -> Self {
-        ContextConfig { resnet: 50, decoder_channels: 0, out_channels: 32, batch_norm: true }
+        ContextConfig {
+            resnet: 50,
+            decoder_channels: 0,
+            out_channels: 32,
+            batch_norm: true,
+        }
     }
 }
 
 impl Default for DepthConfig {
     fn default() -> Self {
-        DepthConfig { kernels: vec![7, 5, 3, 3, 3], channels: 16 }
+        DepthConfig {
+            kernels: vec![7, 5, 3, 3, 3],
+            channels: 16,
+        }
     }
 }
 
@@ -208,7 +223,12 @@ impl ModelConfig {
         match preset {
             Preset::Paper => {}
             Preset::Small => {
-                c.context = ContextConfig { resnet: 18, decoder_channels: 128, out_channels: 16, batch_norm: true };
+                c.context = ContextConfig {
+                    resnet: 18,
+                    decoder_channels: 128,
+                    out_channels: 16,
+                    batch_norm: true,
+                };
                 c.depth.channels = 16;
                 c.fusion.channels = 16;
                 // Two extensions that make minutes of CPU training useful (see DepthNorm and
@@ -217,7 +237,12 @@ impl ModelConfig {
                 c.fusion.global = true;
             }
             Preset::Tiny => {
-                c.context = ContextConfig { resnet: 18, decoder_channels: 32, out_channels: 4, batch_norm: true };
+                c.context = ContextConfig {
+                    resnet: 18,
+                    decoder_channels: 32,
+                    out_channels: 4,
+                    batch_norm: true,
+                };
                 c.depth.channels = 4;
                 c.fusion.channels = 4;
                 c.fusion.patch = 4;
@@ -233,24 +258,48 @@ impl ModelConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, why: String| Err(Error::Config(format!("{field}: {why}")));
         if ![18, 34, 50].contains(&self.context.resnet) {
-            return bad("context.resnet", format!("{} is not one of 18, 34, 50", self.context.resnet));
+            return bad(
+                "context.resnet",
+                format!("{} is not one of 18, 34, 50", self.context.resnet),
+            );
         }
-        if self.context.decoder_channels != 0 && (self.context.decoder_channels < 16 || self.context.decoder_channels % 16 != 0) {
-            return bad("context.decoder_channels", format!("{} must be 0 or a multiple of 16", self.context.decoder_channels));
+        if self.context.decoder_channels != 0
+            && (self.context.decoder_channels < 16 || self.context.decoder_channels % 16 != 0)
+        {
+            return bad(
+                "context.decoder_channels",
+                format!(
+                    "{} must be 0 or a multiple of 16",
+                    self.context.decoder_channels
+                ),
+            );
         }
         if self.context.out_channels < 1 || self.depth.channels < 1 || self.fusion.channels < 1 {
             return bad("channels", "every channel count must be >= 1".into());
         }
-        if self.depth.kernels.is_empty() || self.depth.kernels.iter().any(|&k| k < 1 || k % 2 == 0) {
-            return bad("depth.kernels", format!("{:?} must be odd sizes, at least one", self.depth.kernels));
+        if self.depth.kernels.is_empty() || self.depth.kernels.iter().any(|&k| k < 1 || k % 2 == 0)
+        {
+            return bad(
+                "depth.kernels",
+                format!("{:?} must be odd sizes, at least one", self.depth.kernels),
+            );
         }
-        for (field, ks) in [("fusion.demonstration_kernels", &self.fusion.demonstration_kernels), ("fusion.prediction_kernels", &self.fusion.prediction_kernels)] {
+        for (field, ks) in [
+            (
+                "fusion.demonstration_kernels",
+                &self.fusion.demonstration_kernels,
+            ),
+            ("fusion.prediction_kernels", &self.fusion.prediction_kernels),
+        ] {
             if ks.is_empty() || ks.iter().any(|&k| k < 1 || k % 2 == 0) {
                 return bad(field, format!("{ks:?} must be odd sizes, at least one"));
             }
         }
         if self.fusion.patch < 1 {
-            return bad("fusion.patch", format!("{} must be >= 1", self.fusion.patch));
+            return bad(
+                "fusion.patch",
+                format!("{} must be >= 1", self.fusion.patch),
+            );
         }
         if !(self.depth_scale > 0.0 && self.depth_scale.is_finite()) {
             return bad("depth_scale", format!("{} must be > 0", self.depth_scale));
@@ -269,12 +318,31 @@ impl ModelConfig {
 }
 
 enum Net {
-    Inductive { context: ContextNet, depth: DepthNet, fusion: InductiveFusion },
-    Late { context: ContextNet, depth: DepthNet, fusion: LateFusion },
-    EarlyMa { net: MaNet },
-    EarlyFu { context: ContextNet, head: Conv },
-    Rgb { context: ContextNet, head: Conv },
-    Sparse { depth: DepthNet, head: Conv },
+    Inductive {
+        context: ContextNet,
+        depth: DepthNet,
+        fusion: InductiveFusion,
+    },
+    Late {
+        context: ContextNet,
+        depth: DepthNet,
+        fusion: LateFusion,
+    },
+    EarlyMa {
+        net: MaNet,
+    },
+    EarlyFu {
+        context: ContextNet,
+        head: Conv,
+    },
+    Rgb {
+        context: ContextNet,
+        head: Conv,
+    },
+    Sparse {
+        depth: DepthNet,
+        head: Conv,
+    },
 }
 
 /// A built network (its variables live in the `nn::Path`'s VarStore).
@@ -300,15 +368,35 @@ impl DepthModel {
         let net = match config.variant {
             Variant::Inductive => {
                 let (context, depth) = (context(3), depth());
-                let fusion = InductiveFusion::new(&(p / "fusion"), &config.fusion, context.out_channels, depth.out_channels);
-                Net::Inductive { context, depth, fusion }
+                let fusion = InductiveFusion::new(
+                    &(p / "fusion"),
+                    &config.fusion,
+                    context.out_channels,
+                    depth.out_channels,
+                );
+                Net::Inductive {
+                    context,
+                    depth,
+                    fusion,
+                }
             }
             Variant::Late => {
                 let (context, depth) = (context(3), depth());
-                let fusion = LateFusion::new(&(p / "fusion"), &config.fusion, context.out_channels, depth.out_channels);
-                Net::Late { context, depth, fusion }
+                let fusion = LateFusion::new(
+                    &(p / "fusion"),
+                    &config.fusion,
+                    context.out_channels,
+                    depth.out_channels,
+                );
+                Net::Late {
+                    context,
+                    depth,
+                    fusion,
+                }
             }
-            Variant::EarlyMa => Net::EarlyMa { net: MaNet::new(&(p / "ma"), ctx_cfg.resnet, 4, ctx_cfg.batch_norm) },
+            Variant::EarlyMa => Net::EarlyMa {
+                net: MaNet::new(&(p / "ma"), ctx_cfg.resnet, 4, ctx_cfg.batch_norm),
+            },
             Variant::EarlyFu => {
                 let context = context(4);
                 let head = Conv::new(p / "early_head", context.out_channels, 1, 3, 1, true);
@@ -325,7 +413,10 @@ impl DepthModel {
                 Net::Sparse { depth, head }
             }
         };
-        Ok(DepthModel { config: config.clone(), net })
+        Ok(DepthModel {
+            config: config.clone(),
+            net,
+        })
     }
 
     /// Dense depth in metres (N, 1, H, W), > 0 everywhere, from `rgb` (N, 3, H, W) in [0, 1] and
@@ -334,11 +425,16 @@ impl DepthModel {
     pub fn forward_t(&self, rgb: &Tensor, sparse: &Tensor, train: bool) -> Tensor {
         let mask = sparse.gt(0.0).to_kind(Kind::Float);
         let scale = match self.config.depth_norm {
-            DepthNorm::Fixed => Tensor::full([1, 1, 1, 1], self.config.depth_scale, (Kind::Float, sparse.device())),
+            DepthNorm::Fixed => Tensor::full(
+                [1, 1, 1, 1],
+                self.config.depth_scale,
+                (Kind::Float, sparse.device()),
+            ),
             DepthNorm::Observed => {
                 let dims = [1i64, 2, 3];
                 let n = mask.sum_dim_intlist(dims.as_slice(), true, Kind::Float);
-                let mean = sparse.sum_dim_intlist(dims.as_slice(), true, Kind::Float) / n.clamp_min(1.0);
+                let mean =
+                    sparse.sum_dim_intlist(dims.as_slice(), true, Kind::Float) / n.clamp_min(1.0);
                 mean.where_self(&n.gt(0.0), &mean.full_like(self.config.depth_scale))
             }
         };
@@ -346,18 +442,28 @@ impl DepthModel {
         let image = normalize_rgb(rgb);
         let rgbd = || Tensor::cat(&[image.shallow_clone(), d.shallow_clone()], 1);
         let raw = match &self.net {
-            Net::Inductive { context, depth, fusion } => {
+            Net::Inductive {
+                context,
+                depth,
+                fusion,
+            } => {
                 let ctx = context.forward_t(&image, train);
                 let (feat, _) = depth.forward(&d, &mask);
                 fusion.forward(&ctx, &feat, &mask)
             }
-            Net::Late { context, depth, fusion } => {
+            Net::Late {
+                context,
+                depth,
+                fusion,
+            } => {
                 let ctx = context.forward_t(&image, train);
                 let (feat, _) = depth.forward(&d, &mask);
                 fusion.forward(&ctx, &feat)
             }
             Net::EarlyMa { net } => net.forward_t(&rgbd(), train),
-            Net::EarlyFu { context, head } => head.forward(&context.forward_t(&rgbd(), train).relu()),
+            Net::EarlyFu { context, head } => {
+                head.forward(&context.forward_t(&rgbd(), train).relu())
+            }
             Net::Rgb { context, head } => head.forward(&context.forward_t(&image, train).relu()),
             Net::Sparse { depth, head } => head.forward(&depth.forward(&d, &mask).0),
         };
@@ -375,14 +481,23 @@ impl DepthModel {
 
 fn normalize_rgb(rgb: &Tensor) -> Tensor {
     let dev = rgb.device();
-    let mean = Tensor::from_slice(&IMAGENET_MEAN).to_kind(Kind::Float).to_device(dev).view([1, 3, 1, 1]);
-    let std = Tensor::from_slice(&IMAGENET_STD).to_kind(Kind::Float).to_device(dev).view([1, 3, 1, 1]);
+    let mean = Tensor::from_slice(&IMAGENET_MEAN)
+        .to_kind(Kind::Float)
+        .to_device(dev)
+        .view([1, 3, 1, 1]);
+    let std = Tensor::from_slice(&IMAGENET_STD)
+        .to_kind(Kind::Float)
+        .to_device(dev)
+        .view([1, 3, 1, 1]);
     (rgb - mean) / std
 }
 
 /// Number of trainable scalars in `vs`.
 pub fn parameter_count(vs: &nn::VarStore) -> i64 {
-    vs.trainable_variables().iter().map(|t| t.numel() as i64).sum()
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
 }
 
 /// Loads a torchvision ResNet state_dict (converted to safetensors, names like `conv1.weight`,
@@ -394,7 +509,8 @@ pub fn parameter_count(vs: &nn::VarStore) -> i64 {
 /// # Errors
 /// An unreadable file, a shape mismatch, or a file that sets nothing (wrong names).
 pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) -> Result<usize> {
-    let tensors = Tensor::read_safetensors(path).map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+    let tensors = Tensor::read_safetensors(path)
+        .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
     let vars = vs.variables();
     let mut set = 0;
     for (name, src) in tensors {
@@ -403,24 +519,39 @@ pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) ->
         }
         let key = format!("{prefix}.{name}");
         let Some(dst) = vars.get(&key) else {
-            return Err(Error::Model(format!("{}: `{name}` has no counterpart `{key}` in the model", path.display())));
+            return Err(Error::Model(format!(
+                "{}: `{name}` has no counterpart `{key}` in the model",
+                path.display()
+            )));
         };
         let (ds, ss) = (dst.size(), src.size());
         let mut dst = dst.shallow_clone();
         tch::no_grad(|| -> Result<()> {
             if ds == ss {
                 dst.copy_(&src.to_kind(dst.kind()));
-            } else if name == "conv1.weight" && ds.len() == 4 && ss.len() == 4 && ds[1] == 4 && ss[1] == 3 && ds[0] == ss[0] {
+            } else if name == "conv1.weight"
+                && ds.len() == 4
+                && ss.len() == 4
+                && ds[1] == 4
+                && ss[1] == 3
+                && ds[0] == ss[0]
+            {
                 dst.narrow(1, 0, 3).copy_(&src.to_kind(dst.kind()));
             } else {
-                return Err(Error::Model(format!("{}: `{name}` has shape {ss:?}, the model's `{key}` {ds:?}", path.display())));
+                return Err(Error::Model(format!(
+                    "{}: `{name}` has shape {ss:?}, the model's `{key}` {ds:?}",
+                    path.display()
+                )));
             }
             Ok(())
         })?;
         set += 1;
     }
     if set == 0 {
-        return Err(Error::Model(format!("{}: no ResNet tensors found", path.display())));
+        return Err(Error::Model(format!(
+            "{}: no ResNet tensors found",
+            path.display()
+        )));
     }
     Ok(set)
 }

@@ -3,8 +3,8 @@
 //! safetensors loads by name. Returns the feature maps of every stage for skip connections.
 
 use super::layers::Conv;
-use tch::nn::{self, ModuleT};
 use tch::Tensor;
+use tch::nn::{self, ModuleT};
 
 /// Feature maps of the encoder stages.
 pub struct EncoderFeatures {
@@ -31,7 +31,10 @@ impl Block {
         let c_out = if bottleneck { width * 4 } else { width };
         let downsample = (stride != 1 || c_in != c_out).then(|| {
             let d = p / "downsample";
-            (Conv::new(&d / "0", c_in, c_out, 1, stride, false), nn::batch_norm2d(&d / "1", c_out, Default::default()))
+            (
+                Conv::new(&d / "0", c_in, c_out, 1, stride, false),
+                nn::batch_norm2d(&d / "1", c_out, Default::default()),
+            )
         });
         if bottleneck {
             // torchvision v1.5: the stride sits on the 3x3 conv.
@@ -40,7 +43,10 @@ impl Block {
                 bn1: bn("bn1", width),
                 conv2: Conv::new(p / "conv2", width, width, 3, stride, false),
                 bn2: bn("bn2", width),
-                conv3: Some((Conv::new(p / "conv3", width, c_out, 1, 1, false), bn("bn3", c_out))),
+                conv3: Some((
+                    Conv::new(p / "conv3", width, c_out, 1, 1, false),
+                    bn("bn3", c_out),
+                )),
                 downsample,
             }
         } else {
@@ -118,7 +124,9 @@ impl ResNet {
         let stem = self.bn1.forward_t(&self.conv1.forward(x), train).relu();
         let mut h = stem.max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
         let stages = std::array::from_fn(|i| {
-            h = self.layers[i].iter().fold(h.shallow_clone(), |a, b| b.forward_t(&a, train));
+            h = self.layers[i]
+                .iter()
+                .fold(h.shallow_clone(), |a, b| b.forward_t(&a, train));
             h.shallow_clone()
         });
         EncoderFeatures { stem, stages }

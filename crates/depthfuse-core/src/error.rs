@@ -50,14 +50,24 @@ pub enum Error {
 impl Error {
     /// An [`Error::Io`] for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io {
+            path: path.into(),
+            source,
+        }
     }
     /// An [`Error::Format`] for `path`.
     pub fn format(path: impl Into<PathBuf>, problem: impl Into<String>) -> Self {
-        Error::Format { path: path.into(), problem: problem.into() }
+        Error::Format {
+            path: path.into(),
+            problem: problem.into(),
+        }
     }
     /// An [`Error::Spec`].
     pub fn spec(spec: &str, field: &str, problem: impl Into<String>) -> Self {
-        Error::Spec { spec: spec.to_string(), field: field.to_string(), problem: problem.into() }
+        Error::Spec {
+            spec: spec.to_string(),
+            field: field.to_string(),
+            problem: problem.into(),
+        }
     }
 }

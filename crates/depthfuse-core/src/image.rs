@@ -71,12 +71,20 @@ impl Rgb {
                 data.len()
             )));
         }
-        Ok(Rgb { width, height, data })
+        Ok(Rgb {
+            width,
+            height,
+            data,
+        })
     }
 
     /// A black image.
     pub fn zeros(width: usize, height: usize) -> Self {
-        Rgb { width, height, data: vec![0.0; 3 * width * height] }
+        Rgb {
+            width,
+            height,
+            data: vec![0.0; 3 * width * height],
+        }
     }
 
     /// Value of channel `c` at (x, y).
@@ -94,7 +102,10 @@ impl Rgb {
     /// From interleaved 8-bit RGB.
     pub fn from_rgb8(width: usize, height: usize, bytes: &[u8]) -> Result<Self> {
         if bytes.len() != 3 * width * height {
-            return Err(Error::Invalid(format!("rgb8 {width}x{height}: got {} bytes", bytes.len())));
+            return Err(Error::Invalid(format!(
+                "rgb8 {width}x{height}: got {} bytes",
+                bytes.len()
+            )));
         }
         let mut img = Rgb::zeros(width, height);
         for (i, px) in bytes.chunks_exact(3).enumerate() {
@@ -139,12 +150,20 @@ impl DepthMap {
                 data.len()
             )));
         }
-        Ok(DepthMap { width, height, data })
+        Ok(DepthMap {
+            width,
+            height,
+            data,
+        })
     }
 
     /// An all-invalid map.
     pub fn zeros(width: usize, height: usize) -> Self {
-        DepthMap { width, height, data: vec![0.0; width * height] }
+        DepthMap {
+            width,
+            height,
+            data: vec![0.0; width * height],
+        }
     }
 
     /// Depth at (x, y).
@@ -200,7 +219,11 @@ impl DepthMap {
             }
         };
         let (w, h) = (luma.width() as usize, luma.height() as usize);
-        let data = luma.as_raw().iter().map(|&v| v as f32 / PNG16_SCALE).collect();
+        let data = luma
+            .as_raw()
+            .iter()
+            .map(|&v| v as f32 / PNG16_SCALE)
+            .collect();
         DepthMap::new(w, h, data)
     }
 
@@ -210,7 +233,13 @@ impl DepthMap {
         let raw: Vec<u16> = self
             .data
             .iter()
-            .map(|&d| if d.is_finite() && d > 0.0 { (d * PNG16_SCALE).round().clamp(0.0, 65535.0) as u16 } else { 0 })
+            .map(|&d| {
+                if d.is_finite() && d > 0.0 {
+                    (d * PNG16_SCALE).round().clamp(0.0, 65535.0) as u16
+                } else {
+                    0
+                }
+            })
             .collect();
         let buf = ::image::ImageBuffer::<::image::Luma<u16>, Vec<u16>>::from_raw(
             self.width as u32,
@@ -220,7 +249,10 @@ impl DepthMap {
         .expect("length checked at construction");
         let mut bytes = Vec::new();
         ::image::DynamicImage::ImageLuma16(buf)
-            .write_to(&mut std::io::Cursor::new(&mut bytes), ::image::ImageFormat::Png)
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                ::image::ImageFormat::Png,
+            )
             .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
         write_atomic(path, &bytes)
     }
@@ -240,12 +272,19 @@ impl Intrinsics {
 
     /// Intrinsics after cropping with the top-left corner at (x0, y0).
     pub fn cropped(self, x0: f32, y0: f32) -> Self {
-        Intrinsics { cx: self.cx - x0, cy: self.cy - y0, ..self }
+        Intrinsics {
+            cx: self.cx - x0,
+            cy: self.cy - y0,
+            ..self
+        }
     }
 
     /// Intrinsics after a horizontal flip of an image `width` pixels wide.
     pub fn flipped(self, width: usize) -> Self {
-        Intrinsics { cx: width as f32 - 1.0 - self.cx, ..self }
+        Intrinsics {
+            cx: width as f32 - 1.0 - self.cx,
+            ..self
+        }
     }
 
     /// As the 9 floats of a row-major 3x3 K matrix (KITTI's `intrinsics/*.txt`).
@@ -255,7 +294,12 @@ impl Intrinsics {
 
     /// From the 9 floats of a row-major 3x3 K matrix.
     pub fn from_matrix(k: &[f32]) -> Option<Self> {
-        (k.len() == 9 && k[0] > 0.0 && k[4] > 0.0).then(|| Intrinsics { fx: k[0], fy: k[4], cx: k[2], cy: k[5] })
+        (k.len() == 9 && k[0] > 0.0 && k[4] > 0.0).then(|| Intrinsics {
+            fx: k[0],
+            fy: k[4],
+            cx: k[2],
+            cy: k[5],
+        })
     }
 }
 
@@ -267,11 +311,21 @@ fn open_image(path: &Path) -> Result<::image::DynamicImage> {
 
 /// Writes interleaved 8-bit RGB as PNG atomically.
 pub fn write_png_rgb8(path: &Path, width: usize, height: usize, rgb8: &[u8]) -> Result<()> {
-    let buf = ::image::RgbImage::from_raw(width as u32, height as u32, rgb8.to_vec())
-        .ok_or_else(|| Error::Invalid(format!("{width}x{height} RGB needs {} bytes, got {}", 3 * width * height, rgb8.len())))?;
+    let buf = ::image::RgbImage::from_raw(width as u32, height as u32, rgb8.to_vec()).ok_or_else(
+        || {
+            Error::Invalid(format!(
+                "{width}x{height} RGB needs {} bytes, got {}",
+                3 * width * height,
+                rgb8.len()
+            ))
+        },
+    )?;
     let mut bytes = Vec::new();
-    buf.write_to(&mut std::io::Cursor::new(&mut bytes), ::image::ImageFormat::Png)
-        .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
+    buf.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        ::image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
     write_atomic(path, &bytes)
 }
 
@@ -281,8 +335,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
-    let name = path.file_name().ok_or_else(|| Error::Invalid(format!("{}: not a file path", path.display())))?;
-    let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::Invalid(format!("{}: not a file path", path.display())))?;
+    let tmp = path.with_file_name(format!(
+        ".{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -327,7 +387,12 @@ mod tests {
 
     #[test]
     fn intrinsics_follow_resize_crop_flip() {
-        let k = Intrinsics { fx: 100.0, fy: 100.0, cx: 49.5, cy: 29.5 };
+        let k = Intrinsics {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 49.5,
+            cy: 29.5,
+        };
         // Doubling the size keeps the principal point at the image centre.
         let s = k.scaled(2.0, 2.0);
         assert_eq!((s.fx, s.cx, s.cy), (200.0, 99.5, 59.5));

@@ -106,7 +106,11 @@ impl ScanPlane {
 
     /// Beam angle `i` in the plane's own frame, degrees (0 = the plane's forward axis).
     pub fn beam_angle_deg(&self, i: usize) -> f64 {
-        let half = if self.fov_deg >= 360.0 { 180.0 } else { self.fov_deg as f64 / 2.0 };
+        let half = if self.fov_deg >= 360.0 {
+            180.0
+        } else {
+            self.fov_deg as f64 / 2.0
+        };
         -half + i as f64 * self.resolution_deg as f64
     }
 
@@ -133,35 +137,70 @@ impl ScanPlane {
     /// Checks every field; `spec` is the whole spec string for the error message.
     fn validate(&self, spec: &str) -> Result<()> {
         let finite = |field: &str, v: f32| {
-            if v.is_finite() { Ok(()) } else { Err(Error::spec(spec, field, format!("{v} is not a finite number"))) }
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(Error::spec(
+                    spec,
+                    field,
+                    format!("{v} is not a finite number"),
+                ))
+            }
         };
-        for (field, v) in [("x", self.offset[0]), ("y", self.offset[1]), ("z", self.offset[2])] {
+        for (field, v) in [
+            ("x", self.offset[0]),
+            ("y", self.offset[1]),
+            ("z", self.offset[2]),
+        ] {
             finite(field, v)?;
         }
         finite("pitch", self.pitch_deg)?;
         finite("roll", self.roll_deg)?;
         finite("yaw", self.yaw_deg)?;
         if !(self.fov_deg > 0.0 && self.fov_deg <= 360.0) {
-            return Err(Error::spec(spec, "fov", format!("{} must be in (0, 360] degrees", self.fov_deg)));
+            return Err(Error::spec(
+                spec,
+                "fov",
+                format!("{} must be in (0, 360] degrees", self.fov_deg),
+            ));
         }
         if !(self.resolution_deg > 0.0 && self.resolution_deg.is_finite()) {
-            return Err(Error::spec(spec, "res", format!("{} must be > 0 degrees", self.resolution_deg)));
+            return Err(Error::spec(
+                spec,
+                "res",
+                format!("{} must be > 0 degrees", self.resolution_deg),
+            ));
         }
         if (self.fov_deg as f64 / self.resolution_deg as f64) > MAX_BEAMS_PER_PLANE as f64 {
             return Err(Error::spec(
                 spec,
                 "res",
-                format!("{} degrees over a {} degree fov is more than {MAX_BEAMS_PER_PLANE} beams", self.resolution_deg, self.fov_deg),
+                format!(
+                    "{} degrees over a {} degree fov is more than {MAX_BEAMS_PER_PLANE} beams",
+                    self.resolution_deg, self.fov_deg
+                ),
             ));
         }
         if !(self.max_range > 0.0 && self.max_range.is_finite()) {
-            return Err(Error::spec(spec, "range", format!("{} must be > 0 metres", self.max_range)));
+            return Err(Error::spec(
+                spec,
+                "range",
+                format!("{} must be > 0 metres", self.max_range),
+            ));
         }
         if !(self.noise_sigma >= 0.0 && self.noise_sigma.is_finite()) {
-            return Err(Error::spec(spec, "noise", format!("{} must be >= 0 metres", self.noise_sigma)));
+            return Err(Error::spec(
+                spec,
+                "noise",
+                format!("{} must be >= 0 metres", self.noise_sigma),
+            ));
         }
         if !(0.0..=1.0).contains(&self.dropout) {
-            return Err(Error::spec(spec, "dropout", format!("{} must be in [0, 1]", self.dropout)));
+            return Err(Error::spec(
+                spec,
+                "dropout",
+                format!("{} must be in [0, 1]", self.dropout),
+            ));
         }
         Ok(())
     }
@@ -197,7 +236,9 @@ fn spread_pitches(centre: f32, spread: f32, count: usize) -> Vec<f32> {
     if count <= 1 {
         return vec![centre; count];
     }
-    (0..count).map(|i| centre - spread / 2.0 + spread * i as f32 / (count - 1) as f32).collect()
+    (0..count)
+        .map(|i| centre - spread / 2.0 + spread * i as f32 / (count - 1) as f32)
+        .collect()
 }
 
 impl Default for LidarSpec {
@@ -223,14 +264,20 @@ impl LidarSpec {
             planes.extend(parse_group(spec, group)?);
         }
         if planes.len() > MAX_PLANES {
-            return Err(Error::spec(spec, "planes", format!("{} planes in all, at most {MAX_PLANES}", planes.len())));
+            return Err(Error::spec(
+                spec,
+                "planes",
+                format!("{} planes in all, at most {MAX_PLANES}", planes.len()),
+            ));
         }
         Ok(LidarSpec { planes })
     }
 
     /// The default indoor LIDAR: one [`ScanPlane::indoor`] plane (the empty spec).
     pub fn indoor() -> Self {
-        LidarSpec { planes: vec![DEFAULT_PLANE] }
+        LidarSpec {
+            planes: vec![DEFAULT_PLANE],
+        }
     }
 
     /// An outdoor preset for a car: a planar LIDAR 15 cm below the camera (1.5 m above the road
@@ -258,14 +305,21 @@ impl LidarSpec {
     pub fn validate(&self) -> Result<()> {
         let spec = self.to_string();
         if self.planes.is_empty() || self.planes.len() > MAX_PLANES {
-            return Err(Error::spec(&spec, "planes", format!("{} planes, need 1..={MAX_PLANES}", self.planes.len())));
+            return Err(Error::spec(
+                &spec,
+                "planes",
+                format!("{} planes, need 1..={MAX_PLANES}", self.planes.len()),
+            ));
         }
         self.planes.iter().try_for_each(|p| p.validate(&spec))
     }
 
     /// The largest range noise sigma of the planes, metres.
     pub fn max_noise_sigma(&self) -> f32 {
-        self.planes.iter().map(|p| p.noise_sigma).fold(0.0, f32::max)
+        self.planes
+            .iter()
+            .map(|p| p.noise_sigma)
+            .fold(0.0, f32::max)
     }
 
     /// The spec string (same as `Display`); it parses back to an equal value.
@@ -280,14 +334,19 @@ impl LidarSpec {
         if self.planes.len() < 2 {
             return None;
         }
-        let same = self
-            .planes
-            .iter()
-            .all(|p| ScanPlane { pitch_deg: first.pitch_deg, ..p.clone() } == *first);
+        let same = self.planes.iter().all(|p| {
+            ScanPlane {
+                pitch_deg: first.pitch_deg,
+                ..p.clone()
+            } == *first
+        });
         let spread = last.pitch_deg - first.pitch_deg;
         let centre = (first.pitch_deg + last.pitch_deg) / 2.0;
         let regenerated = spread_pitches(centre, spread, self.planes.len());
-        let exact = regenerated.iter().zip(&self.planes).all(|(a, p)| a.to_bits() == p.pitch_deg.to_bits());
+        let exact = regenerated
+            .iter()
+            .zip(&self.planes)
+            .all(|(a, p)| a.to_bits() == p.pitch_deg.to_bits());
         (same && spread >= 0.0 && exact).then_some((centre, spread))
     }
 }
@@ -330,26 +389,47 @@ fn parse_group(spec: &str, group: &str) -> Result<Vec<ScanPlane>> {
                     .parse::<usize>()
                     .ok()
                     .filter(|&k| (1..=MAX_PLANES).contains(&k))
-                    .ok_or_else(|| Error::spec(spec, key, format!("`{value}` is not a plane count in 1..={MAX_PLANES}")))?
+                    .ok_or_else(|| {
+                        Error::spec(
+                            spec,
+                            key,
+                            format!("`{value}` is not a plane count in 1..={MAX_PLANES}"),
+                        )
+                    })?
             }
             "spread" => {
                 let s = num()?;
                 if !(0.0..=180.0).contains(&s) {
-                    return Err(Error::spec(spec, key, format!("{s} must be in [0, 180] degrees")));
+                    return Err(Error::spec(
+                        spec,
+                        key,
+                        format!("{s} must be in [0, 180] degrees"),
+                    ));
                 }
                 spread = Some(s);
             }
-            _ => return Err(Error::spec(spec, key, format!("unknown key; expected one of {KEYS}"))),
+            _ => {
+                return Err(Error::spec(
+                    spec,
+                    key,
+                    format!("unknown key; expected one of {KEYS}"),
+                ));
+            }
         }
     }
     if spread.is_some() && count == 1 {
         return Err(Error::spec(spec, "spread", "needs planes=K with K > 1"));
     }
     plane.validate(spec)?;
-    Ok(spread_pitches(plane.pitch_deg, spread.unwrap_or(0.0), count)
-        .into_iter()
-        .map(|pitch_deg| ScanPlane { pitch_deg, ..plane.clone() })
-        .collect())
+    Ok(
+        spread_pitches(plane.pitch_deg, spread.unwrap_or(0.0), count)
+            .into_iter()
+            .map(|pitch_deg| ScanPlane {
+                pitch_deg,
+                ..plane.clone()
+            })
+            .collect(),
+    )
 }
 
 impl fmt::Display for LidarSpec {
@@ -357,12 +437,20 @@ impl fmt::Display for LidarSpec {
     /// for evenly spread planes, otherwise one `;`-separated group per plane.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if let Some((centre, spread)) = self.as_spread() {
-            let mut items = ScanPlane { pitch_deg: centre, ..self.planes[0].clone() }.spec_items();
+            let mut items = ScanPlane {
+                pitch_deg: centre,
+                ..self.planes[0].clone()
+            }
+            .spec_items();
             items.push(format!("planes={}", self.planes.len()));
             items.push(format!("spread={spread}"));
             return write!(f, "{}", items.join(","));
         }
-        let groups: Vec<String> = self.planes.iter().map(|p| p.spec_items().join(",")).collect();
+        let groups: Vec<String> = self
+            .planes
+            .iter()
+            .map(|p| p.spec_items().join(","))
+            .collect();
         write!(f, "{}", groups.join(";"))
     }
 }
@@ -389,12 +477,18 @@ pub fn scan<C: RayCaster + ?Sized>(spec: &LidarSpec, caster: &C, rng: &mut Rng) 
         let o = plane.offset;
         for i in 0..plane.beam_count() {
             let dropped = plane.dropout > 0.0 && rng.chance(plane.dropout as f64);
-            let noise = if plane.noise_sigma > 0.0 { rng.normal() as f32 * plane.noise_sigma } else { 0.0 };
+            let noise = if plane.noise_sigma > 0.0 {
+                rng.normal() as f32 * plane.noise_sigma
+            } else {
+                0.0
+            };
             if dropped {
                 continue;
             }
             let d = plane.beam_direction(i);
-            let Some(t) = caster.cast(o, d, plane.max_range) else { continue };
+            let Some(t) = caster.cast(o, d, plane.max_range) else {
+                continue;
+            };
             let r = t + noise;
             if t <= plane.max_range && r > 0.0 && r <= plane.max_range {
                 points.push([o[0] + r * d[0], o[1] + r * d[1], o[2] + r * d[2]]);
@@ -417,7 +511,10 @@ pub struct Tolerance {
 impl Tolerance {
     /// 2% of the depth plus 3 sigma of the LIDAR's largest range noise.
     pub fn for_spec(spec: &LidarSpec) -> Self {
-        Tolerance { relative: 0.02, absolute: 3.0 * spec.max_noise_sigma() }
+        Tolerance {
+            relative: 0.02,
+            absolute: 3.0 * spec.max_noise_sigma(),
+        }
     }
 }
 
@@ -431,12 +528,24 @@ fn pixel_of(k: &Intrinsics, width: usize, height: usize, p: [f32; 3]) -> Option<
     }
     let u = (k.fx * p[0] / p[2] + k.cx + 0.5).floor();
     let v = (k.fy * p[1] / p[2] + k.cy + 0.5).floor();
-    (u >= 0.0 && v >= 0.0 && u < width as f32 && v < height as f32).then_some((u as usize, v as usize))
+    (u >= 0.0 && v >= 0.0 && u < width as f32 && v < height as f32)
+        .then_some((u as usize, v as usize))
 }
 
 fn check_intrinsics(k: &Intrinsics) -> Result<()> {
-    let ok = k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite() && k.cx.is_finite() && k.cy.is_finite();
-    if ok { Ok(()) } else { Err(Error::Invalid(format!("intrinsics {k:?}: need finite fx, fy > 0 and finite cx, cy"))) }
+    let ok = k.fx > 0.0
+        && k.fy > 0.0
+        && k.fx.is_finite()
+        && k.fy.is_finite()
+        && k.cx.is_finite()
+        && k.cy.is_finite();
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Invalid(format!(
+            "intrinsics {k:?}: need finite fx, fy > 0 and finite cx, cy"
+        )))
+    }
 }
 
 /// Projects LIDAR points (camera frame) into a `width` x `height` depth image (depth = z). When
@@ -464,7 +573,9 @@ pub fn project(
         if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
             continue;
         }
-        let Some((x, y)) = pixel_of(intrinsics, width, height, p) else { continue };
+        let Some((x, y)) = pixel_of(intrinsics, width, height, p) else {
+            continue;
+        };
         let z = p[2];
         if let Some(o) = occlusion {
             let visible = o.get(x, y);
@@ -496,7 +607,10 @@ impl<'a> DepthMapCaster<'a> {
     /// [`Error::Invalid`] for intrinsics without finite positive focal lengths.
     pub fn new(depth: &'a DepthMap, intrinsics: &Intrinsics) -> Result<Self> {
         check_intrinsics(intrinsics)?;
-        Ok(DepthMapCaster { depth, intrinsics: *intrinsics })
+        Ok(DepthMapCaster {
+            depth,
+            intrinsics: *intrinsics,
+        })
     }
 
     /// True when the point at `t` along the ray is at or behind the visible surface.
@@ -520,8 +634,12 @@ impl<'a> DepthMapCaster<'a> {
             return false;
         }
         let k = &self.intrinsics;
-        let u = (k.fx * p[0] / p[2] + k.cx + 0.5).floor().clamp(0.0, (self.depth.width - 1) as f32);
-        let v = (k.fy * p[1] / p[2] + k.cy + 0.5).floor().clamp(0.0, (self.depth.height - 1) as f32);
+        let u = (k.fx * p[0] / p[2] + k.cx + 0.5)
+            .floor()
+            .clamp(0.0, (self.depth.width - 1) as f32);
+        let v = (k.fy * p[1] / p[2] + k.cy + 0.5)
+            .floor()
+            .clamp(0.0, (self.depth.height - 1) as f32);
         let visible = self.depth.get(u as usize, v as usize);
         visible > 0.0 && p[2] >= visible
     }
@@ -592,7 +710,11 @@ impl RayCaster for DepthMapCaster<'_> {
                     if mid <= lo || mid >= hi {
                         break;
                     }
-                    if self.behind(o, d, mid) { hi = mid } else { lo = mid }
+                    if self.behind(o, d, mid) {
+                        hi = mid
+                    } else {
+                        lo = mid
+                    }
                 }
                 return Some(hi);
             }
@@ -610,18 +732,35 @@ impl RayCaster for DepthMapCaster<'_> {
 ///
 /// # Errors
 /// [`Error::Spec`] for an invalid spec, [`Error::Invalid`] for bad intrinsics.
-pub fn simulate_from_depth(spec: &LidarSpec, depth: &DepthMap, intrinsics: &Intrinsics, rng: &mut Rng) -> Result<DepthMap> {
+pub fn simulate_from_depth(
+    spec: &LidarSpec,
+    depth: &DepthMap,
+    intrinsics: &Intrinsics,
+    rng: &mut Rng,
+) -> Result<DepthMap> {
     spec.validate()?;
     let caster = DepthMapCaster::new(depth, intrinsics)?;
     let points = scan(spec, &caster, rng);
-    project(&points, intrinsics, depth.width, depth.height, Some(depth), Tolerance::for_spec(spec))
+    project(
+        &points,
+        intrinsics,
+        depth.width,
+        depth.height,
+        Some(depth),
+        Tolerance::for_spec(spec),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const K: Intrinsics = Intrinsics { fx: 50.0, fy: 50.0, cx: 40.0, cy: 30.0 };
+    const K: Intrinsics = Intrinsics {
+        fx: 50.0,
+        fy: 50.0,
+        cx: 40.0,
+        cy: 30.0,
+    };
     const W: usize = 80;
     const H: usize = 60;
 
@@ -650,7 +789,10 @@ mod tests {
         for s in [LidarSpec::indoor(), LidarSpec::outdoor()] {
             assert_eq!(LidarSpec::parse(&s.to_spec()).unwrap(), s);
         }
-        assert_eq!(LidarSpec::outdoor().to_string(), "y=0.15,pitch=3,res=0.25,range=80,noise=0.03,dropout=0.05");
+        assert_eq!(
+            LidarSpec::outdoor().to_string(),
+            "y=0.15,pitch=3,res=0.25,range=80,noise=0.03,dropout=0.05"
+        );
     }
 
     #[test]
@@ -659,7 +801,10 @@ mod tests {
         let p = &s.planes[0];
         assert_eq!(p.offset, [0.05, -0.2, 0.1]);
         assert_eq!((p.pitch_deg, p.roll_deg, p.yaw_deg), (1.5, -2.0, 10.0));
-        assert_eq!((p.fov_deg, p.resolution_deg, p.max_range), (90.0, 0.3, 30.0));
+        assert_eq!(
+            (p.fov_deg, p.resolution_deg, p.max_range),
+            (90.0, 0.3, 30.0)
+        );
         assert_eq!((p.noise_sigma, p.dropout), (0.01, 0.25));
         // fov 90 at 0.3 degrees: 300 steps, 301 beams from -45 to +45.
         assert_eq!(p.beam_count(), 301);
@@ -706,26 +851,47 @@ mod tests {
             assert!(msg.contains(spec), "{msg}");
             assert_eq!(spec_field(err), field, "{spec}");
         }
-        let bad = LidarSpec { planes: vec![ScanPlane { dropout: 2.0, ..ScanPlane::indoor() }] };
+        let bad = LidarSpec {
+            planes: vec![ScanPlane {
+                dropout: 2.0,
+                ..ScanPlane::indoor()
+            }],
+        };
         assert_eq!(spec_field(bad.validate().unwrap_err()), "dropout");
-        assert_eq!(spec_field(LidarSpec { planes: vec![] }.validate().unwrap_err()), "planes");
+        assert_eq!(
+            spec_field(LidarSpec { planes: vec![] }.validate().unwrap_err()),
+            "planes"
+        );
     }
 
     #[test]
     fn beam_directions_follow_the_frame_convention() {
-        let p = ScanPlane { fov_deg: 180.0, resolution_deg: 90.0, ..ScanPlane::indoor() };
+        let p = ScanPlane {
+            fov_deg: 180.0,
+            resolution_deg: 90.0,
+            ..ScanPlane::indoor()
+        };
         assert_eq!(p.beam_count(), 3);
         let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
         assert!(close(p.beam_direction(0), [-1.0, 0.0, 0.0]));
         assert!(close(p.beam_direction(1), [0.0, 0.0, 1.0]));
         assert!(close(p.beam_direction(2), [1.0, 0.0, 0.0]));
         // Positive pitch tilts the forward beam down (+y), positive yaw turns it right (+x).
-        let pitched = ScanPlane { pitch_deg: 30.0, ..p.clone() };
+        let pitched = ScanPlane {
+            pitch_deg: 30.0,
+            ..p.clone()
+        };
         assert!(close(pitched.beam_direction(1), [0.0, 0.5, 0.75f32.sqrt()]));
-        let yawed = ScanPlane { yaw_deg: 90.0, ..p.clone() };
+        let yawed = ScanPlane {
+            yaw_deg: 90.0,
+            ..p.clone()
+        };
         assert!(close(yawed.beam_direction(1), [1.0, 0.0, 0.0]));
         // Positive roll lowers the right-hand beam.
-        let rolled = ScanPlane { roll_deg: 30.0, ..p };
+        let rolled = ScanPlane {
+            roll_deg: 30.0,
+            ..p
+        };
         assert!(close(rolled.beam_direction(2), [0.75f32.sqrt(), 0.5, 0.0]));
     }
 
@@ -752,7 +918,11 @@ mod tests {
     fn offset_below_the_camera_still_lands_on_the_plane() {
         let depth = plane_at(3.0);
         let spec = LidarSpec::parse("y=0.3,x=-0.2").unwrap();
-        let points = scan(&spec, &DepthMapCaster::new(&depth, &K).unwrap(), &mut Rng::new(1));
+        let points = scan(
+            &spec,
+            &DepthMapCaster::new(&depth, &K).unwrap(),
+            &mut Rng::new(1),
+        );
         assert!(!points.is_empty());
         // Beams that hit are the forward ones; every hit is on the plane z = 3 at the mount height.
         for p in &points {
@@ -789,7 +959,11 @@ mod tests {
             let d = sparse.get(x, 30);
             if d > 0.0 {
                 // A stepped surface: the return is on the visible surface of its own pixel.
-                assert!((d - depth.get(x, 30)).abs() <= 0.021, "x {x}: {d} vs {}", depth.get(x, 30));
+                assert!(
+                    (d - depth.get(x, 30)).abs() <= 0.021,
+                    "x {x}: {d} vs {}",
+                    depth.get(x, 30)
+                );
             }
         }
     }
@@ -797,7 +971,8 @@ mod tests {
     #[test]
     fn dropout_one_gives_nothing_and_seeds_are_deterministic() {
         let depth = plane_at(3.0);
-        let none = simulate_from_depth(&centred("dropout=1"), &depth, &K, &mut Rng::new(1)).unwrap();
+        let none =
+            simulate_from_depth(&centred("dropout=1"), &depth, &K, &mut Rng::new(1)).unwrap();
         assert_eq!(none.count_valid(), 0);
         let spec = centred("noise=0.05,dropout=0.3");
         let a = simulate_from_depth(&spec, &depth, &K, &mut Rng::new(9)).unwrap();
@@ -808,17 +983,24 @@ mod tests {
         // About 70% of some 156 beams survive the dropout; the noise stays within 5 sigma.
         let n = a.count_valid();
         assert!((60..=130).contains(&n), "{n}");
-        assert!(a.data.iter().filter(|&&d| d > 0.0).all(|&d| (d - 3.0).abs() < 0.25));
+        assert!(
+            a.data
+                .iter()
+                .filter(|&&d| d > 0.0)
+                .all(|&d| (d - 3.0).abs() < 0.25)
+        );
     }
 
     #[test]
     fn nothing_beyond_max_range() {
         let depth = plane_at(3.0);
-        let sparse = simulate_from_depth(&centred("range=2.9"), &depth, &K, &mut Rng::new(1)).unwrap();
+        let sparse =
+            simulate_from_depth(&centred("range=2.9"), &depth, &K, &mut Rng::new(1)).unwrap();
         // Only the oblique beams reach 3 m of depth: at range <= 2.9 none can.
         assert_eq!(sparse.count_valid(), 0);
         // Invalid pixels are free space: a map of zeros gives no returns.
-        let empty = simulate_from_depth(&centred(""), &DepthMap::zeros(W, H), &K, &mut Rng::new(1)).unwrap();
+        let empty = simulate_from_depth(&centred(""), &DepthMap::zeros(W, H), &K, &mut Rng::new(1))
+            .unwrap();
         assert_eq!(empty.count_valid(), 0);
     }
 
@@ -876,16 +1058,23 @@ mod tests {
         let without = project(&points, &K, W, H, None, tol).unwrap();
         let with = project(&points, &K, W, H, Some(&depth), tol).unwrap();
         let pixels = || (0..H).flat_map(|y| (0..W).map(move |x| (x, y)));
-        let wall_behind_box =
-            pixels().filter(|&(x, y)| depth.get(x, y) == 2.0 && (without.get(x, y) - 5.0).abs() < 1e-4).count();
+        let wall_behind_box = pixels()
+            .filter(|&(x, y)| depth.get(x, y) == 2.0 && (without.get(x, y) - 5.0).abs() < 1e-4)
+            .count();
         assert!(wall_behind_box >= 3, "{wall_behind_box}");
-        let hidden = pixels().filter(|&(x, y)| without.get(x, y) > depth.get(x, y) * 1.02).count();
+        let hidden = pixels()
+            .filter(|&(x, y)| without.get(x, y) > depth.get(x, y) * 1.02)
+            .count();
         // With the check, every return agrees with what the camera sees, and only the hidden ones
         // went.
         for (x, y) in pixels() {
             let d = with.get(x, y);
             if d > 0.0 {
-                assert!((d - depth.get(x, y)).abs() < 1e-3, "({x}, {y}): {d} vs {}", depth.get(x, y));
+                assert!(
+                    (d - depth.get(x, y)).abs() < 1e-3,
+                    "({x}, {y}): {d} vs {}",
+                    depth.get(x, y)
+                );
             }
         }
         assert_eq!(without.count_valid() - with.count_valid(), hidden);
@@ -897,21 +1086,44 @@ mod tests {
         for (x, y) in pixels() {
             let d = sim.get(x, y);
             if d > 0.0 {
-                assert!((d - depth.get(x, y)).abs() <= 0.02 * depth.get(x, y) + 1e-4, "({x}, {y}): {d}");
+                assert!(
+                    (d - depth.get(x, y)).abs() <= 0.02 * depth.get(x, y) + 1e-4,
+                    "({x}, {y}): {d}"
+                );
             }
         }
     }
 
     #[test]
     fn project_keeps_the_nearest_and_checks_sizes() {
-        let pts = [[0.0, 0.0, 4.0], [0.0, 0.0, 2.0], [0.0, 0.0, 3.0], [0.0, 0.0, -1.0], [100.0, 0.0, 1.0]];
-        let tol = Tolerance { relative: 0.0, absolute: 0.0 };
+        let pts = [
+            [0.0, 0.0, 4.0],
+            [0.0, 0.0, 2.0],
+            [0.0, 0.0, 3.0],
+            [0.0, 0.0, -1.0],
+            [100.0, 0.0, 1.0],
+        ];
+        let tol = Tolerance {
+            relative: 0.0,
+            absolute: 0.0,
+        };
         let d = project(&pts, &K, W, H, None, tol).unwrap();
         assert_eq!(d.count_valid(), 1);
         assert_eq!(d.get(40, 30), 2.0);
         assert!(project(&pts, &K, W, H, Some(&DepthMap::zeros(3, 3)), tol).is_err());
         let bad_k = Intrinsics { fx: 0.0, ..K };
-        assert!(matches!(project(&pts, &bad_k, W, H, None, tol), Err(Error::Invalid(_))));
-        assert!(matches!(simulate_from_depth(&LidarSpec::indoor(), &plane_at(1.0), &bad_k, &mut Rng::new(0)), Err(Error::Invalid(_))));
+        assert!(matches!(
+            project(&pts, &bad_k, W, H, None, tol),
+            Err(Error::Invalid(_))
+        ));
+        assert!(matches!(
+            simulate_from_depth(
+                &LidarSpec::indoor(),
+                &plane_at(1.0),
+                &bad_k,
+                &mut Rng::new(0)
+            ),
+            Err(Error::Invalid(_))
+        ));
     }
 }

@@ -17,7 +17,9 @@ use crate::image::DepthMap;
 use serde::{Deserialize, Serialize};
 
 /// Names of the metrics, in the order of the fields of [`Metrics`] and of [`Metrics::values`].
-pub const METRIC_NAMES: [&str; 9] = ["rmse", "mae", "rel", "lg10", "delta1", "delta2", "delta3", "irmse", "imae"];
+pub const METRIC_NAMES: [&str; 9] = [
+    "rmse", "mae", "rel", "lg10", "delta1", "delta2", "delta3", "irmse", "imae",
+];
 
 /// Predictions below this (metres) are raised to it before log10, ratios and inverses.
 pub const MIN_PRED: f64 = 1e-3;
@@ -25,7 +27,9 @@ pub const MIN_PRED: f64 = 1e-3;
 /// Whether a larger value of metric `name` is better (the deltas) rather than worse (the errors).
 /// `None` for an unknown name.
 pub fn higher_is_better(name: &str) -> Option<bool> {
-    METRIC_NAMES.contains(&name).then(|| name.starts_with("delta"))
+    METRIC_NAMES
+        .contains(&name)
+        .then(|| name.starts_with("delta"))
 }
 
 /// The metrics of one image (or a mean over images). Field order is [`METRIC_NAMES`].
@@ -68,7 +72,9 @@ impl Metrics {
                 pred.width, pred.height, gt.width, gt.height
             )));
         }
-        let bad: Vec<usize> = (0..pred.data.len()).filter(|&i| !pred.data[i].is_finite()).collect();
+        let bad: Vec<usize> = (0..pred.data.len())
+            .filter(|&i| !pred.data[i].is_finite())
+            .collect();
         if let Some(&first) = bad.first() {
             return Err(Error::Invalid(format!(
                 "metrics: prediction has {} non-finite values, first {} at (x={}, y={})",
@@ -112,7 +118,17 @@ impl Metrics {
 
     /// The values in the order of [`METRIC_NAMES`].
     pub fn values(&self) -> [f64; 9] {
-        [self.rmse, self.mae, self.rel, self.lg10, self.delta1, self.delta2, self.delta3, self.irmse, self.imae]
+        [
+            self.rmse,
+            self.mae,
+            self.rel,
+            self.lg10,
+            self.delta1,
+            self.delta2,
+            self.delta3,
+            self.irmse,
+            self.imae,
+        ]
     }
 
     /// Metrics from values in the order of [`METRIC_NAMES`].
@@ -132,7 +148,10 @@ impl Metrics {
 
     /// The value of metric `name` (one of [`METRIC_NAMES`]); `None` for an unknown name.
     pub fn get(&self, name: &str) -> Option<f64> {
-        METRIC_NAMES.iter().position(|&n| n == name).map(|i| self.values()[i])
+        METRIC_NAMES
+            .iter()
+            .position(|&n| n == name)
+            .map(|i| self.values()[i])
     }
 
     /// The mean of per-image metrics, each image weighing the same (the field's convention; RMSE
@@ -159,7 +178,11 @@ impl Metrics {
     /// The values as one CSV row in the order of [`Metrics::csv_header`] (shortest form that
     /// reads back to the same f64).
     pub fn csv_row(&self) -> String {
-        self.values().iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+        self.values()
+            .iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
     }
 }
 
@@ -215,20 +238,34 @@ mod tests {
     fn perfect_prediction_gives_zero_errors_and_unit_deltas() {
         let gt = map(3, 1, &[0.5, 7.0, 80.0]);
         let m = Metrics::compute(&gt, &gt).unwrap().unwrap();
-        assert_eq!(m, Metrics { delta1: 1.0, delta2: 1.0, delta3: 1.0, ..Metrics::default() });
+        assert_eq!(
+            m,
+            Metrics {
+                delta1: 1.0,
+                delta2: 1.0,
+                delta3: 1.0,
+                ..Metrics::default()
+            }
+        );
     }
 
     #[test]
     fn per_image_mean_differs_from_pixel_pooling() {
         // Image A: one pixel, error 2. Image B: three pixels, error 0.
-        let a = Metrics::compute(&map(1, 1, &[3.0]), &map(1, 1, &[1.0])).unwrap().unwrap();
-        let b = Metrics::compute(&map(3, 1, &[1.0; 3]), &map(3, 1, &[1.0; 3])).unwrap().unwrap();
+        let a = Metrics::compute(&map(1, 1, &[3.0]), &map(1, 1, &[1.0]))
+            .unwrap()
+            .unwrap();
+        let b = Metrics::compute(&map(3, 1, &[1.0; 3]), &map(3, 1, &[1.0; 3]))
+            .unwrap()
+            .unwrap();
         let mean = Metrics::mean(&[a, b]);
         // Per image: (2 + 0) / 2 = 1. Pooled would be sqrt(4 / 4) = 1 for RMSE and 2/4 for MAE.
         assert!(close(mean.rmse, 1.0));
         assert!(close(mean.mae, 1.0));
         assert!(close(mean.delta1, 0.5));
-        let pooled = Metrics::compute(&map(4, 1, &[3.0, 1.0, 1.0, 1.0]), &map(4, 1, &[1.0; 4])).unwrap().unwrap();
+        let pooled = Metrics::compute(&map(4, 1, &[3.0, 1.0, 1.0, 1.0]), &map(4, 1, &[1.0; 4]))
+            .unwrap()
+            .unwrap();
         assert!(close(pooled.mae, 0.5));
         assert!(close(pooled.delta1, 0.75));
         assert!(Metrics::mean(&[]).rmse.is_nan());
@@ -237,16 +274,25 @@ mod tests {
     #[test]
     fn no_valid_gt_size_mismatch_and_nan_prediction() {
         let gt = map(2, 1, &[0.0, f32::NAN]);
-        assert_eq!(Metrics::compute(&map(2, 1, &[1.0, 1.0]), &gt).unwrap(), None);
-        let err = Metrics::compute(&map(1, 2, &[1.0, 1.0]), &gt).unwrap_err().to_string();
+        assert_eq!(
+            Metrics::compute(&map(2, 1, &[1.0, 1.0]), &gt).unwrap(),
+            None
+        );
+        let err = Metrics::compute(&map(1, 2, &[1.0, 1.0]), &gt)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("1x2") && err.contains("2x1"), "{err}");
-        let err = Metrics::compute(&map(2, 1, &[1.0, f32::INFINITY]), &map(2, 1, &[1.0, 1.0])).unwrap_err().to_string();
+        let err = Metrics::compute(&map(2, 1, &[1.0, f32::INFINITY]), &map(2, 1, &[1.0, 1.0]))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("non-finite") && err.contains("x=1"), "{err}");
     }
 
     #[test]
     fn zero_prediction_is_clamped_not_infinite() {
-        let m = Metrics::compute(&map(1, 1, &[0.0]), &map(1, 1, &[1.0])).unwrap().unwrap();
+        let m = Metrics::compute(&map(1, 1, &[0.0]), &map(1, 1, &[1.0]))
+            .unwrap()
+            .unwrap();
         assert!(close(m.lg10, 3.0));
         assert!(close(m.imae, 999.0));
         assert!(close(m.rel, 1.0));
@@ -260,7 +306,10 @@ mod tests {
             assert_eq!(m.get(name), Some(m.values()[i]));
         }
         assert_eq!(m.get("nope"), None);
-        assert_eq!(Metrics::csv_header(), "rmse,mae,rel,lg10,delta1,delta2,delta3,irmse,imae");
+        assert_eq!(
+            Metrics::csv_header(),
+            "rmse,mae,rel,lg10,delta1,delta2,delta3,irmse,imae"
+        );
         assert_eq!(m.csv_row(), "1,2,3,4,5,6,7,8,9.5");
         // JSON keys are the same names.
         let json = serde_json::to_value(m).unwrap();

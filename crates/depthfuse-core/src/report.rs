@@ -4,7 +4,7 @@
 
 use crate::error::Result;
 use crate::image::write_atomic;
-use crate::metrics::{higher_is_better, Metrics, METRIC_NAMES};
+use crate::metrics::{METRIC_NAMES, Metrics, higher_is_better};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -91,8 +91,15 @@ fn best_cells(rows: &[(String, Metrics)]) -> Vec<[bool; 9]> {
     let mut best = vec![[false; 9]; rows.len()];
     for (j, name) in METRIC_NAMES.iter().enumerate() {
         let higher = higher_is_better(name).unwrap_or(false);
-        let vals = rows.iter().map(|(_, m)| m.values()[j]).filter(|v| !v.is_nan());
-        let target = if higher { vals.fold(f64::NEG_INFINITY, f64::max) } else { vals.fold(f64::INFINITY, f64::min) };
+        let vals = rows
+            .iter()
+            .map(|(_, m)| m.values()[j])
+            .filter(|v| !v.is_nan());
+        let target = if higher {
+            vals.fold(f64::NEG_INFINITY, f64::max)
+        } else {
+            vals.fold(f64::INFINITY, f64::min)
+        };
         for (i, (_, m)) in rows.iter().enumerate() {
             best[i][j] = m.values()[j] == target;
         }
@@ -103,7 +110,11 @@ fn best_cells(rows: &[(String, Metrics)]) -> Vec<[bool; 9]> {
 impl Report {
     /// A report with a title and no sections.
     pub fn new(title: impl Into<String>, intro: impl Into<String>) -> Report {
-        Report { title: title.into(), intro: intro.into(), sections: Vec::new() }
+        Report {
+            title: title.into(),
+            intro: intro.into(),
+            sections: Vec::new(),
+        }
     }
 
     /// The whole page as HTML5.
@@ -123,9 +134,17 @@ impl Report {
                     paragraphs(&mut o, body);
                 }
                 Section::MetricsTable { heading, rows } => {
-                    let _ = writeln!(o, "<section>\n<h2>{}</h2>\n<table>\n<tr><th>model</th>", escape(heading));
+                    let _ = writeln!(
+                        o,
+                        "<section>\n<h2>{}</h2>\n<table>\n<tr><th>model</th>",
+                        escape(heading)
+                    );
                     for name in METRIC_NAMES {
-                        let arrow = if higher_is_better(name) == Some(true) { "&uarr;" } else { "&darr;" };
+                        let arrow = if higher_is_better(name) == Some(true) {
+                            "&uarr;"
+                        } else {
+                            "&darr;"
+                        };
                         let _ = write!(o, "<th>{name} {arrow}</th>");
                     }
                     o.push_str("</tr>\n");
@@ -143,7 +162,11 @@ impl Report {
                     }
                     o.push_str("</table>\n");
                 }
-                Section::Table { heading, header, rows } => {
+                Section::Table {
+                    heading,
+                    header,
+                    rows,
+                } => {
                     let _ = writeln!(o, "<section>\n<h2>{}</h2>\n<table>", escape(heading));
                     if !header.is_empty() {
                         o.push_str("<tr>");
@@ -161,7 +184,11 @@ impl Report {
                     }
                     o.push_str("</table>\n");
                 }
-                Section::Image { heading, path, caption } => {
+                Section::Image {
+                    heading,
+                    path,
+                    caption,
+                } => {
                     let _ = writeln!(
                         o,
                         "<section>\n<h2>{}</h2>\n<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>",
@@ -192,7 +219,11 @@ mod tests {
     use super::*;
 
     fn m(rmse: f64, delta1: f64) -> Metrics {
-        Metrics { rmse, delta1, ..Metrics::default() }
+        Metrics {
+            rmse,
+            delta1,
+            ..Metrics::default()
+        }
     }
 
     fn sample() -> Report {
@@ -200,17 +231,28 @@ mod tests {
             title: "Run <1> & co".into(),
             intro: "First para.\n\nSecond \"quoted\" para.".into(),
             sections: vec![
-                Section::Text { heading: "Setup".into(), body: "a < b".into() },
+                Section::Text {
+                    heading: "Setup".into(),
+                    body: "a < b".into(),
+                },
                 Section::MetricsTable {
                     heading: "NYU 200 points".into(),
-                    rows: vec![("ours".into(), m(0.2, 0.97)), ("nearest".into(), m(0.5, 0.99)), ("nan".into(), m(f64::NAN, f64::NAN))],
+                    rows: vec![
+                        ("ours".into(), m(0.2, 0.97)),
+                        ("nearest".into(), m(0.5, 0.99)),
+                        ("nan".into(), m(f64::NAN, f64::NAN)),
+                    ],
                 },
                 Section::Table {
                     heading: "Timing".into(),
                     header: vec!["model".into(), "ms".into()],
                     rows: vec![vec!["ipbasic".into(), "12".into()]],
                 },
-                Section::Image { heading: "Examples".into(), path: "fig/rows.png".into(), caption: "rgb, gt, 'ours'".into() },
+                Section::Image {
+                    heading: "Examples".into(),
+                    path: "fig/rows.png".into(),
+                    caption: "rgb, gt, 'ours'".into(),
+                },
             ],
         }
     }
@@ -230,8 +272,18 @@ mod tests {
     fn best_value_is_bold_in_the_right_direction() {
         let html = sample().to_html();
         // rmse: lowest (ours 0.2) bold; delta1: highest (nearest 0.99) bold; NaN never bold.
-        let row = |name: &str| html.lines().find(|l| l.starts_with(&format!("<tr><td>{name}</td>"))).unwrap().to_string();
-        let cells = |r: String| r.split("<td class=\"num\">").skip(1).map(|c| c.to_string()).collect::<Vec<_>>();
+        let row = |name: &str| {
+            html.lines()
+                .find(|l| l.starts_with(&format!("<tr><td>{name}</td>")))
+                .unwrap()
+                .to_string()
+        };
+        let cells = |r: String| {
+            r.split("<td class=\"num\">")
+                .skip(1)
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+        };
         let ours = cells(row("ours"));
         let nearest = cells(row("nearest"));
         let nan = cells(row("nan"));
@@ -258,6 +310,10 @@ mod tests {
         let p = dir.path().join("out/report.html");
         r.write(&p).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), html);
-        assert_eq!(std::fs::read_dir(p.parent().unwrap()).unwrap().count(), 1, "temporary file left behind");
+        assert_eq!(
+            std::fs::read_dir(p.parent().unwrap()).unwrap().count(),
+            1,
+            "temporary file left behind"
+        );
     }
 }

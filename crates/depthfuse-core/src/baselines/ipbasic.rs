@@ -41,7 +41,10 @@ pub struct IpBasicConfig {
 impl Default for IpBasicConfig {
     /// KITTI settings: `max_depth` 100 m, no extrapolation.
     fn default() -> Self {
-        IpBasicConfig { max_depth: 100.0, extrapolate: false }
+        IpBasicConfig {
+            max_depth: 100.0,
+            extrapolate: false,
+        }
     }
 }
 
@@ -49,7 +52,10 @@ impl IpBasicConfig {
     /// Settings for a data set whose depths reach `max_depth` metres (e.g. 10 for NYU, 80-100 for
     /// KITTI); other fields as [`Default`].
     pub fn for_max_depth(max_depth: f32) -> Self {
-        IpBasicConfig { max_depth, ..Default::default() }
+        IpBasicConfig {
+            max_depth,
+            ..Default::default()
+        }
     }
 }
 
@@ -61,17 +67,29 @@ impl IpBasicConfig {
 /// ("no valid depth points").
 pub fn complete(sparse: &DepthMap, cfg: &IpBasicConfig) -> Result<DepthMap> {
     if !(cfg.max_depth.is_finite() && cfg.max_depth > 0.0) {
-        return Err(Error::Invalid(format!("ipbasic: max_depth must be positive and finite, got {}", cfg.max_depth)));
+        return Err(Error::Invalid(format!(
+            "ipbasic: max_depth must be positive and finite, got {}",
+            cfg.max_depth
+        )));
     }
     let (w, h) = (sparse.width, sparse.height);
     let observed = |d: f32| d.is_finite() && d > EPS;
-    let max_obs = sparse.data.iter().copied().filter(|&d| observed(d)).fold(f32::NAN, f32::max);
+    let max_obs = sparse
+        .data
+        .iter()
+        .copied()
+        .filter(|&d| observed(d))
+        .fold(f32::NAN, f32::max);
     if max_obs.is_nan() {
         return Err(no_points(sparse));
     }
     // Inverted values are then in [1, C - EPS), never mistaken for empty.
     let c = cfg.max_depth.max(max_obs + 1.0);
-    let inv: Vec<f32> = sparse.data.iter().map(|&d| if observed(d) { c - d } else { 0.0 }).collect();
+    let inv: Vec<f32> = sparse
+        .data
+        .iter()
+        .map(|&d| if observed(d) { c - d } else { 0.0 })
+        .collect();
 
     let mut m = dilate_diamond5(&inv, w, h);
     m = erode_square(&dilate_square(&m, w, h, 2), w, h, 2);
@@ -84,7 +102,8 @@ pub fn complete(sparse: &DepthMap, cfg: &IpBasicConfig) -> Result<DepthMap> {
     fill_empty_from(&mut m, &d31);
     if m.iter().any(|&v| v <= EPS) {
         let filled: Vec<bool> = m.iter().map(|&v| v > EPS).collect();
-        let src = nearest_sources(w, h, &filled).expect("at least one observed pixel survives dilation");
+        let src =
+            nearest_sources(w, h, &filled).expect("at least one observed pixel survives dilation");
         m = src.iter().map(|&i| m[i as usize]).collect();
     }
     m = median5(&m, w, h);
@@ -94,7 +113,10 @@ pub fn complete(sparse: &DepthMap, cfg: &IpBasicConfig) -> Result<DepthMap> {
             *v = b;
         }
     }
-    let out = m.into_iter().map(|v| if v > EPS { c - v } else { 0.0 }).collect();
+    let out = m
+        .into_iter()
+        .map(|v| if v > EPS { c - v } else { 0.0 })
+        .collect();
     DepthMap::new(w, h, out)
 }
 
@@ -176,17 +198,26 @@ fn erode_square(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
 /// Each 1D pass pads with `init` and doubles window widths (2, 4, 8, ...): a window of width L is
 /// `op` of two overlapping power-of-two windows, which is exact for idempotent ops. Every step is
 /// an elementwise op over whole rows, so it vectorises, and the cost is O(log r) per pixel.
-fn separable(src: &[f32], w: usize, h: usize, r: usize, init: f32, op: impl Fn(f32, f32) -> f32 + Sync + Copy) -> Vec<f32> {
+fn separable(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: usize,
+    init: f32,
+    op: impl Fn(f32, f32) -> f32 + Sync + Copy,
+) -> Vec<f32> {
     if w == 0 || h == 0 {
         return Vec::new();
     }
     let mut tmp = vec![0.0f32; w * h];
-    tmp.par_chunks_mut(w).enumerate().for_each_init(Vec::new, |scratch, (y, row)| {
-        let mut padded = vec![init; w + 2 * r];
-        padded[r..r + w].copy_from_slice(&src[y * w..(y + 1) * w]);
-        window_1d(&padded, 1, 2 * r + 1, op, scratch);
-        row.copy_from_slice(&scratch[..w]);
-    });
+    tmp.par_chunks_mut(w)
+        .enumerate()
+        .for_each_init(Vec::new, |scratch, (y, row)| {
+            let mut padded = vec![init; w + 2 * r];
+            padded[r..r + w].copy_from_slice(&src[y * w..(y + 1) * w]);
+            window_1d(&padded, 1, 2 * r + 1, op, scratch);
+            row.copy_from_slice(&scratch[..w]);
+        });
     // Columns: the same doubling with "elements" that are whole rows (stride w).
     let mut padded = vec![init; w * (h + 2 * r)];
     padded[r * w..(r + h) * w].copy_from_slice(&tmp);
@@ -198,19 +229,34 @@ fn separable(src: &[f32], w: usize, h: usize, r: usize, init: f32, op: impl Fn(f
 
 /// `out[i] = op(x[i], x[i + s], ..., x[i + (len - 1) s])` for all i with the window inside `x`
 /// (`s` = `stride`), by doubling; `out` has `x.len() - (len - 1) s` values.
-fn window_1d(x: &[f32], stride: usize, len: usize, op: impl Fn(f32, f32) -> f32 + Copy, out: &mut Vec<f32>) {
+fn window_1d(
+    x: &[f32],
+    stride: usize,
+    len: usize,
+    op: impl Fn(f32, f32) -> f32 + Copy,
+    out: &mut Vec<f32>,
+) {
     let n_out = x.len() - (len - 1) * stride;
     let mut cur = x.to_vec();
     let mut width = 1;
     while 2 * width <= len {
         let shift = width * stride;
-        let next: Vec<f32> = cur.iter().zip(&cur[shift..]).map(|(&a, &b)| op(a, b)).collect();
+        let next: Vec<f32> = cur
+            .iter()
+            .zip(&cur[shift..])
+            .map(|(&a, &b)| op(a, b))
+            .collect();
         cur = next;
         width *= 2;
     }
     let shift = (len - width) * stride;
     out.clear();
-    out.extend(cur[..n_out].iter().zip(&cur[shift..shift + n_out]).map(|(&a, &b)| op(a, b)));
+    out.extend(
+        cur[..n_out]
+            .iter()
+            .zip(&cur[shift..shift + n_out])
+            .map(|(&a, &b)| op(a, b)),
+    );
 }
 
 /// Empty pixels of `m` take the value of `from`.
@@ -342,7 +388,9 @@ fn gaussian5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     tmp.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         let s = &src[y * w..(y + 1) * w];
         for (x, o) in row.iter_mut().enumerate() {
-            *o = (0..5).map(|k| K[k] * s[reflect101(x as i64 + k as i64 - 2, w)]).sum();
+            *o = (0..5)
+                .map(|k| K[k] * s[reflect101(x as i64 + k as i64 - 2, w)])
+                .sum();
         }
     });
     let mut out = vec![0.0f32; w * h];
@@ -371,7 +419,11 @@ mod tests {
             }
         }
         let d = complete(&s, &IpBasicConfig::default()).unwrap();
-        assert!(d.data.iter().all(|&v| (v - 12.5).abs() < 1e-4), "{:?}", &d.data[..8]);
+        assert!(
+            d.data.iter().all(|&v| (v - 12.5).abs() < 1e-4),
+            "{:?}",
+            &d.data[..8]
+        );
     }
 
     #[test]
@@ -385,7 +437,14 @@ mod tests {
             s.set(x, y, plane(x, y));
         }
         for extrapolate in [false, true] {
-            let d = complete(&s, &IpBasicConfig { max_depth: 20.0, extrapolate }).unwrap();
+            let d = complete(
+                &s,
+                &IpBasicConfig {
+                    max_depth: 20.0,
+                    extrapolate,
+                },
+            )
+            .unwrap();
             assert_eq!(d.count_valid(), w * h, "no holes left");
             for y in 0..h {
                 for x in 0..w {
@@ -406,7 +465,11 @@ mod tests {
         s.set(5, 5, 3.0);
         s.set(190, 45, 30.0);
         let d = complete(&s, &IpBasicConfig::for_max_depth(10.0)).unwrap();
-        assert!(d.data.iter().all(|&v| (3.0 - 1e-3..=30.0 + 1e-3).contains(&v)));
+        assert!(
+            d.data
+                .iter()
+                .all(|&v| (3.0 - 1e-3..=30.0 + 1e-3).contains(&v))
+        );
         // max_depth 10 is below the 30 m point: it is kept, not dropped.
         assert!((d.get(199, 49) - 30.0).abs() < 1e-3);
     }
@@ -423,15 +486,25 @@ mod tests {
 
     #[test]
     fn errors_name_the_problem() {
-        let err = complete(&DepthMap::zeros(5, 5), &IpBasicConfig::default()).unwrap_err().to_string();
-        assert!(err.contains("no valid depth points") && err.contains("5x5"), "{err}");
+        let err = complete(&DepthMap::zeros(5, 5), &IpBasicConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("no valid depth points") && err.contains("5x5"),
+            "{err}"
+        );
         let s = DepthMap::new(2, 1, vec![0.05, f32::INFINITY]).unwrap();
         assert!(complete(&s, &IpBasicConfig::default()).is_err());
         let s = DepthMap::new(1, 1, vec![2.0]).unwrap();
-        let err = complete(&s, &IpBasicConfig::for_max_depth(f32::NAN)).unwrap_err().to_string();
+        let err = complete(&s, &IpBasicConfig::for_max_depth(f32::NAN))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("NaN"), "{err}");
         // A one-pixel map works (edge handling with n = 1).
-        assert_eq!(complete(&s, &IpBasicConfig::default()).unwrap().data, vec![2.0]);
+        assert_eq!(
+            complete(&s, &IpBasicConfig::default()).unwrap().data,
+            vec![2.0]
+        );
     }
 
     /// Timing at KITTI's cropped size; run with
@@ -473,7 +546,10 @@ mod tests {
             std::hint::black_box(gaussian5(&m, w, h));
             let t4 = t.elapsed().as_secs_f64() * 1e3;
             println!("median {t1:.1} d31 {t2:.1} diamond {t3:.1} gauss {t4:.1}");
-            println!("{w}x{h}, {n} points, {} threads: ipbasic {ipb:.1} ms, nearest {nn:.1} ms", rayon::current_num_threads());
+            println!(
+                "{w}x{h}, {n} points, {} threads: ipbasic {ipb:.1} ms, nearest {nn:.1} ms",
+                rayon::current_num_threads()
+            );
         }
     }
 
@@ -482,30 +558,48 @@ mod tests {
         let (w, h) = (13, 9);
         let mut rng = Rng::new(11);
         let src: Vec<f32> = (0..w * h).map(|_| (rng.below(20) as f32) * 0.5).collect();
-        let at = |x: i64, y: i64| src[y.clamp(0, h as i64 - 1) as usize * w + x.clamp(0, w as i64 - 1) as usize];
+        let at = |x: i64, y: i64| {
+            src[y.clamp(0, h as i64 - 1) as usize * w + x.clamp(0, w as i64 - 1) as usize]
+        };
         let med = median5(&src, w, h);
         let d7 = dilate_square(&src, w, h, 3);
         let e5 = erode_square(&src, w, h, 2);
         let dd = dilate_diamond5(&src, w, h);
         for y in 0..h as i64 {
             for x in 0..w as i64 {
-                let mut win: Vec<f32> = (-2..=2).flat_map(|dy| (-2..=2).map(move |dx| (dx, dy))).map(|(dx, dy)| at(x + dx, y + dy)).collect();
+                let mut win: Vec<f32> = (-2..=2)
+                    .flat_map(|dy| (-2..=2).map(move |dx| (dx, dy)))
+                    .map(|(dx, dy)| at(x + dx, y + dy))
+                    .collect();
                 win.sort_by(f32::total_cmp);
                 let i = y as usize * w + x as usize;
                 assert_eq!(med[i], win[12], "median at ({x}, {y})");
                 let inside = |r: i64| {
-                    (-r..=r).flat_map(move |dy| (-r..=r).map(move |dx| (x + dx, y + dy)))
+                    (-r..=r)
+                        .flat_map(move |dy| (-r..=r).map(move |dx| (x + dx, y + dy)))
                         .filter(|&(a, b)| a >= 0 && b >= 0 && a < w as i64 && b < h as i64)
                         .map(|(a, b)| src[b as usize * w + a as usize])
                 };
-                assert_eq!(d7[i], inside(3).fold(f32::NEG_INFINITY, f32::max), "dilate at ({x}, {y})");
-                assert_eq!(e5[i], inside(2).fold(f32::INFINITY, f32::min), "erode at ({x}, {y})");
+                assert_eq!(
+                    d7[i],
+                    inside(3).fold(f32::NEG_INFINITY, f32::max),
+                    "dilate at ({x}, {y})"
+                );
+                assert_eq!(
+                    e5[i],
+                    inside(2).fold(f32::INFINITY, f32::min),
+                    "erode at ({x}, {y})"
+                );
                 let diamond = DIAMOND5
                     .iter()
                     .map(|&(dx, dy)| (x + dx as i64, y + dy as i64))
                     .filter(|&(a, b)| a >= 0 && b >= 0 && a < w as i64 && b < h as i64)
                     .map(|(a, b)| src[b as usize * w + a as usize]);
-                assert_eq!(dd[i], diamond.fold(f32::NEG_INFINITY, f32::max), "diamond at ({x}, {y})");
+                assert_eq!(
+                    dd[i],
+                    diamond.fold(f32::NEG_INFINITY, f32::max),
+                    "diamond at ({x}, {y})"
+                );
             }
         }
         // A full sort network for 25 inputs sorts; the pruned one still finds every median.

@@ -42,7 +42,9 @@ impl Baseline {
     pub fn complete(&self, sparse: &DepthMap, max_depth: f32) -> Result<DepthMap> {
         match self {
             Baseline::Nearest => nearest::fill(sparse),
-            Baseline::IpBasic => ipbasic::complete(sparse, &ipbasic::IpBasicConfig::for_max_depth(max_depth)),
+            Baseline::IpBasic => {
+                ipbasic::complete(sparse, &ipbasic::IpBasicConfig::for_max_depth(max_depth))
+            }
         }
     }
 }
@@ -58,10 +60,17 @@ impl std::str::FromStr for Baseline {
 
     /// Parses a [`Baseline::name`]; the error lists the valid names.
     fn from_str(s: &str) -> Result<Self> {
-        Baseline::ALL.into_iter().find(|b| b.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = Baseline::ALL.iter().map(|b| b.name()).collect();
-            Error::spec(s, "baseline", format!("unknown baseline, expected one of {}", names.join(", ")))
-        })
+        Baseline::ALL
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Baseline::ALL.iter().map(|b| b.name()).collect();
+                Error::spec(
+                    s,
+                    "baseline",
+                    format!("unknown baseline, expected one of {}", names.join(", ")),
+                )
+            })
     }
 }
 
@@ -75,7 +84,10 @@ mod tests {
             assert_eq!(b.name().parse::<Baseline>().unwrap(), b);
         }
         let err = "bilateral".parse::<Baseline>().unwrap_err().to_string();
-        assert!(err.contains("bilateral") && err.contains("nearest, ipbasic"), "{err}");
+        assert!(
+            err.contains("bilateral") && err.contains("nearest, ipbasic"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -86,8 +98,17 @@ mod tests {
         for b in Baseline::ALL {
             let dense = b.complete(&sparse, 80.0).unwrap();
             assert_eq!((dense.width, dense.height), (20, 10));
-            assert!(dense.data.iter().all(|&d| d >= 5.0 - 1e-3 && d <= 9.0 + 1e-3), "{b}");
-            let err = b.complete(&DepthMap::zeros(4, 4), 80.0).unwrap_err().to_string();
+            assert!(
+                dense
+                    .data
+                    .iter()
+                    .all(|&d| d >= 5.0 - 1e-3 && d <= 9.0 + 1e-3),
+                "{b}"
+            );
+            let err = b
+                .complete(&DepthMap::zeros(4, 4), 80.0)
+                .unwrap_err()
+                .to_string();
             assert!(err.contains("no valid depth points"), "{b}: {err}");
         }
     }

@@ -17,14 +17,22 @@ use rayon::prelude::*;
 /// # Errors
 /// [`Error::Invalid`] "no valid depth points" when no pixel is observed.
 pub fn fill(sparse: &DepthMap) -> Result<DepthMap> {
-    let observed: Vec<bool> = sparse.data.iter().map(|&d| d.is_finite() && d > 0.0).collect();
-    let src = nearest_sources(sparse.width, sparse.height, &observed).ok_or_else(|| no_points(sparse))?;
+    let observed: Vec<bool> = sparse
+        .data
+        .iter()
+        .map(|&d| d.is_finite() && d > 0.0)
+        .collect();
+    let src =
+        nearest_sources(sparse.width, sparse.height, &observed).ok_or_else(|| no_points(sparse))?;
     let data = src.iter().map(|&i| sparse.data[i as usize]).collect();
     DepthMap::new(sparse.width, sparse.height, data)
 }
 
 pub(crate) fn no_points(sparse: &DepthMap) -> Error {
-    Error::Invalid(format!("no valid depth points in the {}x{} sparse map", sparse.width, sparse.height))
+    Error::Invalid(format!(
+        "no valid depth points in the {}x{} sparse map",
+        sparse.width, sparse.height
+    ))
 }
 
 /// For each pixel (row-major) the index of the nearest pixel with `observed[i]`, or `None` when no
@@ -153,7 +161,12 @@ mod tests {
                 }
             }
             if sparse.count_valid() == 0 {
-                assert!(fill(&sparse).unwrap_err().to_string().contains("no valid depth points"));
+                assert!(
+                    fill(&sparse)
+                        .unwrap_err()
+                        .to_string()
+                        .contains("no valid depth points")
+                );
                 continue;
             }
             let obs: Vec<bool> = sparse.data.iter().map(|&d| d > 0.0).collect();
@@ -161,9 +174,19 @@ mod tests {
             let dense = fill(&sparse).unwrap();
             for i in 0..w * h {
                 let j = src[i] as usize;
-                assert!(obs[j], "trial {trial}: source {j} of pixel {i} not observed");
-                let (dx, dy) = ((j % w) as i64 - (i % w) as i64, (j / w) as i64 - (i / w) as i64);
-                assert_eq!(dx * dx + dy * dy, brute_min_d2(w, &obs, i), "trial {trial} {w}x{h} pixel {i}");
+                assert!(
+                    obs[j],
+                    "trial {trial}: source {j} of pixel {i} not observed"
+                );
+                let (dx, dy) = (
+                    (j % w) as i64 - (i % w) as i64,
+                    (j / w) as i64 - (i / w) as i64,
+                );
+                assert_eq!(
+                    dx * dx + dy * dy,
+                    brute_min_d2(w, &obs, i),
+                    "trial {trial} {w}x{h} pixel {i}"
+                );
                 assert_eq!(dense.data[i], sparse.data[j]);
                 if obs[i] {
                     assert_eq!(j, i);

@@ -12,7 +12,10 @@
 //! one. A frame without an intrinsics file uses the manifest's intrinsics. The file listing, not
 //! the manifest's counts, decides which frames exist.
 
-use super::{Dataset, InvalidDepth, Split, check_same_size, dataset_err, has_ext, read_intrinsics_txt, sorted_entries, stem, write_intrinsics_txt};
+use super::{
+    Dataset, InvalidDepth, Split, check_same_size, dataset_err, has_ext, read_intrinsics_txt,
+    sorted_entries, stem, write_intrinsics_txt,
+};
 use crate::error::{Error, Result};
 use crate::image::{DepthMap, Intrinsics, Rgb, Sample, write_atomic};
 use serde::{Deserialize, Serialize};
@@ -58,7 +61,8 @@ impl Manifest {
     pub fn read(root: &Path) -> Result<Manifest> {
         let path = root.join(MANIFEST);
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::format(&path, format!("not a valid manifest: {e}")))
+        serde_json::from_str(&text)
+            .map_err(|e| Error::format(&path, format!("not a valid manifest: {e}")))
     }
 }
 
@@ -82,10 +86,17 @@ impl FolderWriter {
     /// [`Error::Io`] when the folder cannot be created; [`Error::Invalid`] for a zero size.
     pub fn create(root: &Path, manifest: Manifest) -> Result<Self> {
         if manifest.width == 0 || manifest.height == 0 {
-            return Err(Error::Invalid(format!("manifest size {}x{} (WxH) must be non-zero", manifest.width, manifest.height)));
+            return Err(Error::Invalid(format!(
+                "manifest size {}x{} (WxH) must be non-zero",
+                manifest.width, manifest.height
+            )));
         }
         std::fs::create_dir_all(root).map_err(|e| Error::io(root, e))?;
-        Ok(FolderWriter { root: root.to_path_buf(), manifest, written: Mutex::new(Default::default()) })
+        Ok(FolderWriter {
+            root: root.to_path_buf(),
+            manifest,
+            written: Mutex::new(Default::default()),
+        })
     }
 
     /// Writes one frame to `split`, under the file stem `sample.id`: rgb, depth, sparse (if any)
@@ -97,7 +108,9 @@ impl FolderWriter {
     pub fn write(&self, split: Split, sample: &Sample) -> Result<()> {
         let id = &sample.id;
         if id.is_empty() || id.starts_with('.') || id.contains(['/', '\\']) {
-            return Err(Error::Invalid(format!("sample id `{id}` is not usable as a file name")));
+            return Err(Error::Invalid(format!(
+                "sample id `{id}` is not usable as a file name"
+            )));
         }
         let (w, h) = (self.manifest.width, self.manifest.height);
         if sample.rgb.width != w || sample.rgb.height != h {
@@ -106,7 +119,9 @@ impl FolderWriter {
                 sample.rgb.width, sample.rgb.height
             )));
         }
-        sample.depth.check_size(w, h, &format!("sample {id}: depth"))?;
+        sample
+            .depth
+            .check_size(w, h, &format!("sample {id}: depth"))?;
         if let Some(s) = &sample.sparse {
             s.check_size(w, h, &format!("sample {id}: sparse depth"))?;
         }
@@ -114,17 +129,27 @@ impl FolderWriter {
             let mut written = self.written.lock().expect("writer lock");
             let slot = &mut written[split as usize];
             if !slot.0.insert(id.clone()) {
-                return Err(Error::Invalid(format!("sample id `{id}` written twice to the {} split", split.dir_name())));
+                return Err(Error::Invalid(format!(
+                    "sample id `{id}` written twice to the {} split",
+                    split.dir_name()
+                )));
             }
             slot.1 += sample.sparse.is_some() as usize;
         }
         let dir = self.root.join(split.dir_name());
-        sample.rgb.write_png(&dir.join(IMAGE).join(format!("{id}.png")))?;
-        sample.depth.write_png16(&dir.join(DEPTH).join(format!("{id}.png")))?;
+        sample
+            .rgb
+            .write_png(&dir.join(IMAGE).join(format!("{id}.png")))?;
+        sample
+            .depth
+            .write_png16(&dir.join(DEPTH).join(format!("{id}.png")))?;
         if let Some(s) = &sample.sparse {
             s.write_png16(&dir.join(SPARSE).join(format!("{id}.png")))?;
         }
-        write_intrinsics_txt(&dir.join(INTRINSICS).join(format!("{id}.txt")), &sample.intrinsics)
+        write_intrinsics_txt(
+            &dir.join(INTRINSICS).join(format!("{id}.txt")),
+            &sample.intrinsics,
+        )
     }
 
     /// Writes `manifest.json` atomically with the number of frames written to each split, and
@@ -146,8 +171,13 @@ impl FolderWriter {
                 )));
             }
         }
-        let manifest = Manifest { train: written[0].0.len(), val: written[1].0.len(), ..self.manifest };
-        let json = serde_json::to_string_pretty(&manifest).expect("a manifest always serialises") + "\n";
+        let manifest = Manifest {
+            train: written[0].0.len(),
+            val: written[1].0.len(),
+            ..self.manifest
+        };
+        let json =
+            serde_json::to_string_pretty(&manifest).expect("a manifest always serialises") + "\n";
         write_atomic(&self.root.join(MANIFEST), json.as_bytes())?;
         Ok(manifest)
     }
@@ -186,31 +216,75 @@ impl FolderDataset {
         let dir = root.join(split.dir_name());
         let image_dir = dir.join(IMAGE);
         if !image_dir.is_dir() {
-            return Err(dataset_err(root, format!("no {} frames: {} does not exist", split.dir_name(), image_dir.display())));
+            return Err(dataset_err(
+                root,
+                format!(
+                    "no {} frames: {} does not exist",
+                    split.dir_name(),
+                    image_dir.display()
+                ),
+            ));
         }
         let has_sparse = dir.join(SPARSE).is_dir();
         let mut frames = Vec::new();
-        for rgb in sorted_entries(&image_dir)?.into_iter().filter(|p| has_ext(p, "png")) {
+        for rgb in sorted_entries(&image_dir)?
+            .into_iter()
+            .filter(|p| has_ext(p, "png"))
+        {
             let id = stem(&rgb);
             let need = |sub: &str, ext: &str| -> Result<PathBuf> {
                 let p = dir.join(sub).join(format!("{id}.{ext}"));
-                if p.is_file() { Ok(p) } else { Err(dataset_err(root, format!("frame {id}: {} is missing", p.display()))) }
+                if p.is_file() {
+                    Ok(p)
+                } else {
+                    Err(dataset_err(
+                        root,
+                        format!("frame {id}: {} is missing", p.display()),
+                    ))
+                }
             };
             let depth = need(DEPTH, "png")?;
-            let sparse = if has_sparse { Some(need(SPARSE, "png")?) } else { None };
+            let sparse = if has_sparse {
+                Some(need(SPARSE, "png")?)
+            } else {
+                None
+            };
             let intrinsics = match (need(INTRINSICS, "txt"), manifest.intrinsics) {
                 (Ok(p), _) => Some(p),
                 (Err(_), Some(_)) => None,
                 (Err(e), None) => {
-                    return Err(dataset_err(root, format!("{e}; and the manifest has no intrinsics to fall back on")));
+                    return Err(dataset_err(
+                        root,
+                        format!("{e}; and the manifest has no intrinsics to fall back on"),
+                    ));
                 }
             };
-            frames.push(FolderFrame { id, rgb, depth, sparse, intrinsics });
+            frames.push(FolderFrame {
+                id,
+                rgb,
+                depth,
+                sparse,
+                intrinsics,
+            });
         }
         if frames.is_empty() {
-            return Err(dataset_err(root, format!("no {} frames: {} has no .png files", split.dir_name(), image_dir.display())));
+            return Err(dataset_err(
+                root,
+                format!(
+                    "no {} frames: {} has no .png files",
+                    split.dir_name(),
+                    image_dir.display()
+                ),
+            ));
         }
-        Ok(FolderDataset { root: root.to_path_buf(), split, manifest, frames, has_sparse, invalid: InvalidDepth::default() })
+        Ok(FolderDataset {
+            root: root.to_path_buf(),
+            split,
+            manifest,
+            frames,
+            has_sparse,
+            invalid: InvalidDepth::default(),
+        })
     }
 
     /// The dataset's manifest.
@@ -237,7 +311,11 @@ impl Dataset for FolderDataset {
 
     fn get(&self, index: usize) -> Result<Sample> {
         let f = self.frames.get(index).ok_or_else(|| {
-            Error::Invalid(format!("frame index {index} out of range: {} has {} frames", self.describe(), self.frames.len()))
+            Error::Invalid(format!(
+                "frame index {index} out of range: {} has {} frames",
+                self.describe(),
+                self.frames.len()
+            ))
         })?;
         let rgb = Rgb::read_png(&f.rgb)?;
         let (w, h) = (rgb.width, rgb.height);
@@ -257,7 +335,13 @@ impl Dataset for FolderDataset {
             Some(p) => read_intrinsics_txt(p)?,
             None => self.manifest.intrinsics.expect("checked at open"),
         };
-        Ok(Sample { rgb, depth, sparse, intrinsics, id: f.id.clone() })
+        Ok(Sample {
+            rgb,
+            depth,
+            sparse,
+            intrinsics,
+            id: f.id.clone(),
+        })
     }
 
     fn has_sparse(&self) -> bool {
@@ -271,7 +355,11 @@ impl Dataset for FolderDataset {
             self.root.display(),
             self.split.dir_name(),
             self.frames.len(),
-            if self.has_sparse { ", with sparse depth" } else { "" },
+            if self.has_sparse {
+                ", with sparse depth"
+            } else {
+                ""
+            },
             self.invalid.note()
         )
     }
@@ -285,17 +373,43 @@ pub(crate) mod tests {
     /// A small frame with distinct values everywhere: rgb8 codes, depth on the /256 grid, a few
     /// sparse points.
     pub(crate) fn sample(id: &str, w: usize, h: usize, with_sparse: bool) -> Sample {
-        let bytes: Vec<u8> = (0..3 * w * h).map(|i| ((i * 37 + id.len() * 11) % 256) as u8).collect();
+        let bytes: Vec<u8> = (0..3 * w * h)
+            .map(|i| ((i * 37 + id.len() * 11) % 256) as u8)
+            .collect();
         let rgb = Rgb::from_rgb8(w, h, &bytes).unwrap();
-        let depth = DepthMap::new(w, h, (0..w * h).map(|i| if i % 5 == 0 { 0.0 } else { (i as f32 * 13.0 + 256.0) / 256.0 }).collect()).unwrap();
+        let depth = DepthMap::new(
+            w,
+            h,
+            (0..w * h)
+                .map(|i| {
+                    if i % 5 == 0 {
+                        0.0
+                    } else {
+                        (i as f32 * 13.0 + 256.0) / 256.0
+                    }
+                })
+                .collect(),
+        )
+        .unwrap();
         let sparse = with_sparse.then(|| {
             let mut s = DepthMap::zeros(w, h);
             s.set(1, 1, depth.get(1, 1));
             s.set(w - 1, h - 1, depth.get(w - 1, h - 1));
             s
         });
-        let intrinsics = Intrinsics { fx: 50.25, fy: 51.5, cx: w as f32 / 2.0 - 0.5, cy: h as f32 / 2.0 - 0.5 };
-        Sample { rgb, depth, sparse, intrinsics, id: id.to_string() }
+        let intrinsics = Intrinsics {
+            fx: 50.25,
+            fy: 51.5,
+            cx: w as f32 / 2.0 - 0.5,
+            cy: h as f32 / 2.0 - 0.5,
+        };
+        Sample {
+            rgb,
+            depth,
+            sparse,
+            intrinsics,
+            id: id.to_string(),
+        }
     }
 
     pub(crate) fn manifest(w: usize, h: usize) -> Manifest {
@@ -303,7 +417,12 @@ pub(crate) mod tests {
             kind: "user".into(),
             width: w,
             height: h,
-            intrinsics: Some(Intrinsics { fx: 10.0, fy: 10.0, cx: 3.0, cy: 2.0 }),
+            intrinsics: Some(Intrinsics {
+                fx: 10.0,
+                fy: 10.0,
+                cx: 3.0,
+                cy: 2.0,
+            }),
             lidar: Some("planes=1".into()),
             generator: None,
             seed: Some(7),
@@ -316,11 +435,19 @@ pub(crate) mod tests {
     fn writer_reader_round_trip_is_bit_exact() {
         let dir = tempfile::tempdir().unwrap();
         let writer = FolderWriter::create(dir.path(), manifest(6, 4)).unwrap();
-        let train: Vec<Sample> = ["b", "a", "c"].iter().map(|id| sample(id, 6, 4, true)).collect();
+        let train: Vec<Sample> = ["b", "a", "c"]
+            .iter()
+            .map(|id| sample(id, 6, 4, true))
+            .collect();
         // Parallel writes through &self.
         use rayon::prelude::*;
-        train.par_iter().try_for_each(|s| writer.write(Split::Train, s)).unwrap();
-        writer.write(Split::Val, &sample("v0", 6, 4, false)).unwrap();
+        train
+            .par_iter()
+            .try_for_each(|s| writer.write(Split::Train, s))
+            .unwrap();
+        writer
+            .write(Split::Val, &sample("v0", 6, 4, false))
+            .unwrap();
         let m = writer.finish().unwrap();
         assert_eq!((m.train, m.val), (3, 1));
         assert_eq!(Manifest::read(dir.path()).unwrap(), m);
@@ -341,7 +468,11 @@ pub(crate) mod tests {
         let val = open(dir.path().to_str().unwrap(), Split::Val).unwrap();
         assert_eq!(val.len(), 1);
         assert!(!val.has_sparse());
-        assert!(val.describe().starts_with("folder (user)") && val.describe().contains("1 frames"), "{}", val.describe());
+        assert!(
+            val.describe().starts_with("folder (user)") && val.describe().contains("1 frames"),
+            "{}",
+            val.describe()
+        );
         assert!(val.get(0).unwrap().sparse.is_none());
         assert!(val.get(1).is_err());
     }
@@ -354,25 +485,51 @@ pub(crate) mod tests {
         w.finish().unwrap();
         std::fs::remove_file(dir.path().join("val/intrinsics/x.txt")).unwrap();
         let ds = FolderDataset::open(dir.path(), Split::Val).unwrap();
-        assert_eq!(ds.get(0).unwrap().intrinsics, Intrinsics { fx: 10.0, fy: 10.0, cx: 3.0, cy: 2.0 });
+        assert_eq!(
+            ds.get(0).unwrap().intrinsics,
+            Intrinsics {
+                fx: 10.0,
+                fy: 10.0,
+                cx: 3.0,
+                cy: 2.0
+            }
+        );
         // Without the manifest's, the missing file is an error naming it.
         let mut m = Manifest::read(dir.path()).unwrap();
         m.intrinsics = None;
-        std::fs::write(dir.path().join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
-        let e = FolderDataset::open(dir.path(), Split::Val).unwrap_err().to_string();
-        assert!(e.contains("x.txt is missing") && e.contains("no intrinsics"), "{e}");
+        std::fs::write(
+            dir.path().join("manifest.json"),
+            serde_json::to_string(&m).unwrap(),
+        )
+        .unwrap();
+        let e = FolderDataset::open(dir.path(), Split::Val)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("x.txt is missing") && e.contains("no intrinsics"),
+            "{e}"
+        );
     }
 
     #[test]
     fn writer_rejects_bad_ids_sizes_duplicates_and_mixed_sparse() {
         let dir = tempfile::tempdir().unwrap();
         let w = FolderWriter::create(dir.path(), manifest(6, 4)).unwrap();
-        let e = w.write(Split::Train, &sample("a/b", 6, 4, false)).unwrap_err().to_string();
+        let e = w
+            .write(Split::Train, &sample("a/b", 6, 4, false))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`a/b`"), "{e}");
-        let e = w.write(Split::Train, &sample("big", 7, 4, false)).unwrap_err().to_string();
+        let e = w
+            .write(Split::Train, &sample("big", 7, 4, false))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("7x4") && e.contains("6x4"), "{e}");
         w.write(Split::Train, &sample("a", 6, 4, true)).unwrap();
-        let e = w.write(Split::Train, &sample("a", 6, 4, true)).unwrap_err().to_string();
+        let e = w
+            .write(Split::Train, &sample("a", 6, 4, true))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("written twice"), "{e}");
         w.write(Split::Train, &sample("b", 6, 4, false)).unwrap();
         let e = w.finish().unwrap_err().to_string();
@@ -385,9 +542,14 @@ pub(crate) mod tests {
         let dir = tempfile::tempdir().unwrap();
         // No manifest.
         let e = FolderDataset::open(dir.path(), Split::Train).unwrap_err();
-        assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("manifest.json"), "{e}");
+        assert!(
+            matches!(e, Error::Io { .. }) && e.to_string().contains("manifest.json"),
+            "{e}"
+        );
         std::fs::write(dir.path().join("manifest.json"), "{\"kind\": 3}").unwrap();
-        let e = FolderDataset::open(dir.path(), Split::Train).unwrap_err().to_string();
+        let e = FolderDataset::open(dir.path(), Split::Train)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a valid manifest"), "{e}");
 
         let w = FolderWriter::create(dir.path(), manifest(6, 4)).unwrap();
@@ -397,9 +559,15 @@ pub(crate) mod tests {
         w.finish().unwrap();
         // Empty split.
         let e = FolderDataset::open(dir.path(), Split::Val).unwrap_err();
-        assert!(matches!(e, Error::Dataset { .. }) && e.to_string().contains("no val frames"), "{e}");
+        assert!(
+            matches!(e, Error::Dataset { .. }) && e.to_string().contains("no val frames"),
+            "{e}"
+        );
         std::fs::create_dir_all(dir.path().join("val/image")).unwrap();
-        let e = open(dir.path().to_str().unwrap(), Split::Val).err().unwrap().to_string();
+        let e = open(dir.path().to_str().unwrap(), Split::Val)
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("has no .png files"), "{e}");
 
         let t = dir.path().join("train");
@@ -407,22 +575,45 @@ pub(crate) mod tests {
         std::fs::write(t.join("groundtruth_depth/b.png"), b"not a png").unwrap();
         let ds = FolderDataset::open(dir.path(), Split::Train).unwrap();
         let e = ds.get(1).unwrap_err().to_string();
-        assert!(e.contains("groundtruth_depth/b.png") && e.contains("not a readable PNG"), "{e}");
+        assert!(
+            e.contains("groundtruth_depth/b.png") && e.contains("not a readable PNG"),
+            "{e}"
+        );
         // Depth of another size.
-        DepthMap::zeros(5, 4).write_png16(&t.join("groundtruth_depth/b.png")).unwrap();
+        DepthMap::zeros(5, 4)
+            .write_png16(&t.join("groundtruth_depth/b.png"))
+            .unwrap();
         let e = ds.get(1).unwrap_err().to_string();
-        assert!(e.contains("b.png") && e.contains("5x4") && e.contains("6x4"), "{e}");
+        assert!(
+            e.contains("b.png") && e.contains("5x4") && e.contains("6x4"),
+            "{e}"
+        );
         // Sparse of another size.
-        sample("b", 6, 4, false).depth.write_png16(&t.join("groundtruth_depth/b.png")).unwrap();
-        DepthMap::zeros(6, 3).write_png16(&t.join("velodyne_raw/b.png")).unwrap();
+        sample("b", 6, 4, false)
+            .depth
+            .write_png16(&t.join("groundtruth_depth/b.png"))
+            .unwrap();
+        DepthMap::zeros(6, 3)
+            .write_png16(&t.join("velodyne_raw/b.png"))
+            .unwrap();
         let e = ds.get(1).unwrap_err().to_string();
-        assert!(e.contains("velodyne_raw/b.png") && e.contains("sparse depth is 6x3"), "{e}");
+        assert!(
+            e.contains("velodyne_raw/b.png") && e.contains("sparse depth is 6x3"),
+            "{e}"
+        );
         // Missing files are found at open.
         std::fs::remove_file(t.join("velodyne_raw/a.png")).unwrap();
-        let e = FolderDataset::open(dir.path(), Split::Train).unwrap_err().to_string();
-        assert!(e.contains("frame a") && e.contains("velodyne_raw/a.png is missing"), "{e}");
+        let e = FolderDataset::open(dir.path(), Split::Train)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("frame a") && e.contains("velodyne_raw/a.png is missing"),
+            "{e}"
+        );
         std::fs::remove_file(t.join("groundtruth_depth/a.png")).unwrap();
-        let e = FolderDataset::open(dir.path(), Split::Train).unwrap_err().to_string();
+        let e = FolderDataset::open(dir.path(), Split::Train)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("groundtruth_depth/a.png is missing"), "{e}");
     }
 }

@@ -76,16 +76,27 @@ pub enum Format {
 
 impl Format {
     /// Every format with its name in `DIR:name` specs.
-    pub const ALL: [(Format, &'static str); 3] = [(Format::Folder, "folder"), (Format::Nyu, "nyu"), (Format::Kitti, "kitti")];
+    pub const ALL: [(Format, &'static str); 3] = [
+        (Format::Folder, "folder"),
+        (Format::Nyu, "nyu"),
+        (Format::Kitti, "kitti"),
+    ];
 
     /// The name used in `DIR:name` specs.
     pub fn name(self) -> &'static str {
-        Format::ALL.iter().find(|(f, _)| *f == self).map(|(_, n)| *n).expect("every format is listed")
+        Format::ALL
+            .iter()
+            .find(|(f, _)| *f == self)
+            .map(|(_, n)| *n)
+            .expect("every format is listed")
     }
 
     /// The format called `name`, if any.
     pub fn from_name(name: &str) -> Option<Format> {
-        Format::ALL.iter().find(|(_, n)| *n == name).map(|(f, _)| *f)
+        Format::ALL
+            .iter()
+            .find(|(_, n)| *n == name)
+            .map(|(f, _)| *f)
     }
 
     /// Guesses the format of the dataset at `root`: `manifest.json` -> folder; an `.h5` file in a
@@ -109,7 +120,12 @@ impl Format {
                 if child.join("proj_depth").is_dir() {
                     return Ok(Format::Kitti);
                 }
-                if child.is_dir() && sorted_entries(&child).unwrap_or_default().iter().any(|f| has_ext(f, "h5")) {
+                if child.is_dir()
+                    && sorted_entries(&child)
+                        .unwrap_or_default()
+                        .iter()
+                        .any(|f| has_ext(f, "h5"))
+                {
                     return Ok(Format::Nyu);
                 }
             }
@@ -130,16 +146,20 @@ impl Format {
 /// [`Error::Dataset`] for an unknown format name, a missing folder or an undetectable layout.
 pub fn resolve(spec: &str) -> Result<(PathBuf, Format)> {
     let (root, format) = match spec.rsplit_once(':') {
-        Some((dir, fmt)) if !dir.is_empty() && !fmt.contains(['/', '\\']) => match Format::from_name(fmt) {
-            Some(f) => (PathBuf::from(dir), Some(f)),
-            None if Path::new(spec).exists() => (PathBuf::from(spec), None),
-            None => {
-                return Err(dataset_err(
-                    Path::new(dir),
-                    format!("unknown dataset format `{fmt}` (expected one of: folder, nyu, kitti)"),
-                ));
+        Some((dir, fmt)) if !dir.is_empty() && !fmt.contains(['/', '\\']) => {
+            match Format::from_name(fmt) {
+                Some(f) => (PathBuf::from(dir), Some(f)),
+                None if Path::new(spec).exists() => (PathBuf::from(spec), None),
+                None => {
+                    return Err(dataset_err(
+                        Path::new(dir),
+                        format!(
+                            "unknown dataset format `{fmt}` (expected one of: folder, nyu, kitti)"
+                        ),
+                    ));
+                }
             }
-        },
+        }
         _ => (PathBuf::from(spec), None),
     };
     if !root.is_dir() {
@@ -179,7 +199,11 @@ pub fn parse_size(spec: &str) -> Result<(usize, usize)> {
         match s.trim().parse::<usize>() {
             Ok(0) => Err(Error::spec(spec, field, "must be > 0")),
             Ok(v) => Ok(v),
-            Err(_) => Err(Error::spec(spec, field, format!("`{s}` is not a whole number"))),
+            Err(_) => Err(Error::spec(
+                spec,
+                field,
+                format!("`{s}` is not a whole number"),
+            )),
         }
     };
     Ok((part(h, "height")?, part(w, "width")?))
@@ -194,18 +218,35 @@ pub fn read_intrinsics_txt(path: &Path) -> Result<Intrinsics> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let k = text
         .split_whitespace()
-        .map(|t| t.parse::<f32>().map_err(|_| Error::format(path, format!("`{t}` is not a number"))))
+        .map(|t| {
+            t.parse::<f32>()
+                .map_err(|_| Error::format(path, format!("`{t}` is not a number")))
+        })
         .collect::<Result<Vec<f32>>>()?;
     if k.len() != 9 {
-        return Err(Error::format(path, format!("expected the 9 numbers of K (row-major), found {}", k.len())));
+        return Err(Error::format(
+            path,
+            format!("expected the 9 numbers of K (row-major), found {}", k.len()),
+        ));
     }
-    Intrinsics::from_matrix(&k).ok_or_else(|| Error::format(path, format!("fx and fy must be > 0, found {} and {}", k[0], k[4])))
+    Intrinsics::from_matrix(&k).ok_or_else(|| {
+        Error::format(
+            path,
+            format!("fx and fy must be > 0, found {} and {}", k[0], k[4]),
+        )
+    })
 }
 
 /// Writes K row-major as 9 floats on one line (the inverse of [`read_intrinsics_txt`]), atomically.
 /// Uses Rust's shortest round-trip float formatting, so reading back is exact.
 pub fn write_intrinsics_txt(path: &Path, k: &Intrinsics) -> Result<()> {
-    let line = k.to_matrix().iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(" ") + "\n";
+    let line = k
+        .to_matrix()
+        .iter()
+        .map(|v| format!("{v:?}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+        + "\n";
     crate::image::write_atomic(path, line.as_bytes())
 }
 
@@ -237,7 +278,10 @@ impl InvalidDepth {
 }
 
 pub(crate) fn dataset_err(root: &Path, problem: impl Into<String>) -> Error {
-    Error::Dataset { root: root.to_path_buf(), problem: problem.into() }
+    Error::Dataset {
+        root: root.to_path_buf(),
+        problem: problem.into(),
+    }
 }
 
 /// The entries of a folder sorted by name; an I/O error names the folder.
@@ -253,20 +297,34 @@ pub(crate) fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// True when `path` ends in `.ext` and is not hidden (so a writer's temporary files are skipped).
 pub(crate) fn has_ext(path: &Path, ext: &str) -> bool {
-    path.extension().is_some_and(|e| e == ext) && !path.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
+    path.extension().is_some_and(|e| e == ext)
+        && !path
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with('.'))
 }
 
 /// The file stem as a String (lossy).
 pub(crate) fn stem(path: &Path) -> String {
-    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }
 
 /// Checks that a frame's depth (and sparse) maps match its rgb size; the error names `path`.
-pub(crate) fn check_same_size(path: &Path, what: &str, map: &DepthMap, width: usize, height: usize) -> Result<()> {
+pub(crate) fn check_same_size(
+    path: &Path,
+    what: &str,
+    map: &DepthMap,
+    width: usize,
+    height: usize,
+) -> Result<()> {
     if map.width != width || map.height != height {
         return Err(Error::format(
             path,
-            format!("{what} is {}x{} but the rgb image is {width}x{height} (WxH)", map.width, map.height),
+            format!(
+                "{what} is {}x{} but the rgb image is {width}x{height} (WxH)",
+                map.width, map.height
+            ),
         ));
     }
     Ok(())
@@ -292,11 +350,24 @@ mod tests {
     fn intrinsics_txt_round_trip_and_errors() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("k.txt");
-        let k = Intrinsics { fx: 721.5377, fy: 721.5377, cx: 596.5593, cy: 149.854 };
+        let k = Intrinsics {
+            fx: 721.5377,
+            fy: 721.5377,
+            cx: 596.5593,
+            cy: 149.854,
+        };
         write_intrinsics_txt(&p, &k).unwrap();
         assert_eq!(read_intrinsics_txt(&p).unwrap(), k);
         std::fs::write(&p, "1 0 2\n0 3 4\n0 0 1\n").unwrap();
-        assert_eq!(read_intrinsics_txt(&p).unwrap(), Intrinsics { fx: 1.0, fy: 3.0, cx: 2.0, cy: 4.0 });
+        assert_eq!(
+            read_intrinsics_txt(&p).unwrap(),
+            Intrinsics {
+                fx: 1.0,
+                fy: 3.0,
+                cx: 2.0,
+                cy: 4.0
+            }
+        );
         std::fs::write(&p, "1 0 2 0 3").unwrap();
         let e = read_intrinsics_txt(&p).unwrap_err().to_string();
         assert!(e.contains("k.txt") && e.contains("found 5"), "{e}");
@@ -304,7 +375,10 @@ mod tests {
         let e = read_intrinsics_txt(&p).unwrap_err().to_string();
         assert!(e.contains("`x` is not a number"), "{e}");
         let e = read_intrinsics_txt(&dir.path().join("none.txt")).unwrap_err();
-        assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("none.txt"), "{e}");
+        assert!(
+            matches!(e, Error::Io { .. }) && e.to_string().contains("none.txt"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -312,20 +386,35 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let missing = dir.path().join("nope");
         let e = open(missing.to_str().unwrap(), Split::Train).err().unwrap();
-        assert!(matches!(e, Error::Dataset { .. }) && e.to_string().contains("does not exist"), "{e}");
+        assert!(
+            matches!(e, Error::Dataset { .. }) && e.to_string().contains("does not exist"),
+            "{e}"
+        );
         let spec = format!("{}:tfrecord", dir.path().display());
         let e = open(&spec, Split::Train).err().unwrap().to_string();
         assert!(e.contains("unknown dataset format `tfrecord`"), "{e}");
         // An empty folder has no recognisable layout.
-        let e = open(dir.path().to_str().unwrap(), Split::Train).err().unwrap().to_string();
-        assert!(e.contains("unknown dataset format") && e.contains("DIR:folder"), "{e}");
+        let e = open(dir.path().to_str().unwrap(), Split::Train)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("unknown dataset format") && e.contains("DIR:folder"),
+            "{e}"
+        );
         assert_eq!(Format::from_name("nyu"), Some(Format::Nyu));
         // A colon that is part of an existing folder's name.
         let odd = dir.path().join("run:1");
         std::fs::create_dir_all(&odd).unwrap();
         std::fs::write(odd.join("manifest.json"), "{}").unwrap();
-        assert_eq!(resolve(odd.to_str().unwrap()).unwrap(), (odd.clone(), Format::Folder));
-        assert_eq!(resolve(&format!("{}:kitti", odd.display())).unwrap(), (odd, Format::Kitti));
+        assert_eq!(
+            resolve(odd.to_str().unwrap()).unwrap(),
+            (odd.clone(), Format::Folder)
+        );
+        assert_eq!(
+            resolve(&format!("{}:kitti", odd.display())).unwrap(),
+            (odd, Format::Kitti)
+        );
         assert_eq!(Format::Kitti.name(), "kitti");
     }
 }

@@ -48,11 +48,23 @@ pub enum Sparsifier {
 impl Sparsifier {
     /// The spec forms, with a one-line description each (for CLI help).
     pub const SPECS: [(&'static str, &'static str); 6] = [
-        ("dataset", "the dataset's own sparse depth (e.g. KITTI velodyne_raw)"),
+        (
+            "dataset",
+            "the dataset's own sparse depth (e.g. KITTI velodyne_raw)",
+        ),
         ("uniform:N", "exactly N random valid ground-truth pixels"),
-        ("bernoulli:N", "each valid pixel with probability N / n_valid (sparse-to-dense)"),
-        ("lidar[:SPEC]", "a simulated planar LIDAR (see docs/lidar.md)"),
-        ("band:N[,ROWS]", "N random points of a horizontal band (default height / 8 rows)"),
+        (
+            "bernoulli:N",
+            "each valid pixel with probability N / n_valid (sparse-to-dense)",
+        ),
+        (
+            "lidar[:SPEC]",
+            "a simulated planar LIDAR (see docs/lidar.md)",
+        ),
+        (
+            "band:N[,ROWS]",
+            "N random points of a horizontal band (default height / 8 rows)",
+        ),
         ("lines:K", "all valid pixels of K evenly spaced rows"),
     ];
 
@@ -70,18 +82,32 @@ impl Sparsifier {
         let count = |text: Option<&str>, field: &str| -> Result<usize> {
             let t = text.map(str::trim).unwrap_or("");
             if t.is_empty() {
-                return Err(Error::spec(spec, field, format!("missing; write e.g. `{kind}:200`")));
+                return Err(Error::spec(
+                    spec,
+                    field,
+                    format!("missing; write e.g. `{kind}:200`"),
+                ));
             }
             match t.parse::<usize>() {
                 Ok(0) => Err(Error::spec(spec, field, "must be > 0")),
                 Ok(n) => Ok(n),
-                Err(_) => Err(Error::spec(spec, field, format!("`{t}` is not a whole number"))),
+                Err(_) => Err(Error::spec(
+                    spec,
+                    field,
+                    format!("`{t}` is not a whole number"),
+                )),
             }
         };
         Ok(match kind {
             "dataset" => match arg {
                 None => Sparsifier::Dataset,
-                Some(a) => return Err(Error::spec(spec, "dataset", format!("takes no argument, got `{a}`"))),
+                Some(a) => {
+                    return Err(Error::spec(
+                        spec,
+                        "dataset",
+                        format!("takes no argument, got `{a}`"),
+                    ));
+                }
             },
             "uniform" => Sparsifier::Uniform(count(arg, "points")?),
             "bernoulli" => Sparsifier::Bernoulli(count(arg, "points")?),
@@ -96,7 +122,14 @@ impl Sparsifier {
             "lines" => Sparsifier::Lines(count(arg, "lines")?),
             other => {
                 let known: Vec<&str> = Self::SPECS.iter().map(|(s, _)| *s).collect();
-                return Err(Error::spec(spec, "kind", format!("unknown sparsifier `{other}` (expected one of {})", known.join(", "))));
+                return Err(Error::spec(
+                    spec,
+                    "kind",
+                    format!(
+                        "unknown sparsifier `{other}` (expected one of {})",
+                        known.join(", ")
+                    ),
+                ));
             }
         })
     }
@@ -118,7 +151,11 @@ impl Sparsifier {
                 let s = sample.sparse.as_ref().ok_or_else(|| {
                     Error::Invalid(format!("sample {}: the `dataset` sparsifier needs the dataset's own sparse depth, and this frame has none", sample.id))
                 })?;
-                s.check_size(gt.width, gt.height, &format!("sample {}: sparse depth", sample.id))?;
+                s.check_size(
+                    gt.width,
+                    gt.height,
+                    &format!("sample {}: sparse depth", sample.id),
+                )?;
                 Ok(s.clone())
             }
             Sparsifier::Uniform(n) => {
@@ -133,7 +170,9 @@ impl Sparsifier {
                 let kept: Vec<usize> = valid.into_iter().filter(|_| rng.chance(p)).collect();
                 Ok(keep(gt, &kept))
             }
-            Sparsifier::Lidar(spec) => lidar::simulate_from_depth(spec, gt, &sample.intrinsics, rng),
+            Sparsifier::Lidar(spec) => {
+                lidar::simulate_from_depth(spec, gt, &sample.intrinsics, rng)
+            }
             Sparsifier::Band { points, rows } => {
                 let (src, what) = source(sample)?;
                 let (lo, hi) = row_extent(src).ok_or_else(|| no_valid_err(sample, what))?;
@@ -141,7 +180,11 @@ impl Sparsifier {
                 let y0 = ((lo + hi) / 2).saturating_sub(r / 2).min(src.height - r);
                 let valid = valid_indices(src, y0, y0 + r);
                 if valid.is_empty() {
-                    return Err(Error::Invalid(format!("sample {}: no valid {what} depth in rows {y0}..{}", sample.id, y0 + r)));
+                    return Err(Error::Invalid(format!(
+                        "sample {}: no valid {what} depth in rows {y0}..{}",
+                        sample.id,
+                        y0 + r
+                    )));
                 }
                 Ok(keep(src, &choose(valid, *points, rng)))
             }
@@ -171,7 +214,10 @@ impl fmt::Display for Sparsifier {
                 s => write!(f, "lidar:{s}"),
             },
             Sparsifier::Band { points, rows: None } => write!(f, "band:{points}"),
-            Sparsifier::Band { points, rows: Some(r) } => write!(f, "band:{points},{r}"),
+            Sparsifier::Band {
+                points,
+                rows: Some(r),
+            } => write!(f, "band:{points},{r}"),
             Sparsifier::Lines(k) => write!(f, "lines:{k}"),
         }
     }
@@ -188,7 +234,11 @@ impl std::str::FromStr for Sparsifier {
 fn source(sample: &Sample) -> Result<(&DepthMap, &'static str)> {
     match &sample.sparse {
         Some(s) => {
-            s.check_size(sample.depth.width, sample.depth.height, &format!("sample {}: sparse depth", sample.id))?;
+            s.check_size(
+                sample.depth.width,
+                sample.depth.height,
+                &format!("sample {}: sparse depth", sample.id),
+            )?;
             Ok((s, "sparse"))
         }
         None => Ok((&sample.depth, "ground truth")),
@@ -196,11 +246,18 @@ fn source(sample: &Sample) -> Result<(&DepthMap, &'static str)> {
 }
 
 fn no_valid_err(sample: &Sample, what: &str) -> Error {
-    Error::Invalid(format!("sample {}: no valid {what} depth to sample from", sample.id))
+    Error::Invalid(format!(
+        "sample {}: no valid {what} depth to sample from",
+        sample.id
+    ))
 }
 
 fn no_valid(valid: &[usize], sample: &Sample, what: &str) -> Result<()> {
-    if valid.is_empty() { Err(no_valid_err(sample, what)) } else { Ok(()) }
+    if valid.is_empty() {
+        Err(no_valid_err(sample, what))
+    } else {
+        Ok(())
+    }
 }
 
 /// Indices of valid pixels in rows `y0..y1`.
@@ -211,7 +268,11 @@ fn valid_indices(map: &DepthMap, y0: usize, y1: usize) -> Vec<usize> {
 
 /// First and last row holding a valid pixel.
 fn row_extent(map: &DepthMap) -> Option<(usize, usize)> {
-    let has = |y: &usize| map.data[y * map.width..(y + 1) * map.width].iter().any(|&d| d > 0.0);
+    let has = |y: &usize| {
+        map.data[y * map.width..(y + 1) * map.width]
+            .iter()
+            .any(|&d| d > 0.0)
+    };
     let lo = (0..map.height).find(has)?;
     let hi = (0..map.height).rev().find(has)?;
     Some((lo, hi))
@@ -223,7 +284,9 @@ fn line_rows(lo: usize, hi: usize, k: usize) -> Vec<usize> {
         return vec![(lo + hi) / 2];
     }
     let span = (hi - lo) as f64;
-    let mut rows: Vec<usize> = (0..k).map(|i| lo + (i as f64 * span / (k - 1) as f64).round() as usize).collect();
+    let mut rows: Vec<usize> = (0..k)
+        .map(|i| lo + (i as f64 * span / (k - 1) as f64).round() as usize)
+        .collect();
     rows.dedup();
     rows
 }
@@ -258,12 +321,25 @@ mod tests {
     /// rows 0-1 and 9 all invalid: rows 2..=8 hold 15 valid pixels each, 105 in all.
     fn sample(sparse: Option<DepthMap>) -> Sample {
         let (w, h) = (20, 10);
-        let data = (0..w * h).map(|i| if i % 4 == 0 || i / w < 2 || i / w == 9 { 0.0 } else { 1.0 + i as f32 / 1000.0 }).collect();
+        let data = (0..w * h)
+            .map(|i| {
+                if i % 4 == 0 || i / w < 2 || i / w == 9 {
+                    0.0
+                } else {
+                    1.0 + i as f32 / 1000.0
+                }
+            })
+            .collect();
         Sample {
             rgb: Rgb::zeros(w, h),
             depth: DepthMap::new(w, h, data).unwrap(),
             sparse,
-            intrinsics: Intrinsics { fx: 10.0, fy: 10.0, cx: 9.5, cy: 4.5 },
+            intrinsics: Intrinsics {
+                fx: 10.0,
+                fy: 10.0,
+                cx: 9.5,
+                cy: 4.5,
+            },
             id: "frame7".into(),
         }
     }
@@ -275,7 +351,10 @@ mod tests {
     }
 
     fn run(spec: &str, s: &Sample, seed: u64) -> DepthMap {
-        Sparsifier::parse(spec).unwrap().apply(s, &mut Rng::new(seed)).unwrap()
+        Sparsifier::parse(spec)
+            .unwrap()
+            .apply(s, &mut Rng::new(seed))
+            .unwrap()
     }
 
     #[test]
@@ -289,9 +368,18 @@ mod tests {
         assert_ne!(a, run("uniform:30", &s, 2));
         // More than available: all of them.
         assert_eq!(run("uniform:500", &s, 1), s.depth);
-        let empty = Sample { depth: DepthMap::zeros(20, 10), ..s };
-        let e = Sparsifier::Uniform(5).apply(&empty, &mut Rng::new(1)).unwrap_err().to_string();
-        assert!(e.contains("frame7") && e.contains("no valid ground truth"), "{e}");
+        let empty = Sample {
+            depth: DepthMap::zeros(20, 10),
+            ..s
+        };
+        let e = Sparsifier::Uniform(5)
+            .apply(&empty, &mut Rng::new(1))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("frame7") && e.contains("no valid ground truth"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -318,22 +406,38 @@ mod tests {
         assert_eq!(m.count_valid(), 10);
         assert_subset_of(&m, &s.depth);
         for (i, &d) in m.data.iter().enumerate() {
-            assert!(d == 0.0 || (4..=6).contains(&(i / 20)), "point in row {}", i / 20);
+            assert!(
+                d == 0.0 || (4..=6).contains(&(i / 20)),
+                "point in row {}",
+                i / 20
+            );
         }
         assert_eq!(run("band:100,3", &s, 5).count_valid(), 45);
         assert_ne!(m, run("band:10,3", &s, 6));
         // Default rows = 10 / 8 = 1: row 5 only (15 valid pixels).
         let one = run("band:100", &s, 5);
         assert_eq!(one.count_valid(), 15);
-        assert!(one.data.iter().enumerate().all(|(i, &d)| d == 0.0 || i / 20 == 5));
+        assert!(
+            one.data
+                .iter()
+                .enumerate()
+                .all(|(i, &d)| d == 0.0 || i / 20 == 5)
+        );
         // With a sparse channel, points come from it: here 4 points in rows 0 and 9, so the band
         // of 3 rows is centred on row 4 (rows 3..=5) and holds none of them.
         let mut sp = DepthMap::zeros(20, 10);
         for (x, y) in [(1, 0), (3, 0), (5, 9), (7, 9)] {
             sp.set(x, y, 9.0);
         }
-        let e = Sparsifier::parse("band:2,3").unwrap().apply(&sample(Some(sp.clone())), &mut Rng::new(0)).unwrap_err().to_string();
-        assert!(e.contains("frame7") && e.contains("no valid sparse depth in rows 3..6"), "{e}");
+        let e = Sparsifier::parse("band:2,3")
+            .unwrap()
+            .apply(&sample(Some(sp.clone())), &mut Rng::new(0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("frame7") && e.contains("no valid sparse depth in rows 3..6"),
+            "{e}"
+        );
         let all = run("band:9,10", &sample(Some(sp.clone())), 0);
         assert_eq!(all, sp);
     }
@@ -364,9 +468,15 @@ mod tests {
         let mut sp = DepthMap::zeros(20, 10);
         sp.set(3, 3, 4.25);
         assert_eq!(run("dataset", &sample(Some(sp.clone())), 0), sp);
-        let e = Sparsifier::Dataset.apply(&sample(None), &mut Rng::new(0)).unwrap_err().to_string();
+        let e = Sparsifier::Dataset
+            .apply(&sample(None), &mut Rng::new(0))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sample frame7") && e.contains("has none"), "{e}");
-        assert!(Sparsifier::Dataset.needs_dataset_sparse() && !Sparsifier::Lines(2).needs_dataset_sparse());
+        assert!(
+            Sparsifier::Dataset.needs_dataset_sparse()
+                && !Sparsifier::Lines(2).needs_dataset_sparse()
+        );
     }
 
     #[test]
@@ -376,16 +486,27 @@ mod tests {
             assert_eq!(s.to_string(), spec);
             assert_eq!(Sparsifier::parse(&s.to_string()).unwrap(), s);
         }
-        assert_eq!(Sparsifier::parse("lidar:").unwrap(), Sparsifier::Lidar(LidarSpec::default()));
+        assert_eq!(
+            Sparsifier::parse("lidar:").unwrap(),
+            Sparsifier::Lidar(LidarSpec::default())
+        );
         let e = Sparsifier::parse("lidar:bogus=1").unwrap_err();
-        assert!(matches!(&e, Error::Spec { field, .. } if field == "bogus"), "{e}");
+        assert!(
+            matches!(&e, Error::Spec { field, .. } if field == "bogus"),
+            "{e}"
+        );
         // A wall 3 m away: the level plane 10 cm below the camera lands just below the centre row.
         let (w, h) = (64, 48);
         let s = Sample {
             rgb: Rgb::zeros(w, h),
             depth: DepthMap::new(w, h, vec![3.0; w * h]).unwrap(),
             sparse: None,
-            intrinsics: Intrinsics { fx: 50.0, fy: 50.0, cx: 31.5, cy: 23.5 },
+            intrinsics: Intrinsics {
+                fx: 50.0,
+                fy: 50.0,
+                cx: 31.5,
+                cy: 23.5,
+            },
             id: "wall".into(),
         };
         let sp = Sparsifier::parse("lidar").unwrap();
@@ -397,13 +518,29 @@ mod tests {
 
     #[test]
     fn specs_round_trip_and_errors_name_the_field() {
-        for spec in ["dataset", "uniform:200", "bernoulli:500", "band:200", "band:200,16", "lines:3"] {
+        for spec in [
+            "dataset",
+            "uniform:200",
+            "bernoulli:500",
+            "band:200",
+            "band:200,16",
+            "lines:3",
+        ] {
             let s = Sparsifier::parse(spec).unwrap();
             assert_eq!(s.to_string(), spec);
             assert_eq!(Sparsifier::parse(&s.to_string()).unwrap(), s);
         }
-        assert_eq!(Sparsifier::parse(" uniform: 7 ").unwrap(), Sparsifier::Uniform(7));
-        assert_eq!(Sparsifier::parse("band:5,2").unwrap(), Sparsifier::Band { points: 5, rows: Some(2) });
+        assert_eq!(
+            Sparsifier::parse(" uniform: 7 ").unwrap(),
+            Sparsifier::Uniform(7)
+        );
+        assert_eq!(
+            Sparsifier::parse("band:5,2").unwrap(),
+            Sparsifier::Band {
+                points: 5,
+                rows: Some(2)
+            }
+        );
         for (spec, field, problem) in [
             ("uniform:abc", "points", "`abc` is not a whole number"),
             ("uniform:0", "points", "must be > 0"),
@@ -417,7 +554,11 @@ mod tests {
             ("dataset:1", "dataset", "takes no argument"),
         ] {
             match Sparsifier::parse(spec) {
-                Err(Error::Spec { spec: s, field: f, problem: p }) => {
+                Err(Error::Spec {
+                    spec: s,
+                    field: f,
+                    problem: p,
+                }) => {
                     assert_eq!((s.as_str(), f.as_str()), (spec, field));
                     assert!(p.contains(problem), "{spec}: {p}");
                 }
@@ -425,6 +566,9 @@ mod tests {
             }
         }
         let e = Sparsifier::parse("foo:3").unwrap_err().to_string();
-        assert!(e.starts_with("bad spec `foo:3`: kind:") && e.contains("uniform:N"), "{e}");
+        assert!(
+            e.starts_with("bad spec `foo:3`: kind:") && e.contains("uniform:N"),
+            "{e}"
+        );
     }
 }

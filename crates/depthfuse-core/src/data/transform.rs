@@ -85,7 +85,12 @@ pub enum ColorOp {
 impl TransformParams {
     /// No augmentation: scale 1, no rotation, flip or jitter.
     pub fn identity() -> Self {
-        TransformParams { scale: 1.0, angle_deg: 0.0, flip: false, jitter: Vec::new() }
+        TransformParams {
+            scale: 1.0,
+            angle_deg: 0.0,
+            flip: false,
+            jitter: Vec::new(),
+        }
     }
 }
 
@@ -101,7 +106,13 @@ impl TransformConfig {
     pub fn nyu(train: bool) -> Self {
         let (height, width) = NYU_CROP;
         let base = if train { 250.0 / 480.0 } else { 240.0 / 480.0 };
-        TransformConfig { height, width, base_scale: Some(base), anchor: CropAnchor::Center, ..Self::augment(train) }
+        TransformConfig {
+            height,
+            width,
+            base_scale: Some(base),
+            anchor: CropAnchor::Center,
+            ..Self::augment(train)
+        }
     }
 
     /// KITTI: no resize, bottom crop to `height` x `width` (usually [`KITTI_CROP`]); train adds
@@ -123,7 +134,13 @@ impl TransformConfig {
     /// Any size (folder data): resize by the smallest factor that covers `height` x `width`, crop
     /// at `anchor`; train adds the NYU-style scale U(1, 1.5), rotation U(-5, 5) deg, flip and jitter.
     pub fn fit(height: usize, width: usize, train: bool, anchor: CropAnchor) -> Self {
-        TransformConfig { height, width, base_scale: None, anchor, ..Self::augment(train) }
+        TransformConfig {
+            height,
+            width,
+            base_scale: None,
+            anchor,
+            ..Self::augment(train)
+        }
     }
 
     fn augment(train: bool) -> Self {
@@ -149,16 +166,24 @@ impl TransformConfig {
         let bad = |what: String| Err(Error::Invalid(format!("transform config: {what}")));
         let (lo, hi) = self.scale_range;
         if self.height == 0 || self.width == 0 {
-            return bad(format!("output size {}x{} (HxW) must be non-zero", self.height, self.width));
+            return bad(format!(
+                "output size {}x{} (HxW) must be non-zero",
+                self.height, self.width
+            ));
         }
         if let Some(b) = self.base_scale.filter(|b| !(b.is_finite() && *b > 0.0)) {
             return bad(format!("base_scale {b} must be > 0"));
         }
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
-            return bad(format!("scale_range ({lo}, {hi}) must satisfy 0 < lo <= hi"));
+            return bad(format!(
+                "scale_range ({lo}, {hi}) must satisfy 0 < lo <= hi"
+            ));
         }
         if !(self.rotate_deg >= 0.0 && self.jitter >= 0.0) {
-            return bad(format!("rotate_deg {} and jitter {} must be >= 0", self.rotate_deg, self.jitter));
+            return bad(format!(
+                "rotate_deg {} and jitter {} must be >= 0",
+                self.rotate_deg, self.jitter
+            ));
         }
         Ok(())
     }
@@ -171,8 +196,16 @@ impl TransformConfig {
             return TransformParams::identity();
         }
         let (lo, hi) = self.scale_range;
-        let scale = if hi > lo { rng.range(lo as f64, hi as f64) as f32 } else { lo };
-        let angle_deg = if self.rotate_deg > 0.0 { rng.range(-self.rotate_deg as f64, self.rotate_deg as f64) as f32 } else { 0.0 };
+        let scale = if hi > lo {
+            rng.range(lo as f64, hi as f64) as f32
+        } else {
+            lo
+        };
+        let angle_deg = if self.rotate_deg > 0.0 {
+            rng.range(-self.rotate_deg as f64, self.rotate_deg as f64) as f32
+        } else {
+            0.0
+        };
         let flip = self.flip && rng.chance(0.5);
         let mut jitter = Vec::new();
         if self.jitter > 0.0 {
@@ -182,7 +215,12 @@ impl TransformConfig {
             }
             rng.shuffle(&mut jitter);
         }
-        TransformParams { scale, angle_deg, flip, jitter }
+        TransformParams {
+            scale,
+            angle_deg,
+            flip,
+            jitter,
+        }
     }
 
     /// Draws the random choices from `rng` and applies them: a sample of exactly
@@ -206,12 +244,17 @@ impl TransformConfig {
         if w0 == 0 || h0 == 0 {
             return Err(Error::Invalid(format!("sample {}: empty image", sample.id)));
         }
-        sample.depth.check_size(w0, h0, &format!("sample {}: depth", sample.id))?;
+        sample
+            .depth
+            .check_size(w0, h0, &format!("sample {}: depth", sample.id))?;
         if let Some(s) = &sample.sparse {
             s.check_size(w0, h0, &format!("sample {}: sparse depth", sample.id))?;
         }
         if !(params.scale.is_finite() && params.scale > 0.0) {
-            return Err(Error::Invalid(format!("transform scale {} must be > 0", params.scale)));
+            return Err(Error::Invalid(format!(
+                "transform scale {} must be > 0",
+                params.scale
+            )));
         }
         let map = Affine::new(self, w0, h0, params);
         let mut rgb = warp_rgb(&sample.rgb, &map, self.width, self.height);
@@ -220,12 +263,24 @@ impl TransformConfig {
         }
         let inv_s = 1.0 / params.scale;
         let depth = warp_depth(&sample.depth, &map, self.width, self.height, inv_s);
-        let sparse = sample.sparse.as_ref().map(|s| splat_sparse(s, &map, self.width, self.height, inv_s));
-        let mut k = sample.intrinsics.scaled(map.s as f32, map.s as f32).cropped(map.x0 as f32, map.y0 as f32);
+        let sparse = sample
+            .sparse
+            .as_ref()
+            .map(|s| splat_sparse(s, &map, self.width, self.height, inv_s));
+        let mut k = sample
+            .intrinsics
+            .scaled(map.s as f32, map.s as f32)
+            .cropped(map.x0 as f32, map.y0 as f32);
         if params.flip {
             k = k.flipped(self.width);
         }
-        Ok(Sample { rgb, depth, sparse, intrinsics: k, id: sample.id })
+        Ok(Sample {
+            rgb,
+            depth,
+            sparse,
+            intrinsics: k,
+            id: sample.id,
+        })
     }
 }
 
@@ -254,7 +309,10 @@ impl Affine {
     fn new(cfg: &TransformConfig, w0: usize, h0: usize, p: &TransformParams) -> Self {
         let (w, h) = (cfg.width as f64, cfg.height as f64);
         let (w0, h0) = (w0 as f64, h0 as f64);
-        let base = cfg.base_scale.map(f64::from).unwrap_or_else(|| (h / h0).max(w / w0));
+        let base = cfg
+            .base_scale
+            .map(f64::from)
+            .unwrap_or_else(|| (h / h0).max(w / w0));
         let s = base * p.scale as f64;
         let (ws, hs) = (w0 * s, h0 * s);
         let x0 = ((ws - w) / 2.0).round();
@@ -286,7 +344,11 @@ impl Affine {
 
     /// Target (u, v) -> source (x, y): unflip, uncrop, unrotate, unscale.
     fn inverse(&self, u: f64, v: f64) -> (f64, f64) {
-        let u = if self.flip { self.width as f64 - 1.0 - u } else { u };
+        let u = if self.flip {
+            self.width as f64 - 1.0 - u
+        } else {
+            u
+        };
         let (dx, dy) = (u + self.x0 - self.c.0, v + self.y0 - self.c.1);
         let xs = self.c.0 + self.cos * dx + self.sin * dy;
         let ys = self.c.1 - self.sin * dx + self.cos * dy;
@@ -295,10 +357,20 @@ impl Affine {
 
     /// Source (x, y) -> target (u, v): scale, rotate, crop, flip.
     fn forward(&self, x: f64, y: f64) -> (f64, f64) {
-        let (dx, dy) = ((x + 0.5) * self.s - 0.5 - self.c.0, (y + 0.5) * self.s - 0.5 - self.c.1);
+        let (dx, dy) = (
+            (x + 0.5) * self.s - 0.5 - self.c.0,
+            (y + 0.5) * self.s - 0.5 - self.c.1,
+        );
         let u = self.c.0 + self.cos * dx - self.sin * dy - self.x0;
         let v = self.c.1 + self.sin * dx + self.cos * dy - self.y0;
-        (if self.flip { self.width as f64 - 1.0 - u } else { u }, v)
+        (
+            if self.flip {
+                self.width as f64 - 1.0 - u
+            } else {
+                u
+            },
+            v,
+        )
     }
 }
 
@@ -328,7 +400,12 @@ fn warp_rgb(src: &Rgb, m: &Affine, w: usize, h: usize) -> Rgb {
             let x1 = (xi + 1).min(w0 - 1);
             let y1 = (yi + 1).min(h0 - 1);
             let (i00, i01, i10, i11) = (yi * w0 + xi, yi * w0 + x1, y1 * w0 + xi, y1 * w0 + x1);
-            let (w00, w01, w10, w11) = ((1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy);
+            let (w00, w01, w10, w11) = (
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            );
             let o = v * w + u;
             r[o] = sr[i00] * w00 + sr[i01] * w01 + sr[i10] * w10 + sr[i11] * w11;
             g[o] = sg[i00] * w00 + sg[i01] * w01 + sg[i10] * w10 + sg[i11] * w11;
@@ -392,10 +469,16 @@ fn jitter(img: &mut Rgb, op: ColorOp, f: f32) {
     let (r, rest) = img.data.split_at_mut(n);
     let (g, b) = rest.split_at_mut(n);
     match op {
-        ColorOp::Brightness => img.data.iter_mut().for_each(|v| *v = (*v * f).clamp(0.0, 1.0)),
+        ColorOp::Brightness => img
+            .data
+            .iter_mut()
+            .for_each(|v| *v = (*v * f).clamp(0.0, 1.0)),
         ColorOp::Contrast => {
-            let mean = (0..n).map(|i| grey(r[i], g[i], b[i]) as f64).sum::<f64>() as f32 / n.max(1) as f32;
-            img.data.iter_mut().for_each(|v| *v = ((*v - mean) * f + mean).clamp(0.0, 1.0));
+            let mean =
+                (0..n).map(|i| grey(r[i], g[i], b[i]) as f64).sum::<f64>() as f32 / n.max(1) as f32;
+            img.data
+                .iter_mut()
+                .for_each(|v| *v = ((*v - mean) * f + mean).clamp(0.0, 1.0));
         }
         ColorOp::Saturation => {
             for i in 0..n {
@@ -422,28 +505,55 @@ mod tests {
         for y in 0..h {
             for x in 0..w {
                 for c in 0..3 {
-                    rgb.set(c, x, y, (c + 1) as f32 * (0.001 * x as f32 + 0.0007 * y as f32));
+                    rgb.set(
+                        c,
+                        x,
+                        y,
+                        (c + 1) as f32 * (0.001 * x as f32 + 0.0007 * y as f32),
+                    );
                 }
                 depth.set(x, y, 1.0 + x as f32 / 100.0 + y as f32);
             }
         }
-        Sample { rgb, depth, sparse: None, intrinsics: nyu_intrinsics(w, h), id: "ramp".into() }
+        Sample {
+            rgb,
+            depth,
+            sparse: None,
+            intrinsics: nyu_intrinsics(w, h),
+            id: "ramp".into(),
+        }
     }
 
     #[test]
     fn nyu_val_is_half_size_and_centre_crop() {
-        let out = TransformConfig::nyu(false).apply(ramp(640, 480), &mut Rng::new(0)).unwrap();
-        assert_eq!((out.rgb.width, out.rgb.height, out.depth.width, out.depth.height), (304, 228, 304, 228));
+        let out = TransformConfig::nyu(false)
+            .apply(ramp(640, 480), &mut Rng::new(0))
+            .unwrap();
+        assert_eq!(
+            (
+                out.rgb.width,
+                out.rgb.height,
+                out.depth.width,
+                out.depth.height
+            ),
+            (304, 228, 304, 228)
+        );
         // Scale 0.5 and crop offset (8, 6): target (u, v) samples source (2u + 16.5, 2v + 12.5).
         for (u, v) in [(0, 0), (303, 227), (100, 57)] {
             let (x, y) = (2.0 * u as f32 + 16.5, 2.0 * v as f32 + 12.5);
             for c in 0..3 {
                 let want = (c + 1) as f32 * (0.001 * x + 0.0007 * y);
-                assert!((out.rgb.get(c, u, v) - want).abs() < 1e-5, "rgb {c} at {u},{v}");
+                assert!(
+                    (out.rgb.get(c, u, v) - want).abs() < 1e-5,
+                    "rgb {c} at {u},{v}"
+                );
             }
             // Nearest rounds the half pixel up: source (2u + 17, 2v + 13).
             let want = 1.0 + (2 * u + 17) as f32 / 100.0 + (2 * v + 13) as f32;
-            assert!((out.depth.get(u, v) - want).abs() < 1e-5, "depth at {u},{v}");
+            assert!(
+                (out.depth.get(u, v) - want).abs() < 1e-5,
+                "depth at {u},{v}"
+            );
         }
         let k = out.intrinsics;
         let want = Intrinsics {
@@ -452,7 +562,12 @@ mod tests {
             cx: (NYU_INTRINSICS.cx + 0.5) / 2.0 - 0.5 - 8.0,
             cy: (NYU_INTRINSICS.cy + 0.5) / 2.0 - 0.5 - 6.0,
         };
-        assert!((k.fx - want.fx).abs() < 1e-4 && (k.cx - want.cx).abs() < 1e-4 && (k.cy - want.cy).abs() < 1e-4, "{k:?}");
+        assert!(
+            (k.fx - want.fx).abs() < 1e-4
+                && (k.cx - want.cx).abs() < 1e-4
+                && (k.cy - want.cy).abs() < 1e-4,
+            "{k:?}"
+        );
         assert!((k.cx - 154.541).abs() < 1e-3, "{k:?}");
     }
 
@@ -468,7 +583,9 @@ mod tests {
         }
         assert_eq!(out.intrinsics, s.intrinsics.cropped(5.0, 10.0));
         // A larger crop than the image pads with invalid depth instead of failing.
-        let big = TransformConfig::kitti(false, 34, 40).apply(s, &mut Rng::new(0)).unwrap();
+        let big = TransformConfig::kitti(false, 34, 40)
+            .apply(s, &mut Rng::new(0))
+            .unwrap();
         assert_eq!(big.depth.count_valid(), 40 * 30);
         assert!((0..40).all(|u| big.depth.get(u, 0) == 0.0 && big.depth.get(u, 4) > 0.0));
     }
@@ -495,7 +612,18 @@ mod tests {
             }
         }
         sparse.set(42, 14, 5.0);
-        Sample { rgb, depth, sparse: Some(sparse), intrinsics: Intrinsics { fx: 60.0, fy: 60.0, cx: 31.5, cy: 23.5 }, id: "m".into() }
+        Sample {
+            rgb,
+            depth,
+            sparse: Some(sparse),
+            intrinsics: Intrinsics {
+                fx: 60.0,
+                fy: 60.0,
+                cx: 31.5,
+                cy: 23.5,
+            },
+            id: "m".into(),
+        }
     }
 
     fn centroid(pts: impl Iterator<Item = (usize, usize)>) -> (f64, f64) {
@@ -511,7 +639,11 @@ mod tests {
 
     #[test]
     fn rgb_depth_and_sparse_stay_aligned_under_train_augmentation() {
-        let cfg = TransformConfig { rotate_deg: 10.0, jitter: 0.0, ..TransformConfig::fit(40, 56, true, CropAnchor::Center) };
+        let cfg = TransformConfig {
+            rotate_deg: 10.0,
+            jitter: 0.0,
+            ..TransformConfig::fit(40, 56, true, CropAnchor::Center)
+        };
         let (mut flipped, mut rotated) = (0, 0);
         for seed in 0..12 {
             let mut rng = Rng::new(seed);
@@ -521,8 +653,14 @@ mod tests {
             let out = cfg.apply_params(marked(), &p).unwrap();
             let (w, h) = (56, 40);
             let pix = (0..h).flat_map(|v| (0..w).map(move |u| (u, v)));
-            let d = centroid(pix.clone().filter(|&(u, v)| out.depth.get(u, v) * p.scale > 4.0));
-            let c = centroid(pix.clone().filter(|&(u, v)| out.rgb.get(0, u, v) > 0.6 && out.rgb.get(1, u, v) < 0.15));
+            let d = centroid(
+                pix.clone()
+                    .filter(|&(u, v)| out.depth.get(u, v) * p.scale > 4.0),
+            );
+            let c = centroid(
+                pix.clone()
+                    .filter(|&(u, v)| out.rgb.get(0, u, v) > 0.6 && out.rgb.get(1, u, v) < 0.15),
+            );
             let sp = out.sparse.as_ref().unwrap();
             let s: Vec<_> = pix.filter(|&(u, v)| sp.get(u, v) * p.scale > 4.0).collect();
             assert_eq!(s.len(), 1, "seed {seed}: {s:?}");
@@ -531,18 +669,32 @@ mod tests {
             let m = Affine::new(&cfg, 64, 48, &p);
             let want = m.forward(42.0, 14.0);
             for (what, got) in [("depth", d), ("rgb", c), ("sparse", s)] {
-                assert!((got.0 - want.0).abs() <= 0.75 && (got.1 - want.1).abs() <= 0.75, "seed {seed} {what}: {got:?} vs {want:?} ({p:?})");
+                assert!(
+                    (got.0 - want.0).abs() <= 0.75 && (got.1 - want.1).abs() <= 0.75,
+                    "seed {seed} {what}: {got:?} vs {want:?} ({p:?})"
+                );
             }
             // Depth divided by the scale.
-            assert!((out.depth.get(0, h - 1) * p.scale - 2.0).abs() < 1e-5 || out.depth.get(0, h - 1) == 0.0);
+            assert!(
+                (out.depth.get(0, h - 1) * p.scale - 2.0).abs() < 1e-5
+                    || out.depth.get(0, h - 1) == 0.0
+            );
         }
-        assert!(flipped > 2 && flipped < 10 && rotated > 4, "{flipped} flips, {rotated} rotations");
+        assert!(
+            flipped > 2 && flipped < 10 && rotated > 4,
+            "{flipped} flips, {rotated} rotations"
+        );
     }
 
     #[test]
     fn intrinsics_follow_resize_crop_and_flip() {
         let cfg = TransformConfig::fit(40, 56, true, CropAnchor::Bottom);
-        let p = TransformParams { scale: 1.3, angle_deg: 0.0, flip: true, jitter: vec![] };
+        let p = TransformParams {
+            scale: 1.3,
+            angle_deg: 0.0,
+            flip: true,
+            jitter: vec![],
+        };
         let mut s = marked();
         let k = s.intrinsics;
         // A 3D point projecting exactly onto source pixel (42, 14).
@@ -556,16 +708,25 @@ mod tests {
         // The flipped image shows the mirrored scene (camera x -> -x), which the new K describes.
         let (u, v) = (k2.fx * -x3 / z + k2.cx, k2.fy * y3 / z + k2.cy);
         let sp = out.sparse.unwrap();
-        let kept: Vec<_> = (0..40).flat_map(|v| (0..56).map(move |u| (u, v))).filter(|&(a, b)| sp.get(a, b) > 0.0).collect();
+        let kept: Vec<_> = (0..40)
+            .flat_map(|v| (0..56).map(move |u| (u, v)))
+            .filter(|&(a, b)| sp.get(a, b) > 0.0)
+            .collect();
         assert_eq!(kept.len(), 1);
-        assert!((kept[0].0 as f32 - u).abs() <= 0.5 && (kept[0].1 as f32 - v).abs() <= 0.5, "{kept:?} vs ({u}, {v})");
+        assert!(
+            (kept[0].0 as f32 - u).abs() <= 0.5 && (kept[0].1 as f32 - v).abs() <= 0.5,
+            "{kept:?} vs ({u}, {v})"
+        );
         // By hand: covering scale max(40/48, 56/64) = 0.875, times 1.3 = 1.1375; the resized image
         // is 72.8 x 54.6, so the crop starts at x0 = round(8.4) = 8, y0 = round(14.6) = 15.
         let s_tot = 0.875f32 * 1.3;
         assert!((k2.fx - 60.0 * s_tot).abs() < 1e-3);
         let cx = 55.0 - ((31.5 + 0.5) * s_tot - 0.5 - 8.0);
         let cy = (23.5 + 0.5) * s_tot - 0.5 - 15.0;
-        assert!((k2.cx - cx).abs() < 1e-3 && (k2.cy - cy).abs() < 1e-3, "{k2:?}");
+        assert!(
+            (k2.cx - cx).abs() < 1e-3 && (k2.cy - cy).abs() < 1e-3,
+            "{k2:?}"
+        );
         assert!((sp.get(kept[0].0, kept[0].1) - z / 1.3).abs() < 1e-6);
     }
 
@@ -579,7 +740,9 @@ mod tests {
             }
         }
         s.sparse = Some(sp);
-        let out = TransformConfig::nyu(false).apply(s, &mut Rng::new(0)).unwrap();
+        let out = TransformConfig::nyu(false)
+            .apply(s, &mut Rng::new(0))
+            .unwrap();
         // All 3500 points lie inside the crop and 4 target pixels apart: none is lost.
         let sp = out.sparse.unwrap();
         assert_eq!(sp.count_valid(), 3500);
@@ -600,34 +763,63 @@ mod tests {
         assert_eq!(p.jitter.len(), 3);
         assert!((1.0..1.5).contains(&p.scale) && p.angle_deg.abs() < 5.0);
         assert!(p.jitter.iter().all(|&(_, f)| (0.6..1.4).contains(&f)));
-        assert_eq!(TransformConfig::nyu(false).draw(&mut Rng::new(9)), TransformParams::identity());
+        assert_eq!(
+            TransformConfig::nyu(false).draw(&mut Rng::new(9)),
+            TransformParams::identity()
+        );
         // Brightness 0.5 halves, saturation 0 turns grey, contrast 0 gives the mean grey.
         let mut img = Rgb::new(2, 1, vec![0.2, 0.8, 0.4, 0.4, 0.6, 0.0]).unwrap();
         jitter(&mut img, ColorOp::Brightness, 0.5);
         assert_eq!(img.data, vec![0.1, 0.4, 0.2, 0.2, 0.3, 0.0]);
         jitter(&mut img, ColorOp::Saturation, 0.0);
         let g0 = 0.299 * 0.1 + 0.587 * 0.2 + 0.114 * 0.3;
-        assert!((img.data[0] - g0).abs() < 1e-6 && (img.data[2] - g0).abs() < 1e-6 && (img.data[4] - g0).abs() < 1e-6);
+        assert!(
+            (img.data[0] - g0).abs() < 1e-6
+                && (img.data[2] - g0).abs() < 1e-6
+                && (img.data[4] - g0).abs() < 1e-6
+        );
         jitter(&mut img, ColorOp::Contrast, 0.0);
         let g1 = 0.299 * 0.4 + 0.587 * 0.2;
         let mean = (g0 + g1) / 2.0;
-        assert!(img.data.iter().all(|v| (v - mean).abs() < 1e-6), "{:?}", img.data);
+        assert!(
+            img.data.iter().all(|v| (v - mean).abs() < 1e-6),
+            "{:?}",
+            img.data
+        );
     }
 
     #[test]
     fn bad_inputs_are_errors() {
         let mut s = ramp(8, 6);
         s.depth = DepthMap::zeros(8, 5);
-        let e = TransformConfig::fit(4, 4, false, CropAnchor::Center).apply(s, &mut Rng::new(0)).unwrap_err().to_string();
-        assert!(e.contains("sample ramp: depth is 8x5 but must be 8x6"), "{e}");
+        let e = TransformConfig::fit(4, 4, false, CropAnchor::Center)
+            .apply(s, &mut Rng::new(0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("sample ramp: depth is 8x5 but must be 8x6"),
+            "{e}"
+        );
         let mut s = ramp(8, 6);
         s.sparse = Some(DepthMap::zeros(7, 6));
-        let e = TransformConfig::fit(4, 4, false, CropAnchor::Center).apply(s, &mut Rng::new(0)).unwrap_err().to_string();
+        let e = TransformConfig::fit(4, 4, false, CropAnchor::Center)
+            .apply(s, &mut Rng::new(0))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sparse depth is 7x6"), "{e}");
-        let cfg = TransformConfig { scale_range: (1.5, 1.0), ..TransformConfig::fit(4, 4, true, CropAnchor::Center) };
-        let e = cfg.apply(ramp(8, 6), &mut Rng::new(0)).unwrap_err().to_string();
+        let cfg = TransformConfig {
+            scale_range: (1.5, 1.0),
+            ..TransformConfig::fit(4, 4, true, CropAnchor::Center)
+        };
+        let e = cfg
+            .apply(ramp(8, 6), &mut Rng::new(0))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("scale_range (1.5, 1)"), "{e}");
-        let e = TransformConfig::fit(0, 4, false, CropAnchor::Center).apply(ramp(8, 6), &mut Rng::new(0)).unwrap_err().to_string();
+        let e = TransformConfig::fit(0, 4, false, CropAnchor::Center)
+            .apply(ramp(8, 6), &mut Rng::new(0))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("0x4"), "{e}");
     }
 
@@ -655,7 +847,9 @@ mod tests {
             assert_eq!(out.depth.width, 304);
         }
         let rate = n as f64 / busy.as_secs_f64();
-        println!("transform: {rate:.0} samples/s (480x640 -> 228x304 with 6144 sparse points, one core)");
+        println!(
+            "transform: {rate:.0} samples/s (480x640 -> 228x304 with 6144 sparse points, one core)"
+        );
         assert!(rate > 100.0, "{rate}");
     }
 }

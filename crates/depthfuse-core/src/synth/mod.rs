@@ -74,7 +74,12 @@ impl SceneKind {
             SceneKind::Outdoor => (721.54, 1242.0, 375.0),
         };
         let s = (width as f32 / w0).max(height as f32 / h0);
-        Intrinsics { fx: f * s, fy: f * s, cx: (width as f32 - 1.0) / 2.0, cy: (height as f32 - 1.0) / 2.0 }
+        Intrinsics {
+            fx: f * s,
+            fy: f * s,
+            cx: (width as f32 - 1.0) / 2.0,
+            cy: (height as f32 - 1.0) / 2.0,
+        }
     }
 }
 
@@ -116,7 +121,15 @@ pub struct SynthConfig {
 impl SynthConfig {
     /// A config with the kind's preset LIDAR, sensor noise on and 20% of the scenes in val.
     pub fn new(kind: SceneKind, width: usize, height: usize, seed: u64) -> Self {
-        SynthConfig { kind, width, height, seed, lidar: kind.lidar(), sensor_noise: true, val_fraction: 0.2 }
+        SynthConfig {
+            kind,
+            width,
+            height,
+            seed,
+            lidar: kind.lidar(),
+            sensor_noise: true,
+            val_fraction: 0.2,
+        }
     }
 
     /// Checks sizes, the val fraction and the LIDAR.
@@ -126,10 +139,16 @@ impl SynthConfig {
     /// [`Error::Spec`] for a bad LIDAR.
     pub fn validate(&self) -> Result<()> {
         if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
-            return Err(Error::Invalid(format!("synth size {}x{} (HxW) must be 1..=16384 each", self.height, self.width)));
+            return Err(Error::Invalid(format!(
+                "synth size {}x{} (HxW) must be 1..=16384 each",
+                self.height, self.width
+            )));
         }
         if !(0.0..=1.0).contains(&self.val_fraction) {
-            return Err(Error::Invalid(format!("synth val_fraction {} must be in [0, 1]", self.val_fraction)));
+            return Err(Error::Invalid(format!(
+                "synth val_fraction {} must be in [0, 1]",
+                self.val_fraction
+            )));
         }
         self.lidar.validate()
     }
@@ -139,12 +158,20 @@ impl SynthConfig {
         let scene = (index / FRAMES_PER_SCENE) as u64;
         // A stream of its own, so the split does not move when the scene generator changes.
         let u = Rng::fork(self.seed ^ 0x5350_4c49_5400_0000, scene).uniform();
-        if u < self.val_fraction as f64 { Split::Val } else { Split::Train }
+        if u < self.val_fraction as f64 {
+            Split::Val
+        } else {
+            Split::Train
+        }
     }
 
     /// The id of frame `index`: `s<scene>_v<view>`, e.g. `s000123_v01`.
     pub fn id(index: usize) -> String {
-        format!("s{:06}_v{:02}", index / FRAMES_PER_SCENE, index % FRAMES_PER_SCENE)
+        format!(
+            "s{:06}_v{:02}",
+            index / FRAMES_PER_SCENE,
+            index % FRAMES_PER_SCENE
+        )
     }
 
     /// The scene of frame `index` and the view (camera pose) of that frame, without rendering.
@@ -164,7 +191,12 @@ impl SynthConfig {
                 (s, c)
             }
         };
-        let view = View { camera, intrinsics: self.kind.intrinsics(self.width, self.height), width: self.width, height: self.height };
+        let view = View {
+            camera,
+            intrinsics: self.kind.intrinsics(self.width, self.height),
+            width: self.width,
+            height: self.height,
+        };
         (scene, view)
     }
 }
@@ -200,7 +232,13 @@ pub fn try_render(cfg: &SynthConfig, index: usize) -> Result<Sample> {
     let (scene, view) = cfg.scene_and_view(index);
     let mut rng = Rng::fork(cfg.seed ^ 0x6e6f_6973_6500, index as u64);
     let frame = scene.render(&view, Some(&cfg.lidar), cfg.sensor_noise, &mut rng)?;
-    Ok(Sample { rgb: frame.rgb, depth: frame.depth, sparse: frame.sparse, intrinsics: view.intrinsics, id: SynthConfig::id(index) })
+    Ok(Sample {
+        rgb: frame.rgb,
+        depth: frame.depth,
+        sparse: frame.sparse,
+        intrinsics: view.intrinsics,
+        id: SynthConfig::id(index),
+    })
 }
 
 /// Renders frames `0..count` in parallel and writes them (rgb, depth, sparse) in the depthfuse
@@ -210,7 +248,12 @@ pub fn try_render(cfg: &SynthConfig, index: usize) -> Result<Sample> {
 ///
 /// # Errors
 /// An invalid config; any write error (the first one met).
-pub fn write_dataset(cfg: &SynthConfig, count: usize, out: &Path, progress: &(dyn Fn(usize) + Sync)) -> Result<Manifest> {
+pub fn write_dataset(
+    cfg: &SynthConfig,
+    count: usize,
+    out: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Manifest> {
     cfg.validate()?;
     let val = (0..count).filter(|&i| cfg.split(i) == Split::Val).count();
     let manifest = Manifest {
@@ -219,7 +262,11 @@ pub fn write_dataset(cfg: &SynthConfig, count: usize, out: &Path, progress: &(dy
         height: cfg.height,
         intrinsics: Some(cfg.kind.intrinsics(cfg.width, cfg.height)),
         lidar: Some(cfg.lidar.to_spec()),
-        generator: Some(format!("depthfuse synth {} v{}", cfg.kind, env!("CARGO_PKG_VERSION"))),
+        generator: Some(format!(
+            "depthfuse synth {} v{}",
+            cfg.kind,
+            env!("CARGO_PKG_VERSION")
+        )),
         seed: Some(cfg.seed),
         train: count - val,
         val,
@@ -246,7 +293,9 @@ pub fn bench(kind: SceneKind, width: usize, height: usize, frames: usize) -> Res
     let cfg = SynthConfig::new(kind, width, height, 1);
     cfg.validate()?;
     let start = std::time::Instant::now();
-    (0..frames).into_par_iter().try_for_each(|i| try_render(&cfg, i).map(|_| ()))?;
+    (0..frames)
+        .into_par_iter()
+        .try_for_each(|i| try_render(&cfg, i).map(|_| ()))?;
     Ok(frames as f64 / start.elapsed().as_secs_f64())
 }
 
@@ -262,8 +311,14 @@ mod tests {
     fn kind_parses_and_prints() {
         assert_eq!("indoor".parse::<SceneKind>().unwrap(), SceneKind::Indoor);
         assert_eq!("Outdoor".parse::<SceneKind>().unwrap(), SceneKind::Outdoor);
-        assert!(matches!("street".parse::<SceneKind>(), Err(Error::Spec { .. })));
-        assert_eq!(serde_json::to_string(&SceneKind::Outdoor).unwrap(), "\"outdoor\"");
+        assert!(matches!(
+            "street".parse::<SceneKind>(),
+            Err(Error::Spec { .. })
+        ));
+        assert_eq!(
+            serde_json::to_string(&SceneKind::Outdoor).unwrap(),
+            "\"outdoor\""
+        );
         assert_eq!(SceneKind::Indoor.to_string(), "indoor");
         // Kinect at half size: fx = 518.86 / 2.
         let k = SceneKind::Indoor.intrinsics(320, 240);
@@ -286,9 +341,26 @@ mod tests {
                 assert_eq!(a.sparse, b.sparse);
                 assert!(a.rgb.data.iter().all(|v| (0.0..=1.0).contains(v)));
                 let (lo, hi) = kind.depth_range();
-                assert!(a.depth.data.iter().all(|&d| d == 0.0 || (lo..=hi).contains(&d)), "{kind}");
-                assert!(a.depth.count_valid() > a.depth.data.len() / 3, "{kind} frame {i}: {}", a.depth.count_valid());
-                assert!(a.sparse.as_ref().unwrap().data.iter().all(|d| d.is_finite()));
+                assert!(
+                    a.depth
+                        .data
+                        .iter()
+                        .all(|&d| d == 0.0 || (lo..=hi).contains(&d)),
+                    "{kind}"
+                );
+                assert!(
+                    a.depth.count_valid() > a.depth.data.len() / 3,
+                    "{kind} frame {i}: {}",
+                    a.depth.count_valid()
+                );
+                assert!(
+                    a.sparse
+                        .as_ref()
+                        .unwrap()
+                        .data
+                        .iter()
+                        .all(|d| d.is_finite())
+                );
             }
             assert_ne!(render(&cfg, 0).rgb, render(&cfg, 1).rgb);
         }
@@ -298,7 +370,10 @@ mod tests {
     fn outdoor_sky_has_no_depth_and_other_colour() {
         let cfg = SynthConfig::new(SceneKind::Outdoor, 160, 48, 3);
         // Over a few frames the top row is mostly sky or far facade; some pixel must be sky.
-        let skies: usize = (0..4).map(|i| render(&cfg, i)).map(|s| (0..160).filter(|&x| s.depth.get(x, 0) == 0.0).count()).sum();
+        let skies: usize = (0..4)
+            .map(|i| render(&cfg, i))
+            .map(|s| (0..160).filter(|&x| s.depth.get(x, 0) == 0.0).count())
+            .sum();
         assert!(skies > 0);
     }
 
@@ -306,11 +381,39 @@ mod tests {
     fn one_known_plane_renders_its_analytic_depth() {
         // A floor (y = 0) seen from 1.5 m, level: depth at row v is h * fy / (v - cy) below the
         // horizon and the sky above it; a fronto-parallel wall at z = 4 gives 4 everywhere.
-        let k = Intrinsics { fx: 60.0, fy: 60.0, cx: 39.5, cy: 29.5 };
-        let cam = Camera { position: [0.0, 1.5, 0.0], yaw_deg: 0.0, pitch_deg: 0.0 };
-        let view = View { camera: cam, intrinsics: k, width: 80, height: 60 };
-        let mut scene = Scene::new(Light::Sun { direction: [0.3, 1.0, -0.2], intensity: 1.0 }, 0.3);
-        scene.add(&[(Shape::Plane { normal: [0.0, 1.0, 0.0], offset: 0.0 }, Material::solid([0.5; 3]))]).unwrap();
+        let k = Intrinsics {
+            fx: 60.0,
+            fy: 60.0,
+            cx: 39.5,
+            cy: 29.5,
+        };
+        let cam = Camera {
+            position: [0.0, 1.5, 0.0],
+            yaw_deg: 0.0,
+            pitch_deg: 0.0,
+        };
+        let view = View {
+            camera: cam,
+            intrinsics: k,
+            width: 80,
+            height: 60,
+        };
+        let mut scene = Scene::new(
+            Light::Sun {
+                direction: [0.3, 1.0, -0.2],
+                intensity: 1.0,
+            },
+            0.3,
+        );
+        scene
+            .add(&[(
+                Shape::Plane {
+                    normal: [0.0, 1.0, 0.0],
+                    offset: 0.0,
+                },
+                Material::solid([0.5; 3]),
+            )])
+            .unwrap();
         let f = scene.render(&view, None, false, &mut Rng::new(0)).unwrap();
         for y in 0..60 {
             for x in 0..80 {
@@ -326,10 +429,37 @@ mod tests {
         // Lit floor in [0, 1]; sky above with its own colour.
         assert!((f.rgb.get(0, 40, 50) - 0.5 * (0.3 + 0.7 * (1.0 / 1.0770330f32))).abs() < 0.06);
 
-        let mut wall = Scene::new(Light::Point { position: [0.0, 1.5, 1.0], intensity: 1.0 }, 0.3);
-        wall.add(&[(Shape::Plane { normal: [0.0, 0.0, 1.0], offset: 4.0 }, Material::solid([0.5; 3]))]).unwrap();
-        let cam = Camera { position: [0.0, 1.5, 0.0], yaw_deg: 0.0, pitch_deg: 0.0 };
-        let f = wall.render(&View { camera: cam, ..view }, Some(&LidarSpec::parse("y=0.2").unwrap()), false, &mut Rng::new(0)).unwrap();
+        let mut wall = Scene::new(
+            Light::Point {
+                position: [0.0, 1.5, 1.0],
+                intensity: 1.0,
+            },
+            0.3,
+        );
+        wall.add(&[(
+            Shape::Plane {
+                normal: [0.0, 0.0, 1.0],
+                offset: 4.0,
+            },
+            Material::solid([0.5; 3]),
+        )])
+        .unwrap();
+        let cam = Camera {
+            position: [0.0, 1.5, 0.0],
+            yaw_deg: 0.0,
+            pitch_deg: 0.0,
+        };
+        let f = wall
+            .render(
+                &View {
+                    camera: cam,
+                    ..view
+                },
+                Some(&LidarSpec::parse("y=0.2").unwrap()),
+                false,
+                &mut Rng::new(0),
+            )
+            .unwrap();
         assert!(f.depth.data.iter().all(|&d| (d - 4.0).abs() < 1e-5));
         // The LIDAR 0.2 m below the camera: its plane meets the wall on row cy + fy * 0.2 / 4 = 32.5,
         // i.e. pixel rows 32 or 33, every return at 4 m.
@@ -349,19 +479,62 @@ mod tests {
     #[test]
     fn yawed_and_pitched_camera_sees_the_plane_it_should() {
         // Looking down 90 degrees at a floor 2 m below: depth 2 everywhere.
-        let k = Intrinsics { fx: 40.0, fy: 40.0, cx: 19.5, cy: 14.5 };
-        let cam = Camera { position: [1.0, 2.0, 3.0], yaw_deg: 37.0, pitch_deg: 90.0 };
-        let mut scene = Scene::new(Light::Sun { direction: [0.0, 1.0, 0.0], intensity: 1.0 }, 0.3);
-        scene.add(&[(Shape::Plane { normal: [0.0, 1.0, 0.0], offset: 0.0 }, Material::solid([0.5; 3]))]).unwrap();
-        let f = scene.render(&View { camera: cam, intrinsics: k, width: 40, height: 30 }, None, false, &mut Rng::new(0)).unwrap();
-        assert!(f.depth.data.iter().all(|&d| (d - 2.0).abs() < 1e-4), "{:?}", &f.depth.data[..4]);
+        let k = Intrinsics {
+            fx: 40.0,
+            fy: 40.0,
+            cx: 19.5,
+            cy: 14.5,
+        };
+        let cam = Camera {
+            position: [1.0, 2.0, 3.0],
+            yaw_deg: 37.0,
+            pitch_deg: 90.0,
+        };
+        let mut scene = Scene::new(
+            Light::Sun {
+                direction: [0.0, 1.0, 0.0],
+                intensity: 1.0,
+            },
+            0.3,
+        );
+        scene
+            .add(&[(
+                Shape::Plane {
+                    normal: [0.0, 1.0, 0.0],
+                    offset: 0.0,
+                },
+                Material::solid([0.5; 3]),
+            )])
+            .unwrap();
+        let f = scene
+            .render(
+                &View {
+                    camera: cam,
+                    intrinsics: k,
+                    width: 40,
+                    height: 30,
+                },
+                None,
+                false,
+                &mut Rng::new(0),
+            )
+            .unwrap();
+        assert!(
+            f.depth.data.iter().all(|&d| (d - 2.0).abs() < 1e-4),
+            "{:?}",
+            &f.depth.data[..4]
+        );
     }
 
     #[test]
     fn lidar_points_lie_on_the_rendered_surfaces() {
         for kind in SceneKind::ALL {
             let mut cfg = SynthConfig::new(kind, 160, 120, 7);
-            cfg.lidar = LidarSpec::parse(&format!("{},noise=0", kind.lidar().to_spec().replace("noise=0.03,", ""))).unwrap();
+            cfg.lidar = LidarSpec::parse(&format!(
+                "{},noise=0",
+                kind.lidar().to_spec().replace("noise=0.03,", "")
+            ))
+            .unwrap();
             let mut total = 0;
             for i in 0..8 {
                 let s = render(&cfg, i);
@@ -369,7 +542,10 @@ mod tests {
                 for (sv, dv) in sparse.data.iter().zip(&s.depth.data) {
                     if *sv > 0.0 {
                         total += 1;
-                        assert!(*dv > 0.0 && (sv - dv).abs() <= 0.02 * dv + 1e-4, "{kind} frame {i}: {sv} vs {dv}");
+                        assert!(
+                            *dv > 0.0 && (sv - dv).abs() <= 0.02 * dv + 1e-4,
+                            "{kind} frame {i}: {sv} vs {dv}"
+                        );
                     }
                 }
             }
@@ -381,22 +557,80 @@ mod tests {
     fn parallax_drops_hidden_returns_in_a_scene() {
         // A box in front of a wall, LIDAR 0.5 m right of and 0.3 m below the camera: without the
         // occlusion check some returns would be wall points behind the box.
-        let k = Intrinsics { fx: 60.0, fy: 60.0, cx: 39.5, cy: 29.5 };
-        let mut scene = Scene::new(Light::Sun { direction: [0.0, 1.0, -1.0], intensity: 1.0 }, 0.3);
+        let k = Intrinsics {
+            fx: 60.0,
+            fy: 60.0,
+            cx: 39.5,
+            cy: 29.5,
+        };
+        let mut scene = Scene::new(
+            Light::Sun {
+                direction: [0.0, 1.0, -1.0],
+                intensity: 1.0,
+            },
+            0.3,
+        );
         let m = Material::solid([0.5; 3]);
-        scene.add(&[(Shape::Plane { normal: [0.0, 0.0, 1.0], offset: 6.0 }, m)]).unwrap();
-        scene.add(&[(Shape::Box { centre: [0.0, 1.0, 2.5], half: [0.5, 1.0, 0.3], yaw_deg: 0.0 }, m)]).unwrap();
-        let cam = Camera { position: [0.0, 1.0, 0.0], yaw_deg: 0.0, pitch_deg: 0.0 };
-        let view = View { camera: cam, intrinsics: k, width: 80, height: 60 };
+        scene
+            .add(&[(
+                Shape::Plane {
+                    normal: [0.0, 0.0, 1.0],
+                    offset: 6.0,
+                },
+                m,
+            )])
+            .unwrap();
+        scene
+            .add(&[(
+                Shape::Box {
+                    centre: [0.0, 1.0, 2.5],
+                    half: [0.5, 1.0, 0.3],
+                    yaw_deg: 0.0,
+                },
+                m,
+            )])
+            .unwrap();
+        let cam = Camera {
+            position: [0.0, 1.0, 0.0],
+            yaw_deg: 0.0,
+            pitch_deg: 0.0,
+        };
+        let view = View {
+            camera: cam,
+            intrinsics: k,
+            width: 80,
+            height: 60,
+        };
         let spec = LidarSpec::parse("x=0.5,y=0.3").unwrap();
-        let f = scene.render(&view, Some(&spec), false, &mut Rng::new(0)).unwrap();
+        let f = scene
+            .render(&view, Some(&spec), false, &mut Rng::new(0))
+            .unwrap();
         let points = crate::lidar::scan(&spec, &scene.caster(&cam), &mut Rng::new(0));
-        let raw = crate::lidar::project(&points, &k, 80, 60, None, crate::lidar::Tolerance::for_spec(&spec)).unwrap();
-        let hidden = raw.data.iter().zip(&f.depth.data).filter(|(r, d)| **r > **d * 1.02).count();
+        let raw = crate::lidar::project(
+            &points,
+            &k,
+            80,
+            60,
+            None,
+            crate::lidar::Tolerance::for_spec(&spec),
+        )
+        .unwrap();
+        let hidden = raw
+            .data
+            .iter()
+            .zip(&f.depth.data)
+            .filter(|(r, d)| **r > **d * 1.02)
+            .count();
         assert!(hidden >= 2, "{hidden}");
         let sparse = f.sparse.unwrap();
         assert!(sparse.count_valid() > 20);
-        assert!(sparse.data.iter().zip(&f.depth.data).all(|(s, d)| *s == 0.0 || (s - d).abs() <= 0.02 * d));
+        assert!(
+            sparse
+                .data
+                .iter()
+                .zip(&f.depth.data)
+                .all(|(s, d)| *s == 0.0 || (s - d).abs() <= 0.02 * d)
+        );
     }
 
     #[test]
@@ -414,14 +648,27 @@ mod tests {
         assert!(val_scenes.is_disjoint(&train_scenes));
         // 100 scenes at 20%: between 8 and 35 in val.
         assert!((8..=35).contains(&val_scenes.len()), "{}", val_scenes.len());
-        let none = SynthConfig { val_fraction: 0.0, ..cfg.clone() };
+        let none = SynthConfig {
+            val_fraction: 0.0,
+            ..cfg.clone()
+        };
         assert!((0..n).all(|i| none.split(i) == Split::Train));
-        assert!(SynthConfig { val_fraction: 1.5, ..cfg }.validate().is_err());
+        assert!(
+            SynthConfig {
+                val_fraction: 1.5,
+                ..cfg
+            }
+            .validate()
+            .is_err()
+        );
     }
 
     #[test]
     fn write_dataset_counts_and_is_byte_identical() {
-        let cfg = SynthConfig { val_fraction: 0.5, ..SynthConfig::new(SceneKind::Outdoor, 64, 32, 11) };
+        let cfg = SynthConfig {
+            val_fraction: 0.5,
+            ..SynthConfig::new(SceneKind::Outdoor, 64, 32, 11)
+        };
         let count = 12;
         let a = tempfile::tempdir().unwrap();
         let b = tempfile::tempdir().unwrap();
@@ -440,7 +687,10 @@ mod tests {
         // The folder reads back through the data engineer's reader with the same frame count.
         let back = crate::data::folder::Manifest::read(a.path()).unwrap();
         assert_eq!(back, ma);
-        assert_eq!(ma.lidar.as_deref(), Some(LidarSpec::outdoor().to_spec().as_str()));
+        assert_eq!(
+            ma.lidar.as_deref(),
+            Some(LidarSpec::outdoor().to_spec().as_str())
+        );
         assert_eq!(ma, mb);
         // Every file of the first set exists with the same bytes in the second.
         let mut files = 0;
@@ -452,7 +702,12 @@ mod tests {
                     stack.push(p);
                 } else {
                     let rel = p.strip_prefix(a.path()).unwrap();
-                    assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(b.path().join(rel)).unwrap(), "{}", rel.display());
+                    assert_eq!(
+                        std::fs::read(&p).unwrap(),
+                        std::fs::read(b.path().join(rel)).unwrap(),
+                        "{}",
+                        rel.display()
+                    );
                     files += 1;
                 }
             }
@@ -466,7 +721,10 @@ mod tests {
         for kind in SceneKind::ALL {
             let _ = bench(kind, 320, 240, 8).unwrap();
             let fps = bench(kind, 320, 240, 200).unwrap();
-            println!("synth {kind} 240x320: {fps:.1} frames/s on {} threads", rayon::current_num_threads());
+            println!(
+                "synth {kind} 240x320: {fps:.1} frames/s on {} threads",
+                rayon::current_num_threads()
+            );
         }
     }
 }

@@ -141,7 +141,12 @@ pub struct Material {
 impl Material {
     /// A plain colour.
     pub fn solid(rgb: [f32; 3]) -> Self {
-        Material { pattern: Pattern::Solid, a: rgb, b: rgb, seed: 0 }
+        Material {
+            pattern: Pattern::Solid,
+            a: rgb,
+            b: rgb,
+            seed: 0,
+        }
     }
 
     /// Albedo at surface coordinate (s, t), metres.
@@ -150,31 +155,60 @@ impl Material {
             Pattern::Solid => 0.0,
             Pattern::Noise(f) => fbm(s / f, t / f, self.seed),
             Pattern::Wood(f) => {
-                let r = (s * s + (t * 0.15) * (t * 0.15)).sqrt() / f + 1.5 * fbm(s * 2.0, t * 0.5, self.seed);
+                let r = (s * s + (t * 0.15) * (t * 0.15)).sqrt() / f
+                    + 1.5 * fbm(s * 2.0, t * 0.5, self.seed);
                 let x = r.fract();
-                if x < 0.3 { 1.0 } else { 0.15 * fbm(s * 8.0, t * 8.0, self.seed ^ 7) }
+                if x < 0.3 {
+                    1.0
+                } else {
+                    0.15 * fbm(s * 8.0, t * 8.0, self.seed ^ 7)
+                }
             }
             Pattern::Tiles(f) => {
                 let (u, v) = ((s / f).rem_euclid(1.0), (t / f).rem_euclid(1.0));
                 let g = 0.04;
-                if u < g || v < g { 1.0 } else { 0.1 * value_noise((s / f).floor() * 3.1, (t / f).floor() * 1.7, self.seed) }
+                if u < g || v < g {
+                    1.0
+                } else {
+                    0.1 * value_noise((s / f).floor() * 3.1, (t / f).floor() * 1.7, self.seed)
+                }
             }
             Pattern::Bricks(h) => {
                 let row = (t / h).floor();
-                let shift = if (row as i64).rem_euclid(2) == 0 { 0.0 } else { 0.5 };
+                let shift = if (row as i64).rem_euclid(2) == 0 {
+                    0.0
+                } else {
+                    0.5
+                };
                 let u = (s / (2.0 * h) + shift).rem_euclid(1.0);
                 let v = (t / h).rem_euclid(1.0);
-                if u < 0.05 || v < 0.1 { 1.0 } else { 0.2 * value_noise((s / (2.0 * h) + shift).floor(), row, self.seed) }
+                if u < 0.05 || v < 0.1 {
+                    1.0
+                } else {
+                    0.2 * value_noise((s / (2.0 * h) + shift).floor(), row, self.seed)
+                }
             }
             Pattern::Stripes(w) => {
-                if (s / w).floor() as i64 % 2 == 0 { 0.0 } else { 1.0 }
+                if (s / w).floor() as i64 % 2 == 0 {
+                    0.0
+                } else {
+                    1.0
+                }
             }
             Pattern::Checker(f) => {
-                if ((s / f).floor() as i64 + (t / f).floor() as i64).rem_euclid(2) == 0 { 0.0 } else { 1.0 }
+                if ((s / f).floor() as i64 + (t / f).floor() as i64).rem_euclid(2) == 0 {
+                    0.0
+                } else {
+                    1.0
+                }
             }
             Pattern::Road => {
                 let line = s.abs() < 0.08 && t.rem_euclid(9.0) < 3.0;
-                if line { 1.0 } else { 0.25 * fbm(s * 3.0, t * 3.0, self.seed) }
+                if line {
+                    1.0
+                } else {
+                    0.25 * fbm(s * 3.0, t * 3.0, self.seed)
+                }
             }
         };
         // A faint large-scale variation on every surface, as real paint and light are never flat.
@@ -185,7 +219,9 @@ impl Material {
 }
 
 fn hash2(x: i32, y: i32, seed: u32) -> f32 {
-    let mut h = (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
+    let mut h = (x as u32).wrapping_mul(0x8da6_b343)
+        ^ (y as u32).wrapping_mul(0xd816_3841)
+        ^ seed.wrapping_mul(0xcb1a_b31f);
     h ^= h >> 13;
     h = h.wrapping_mul(0x5bd1_e995);
     h ^= h >> 15;
@@ -205,7 +241,10 @@ fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
 
 /// Three octaves of value noise, in [0, 1).
 fn fbm(x: f32, y: f32, seed: u32) -> f32 {
-    (4.0 * value_noise(x, y, seed) + 2.0 * value_noise(2.0 * x, 2.0 * y, seed ^ 1) + value_noise(4.0 * x, 4.0 * y, seed ^ 2)) / 7.0
+    (4.0 * value_noise(x, y, seed)
+        + 2.0 * value_noise(2.0 * x, 2.0 * y, seed ^ 1)
+        + value_noise(4.0 * x, 4.0 * y, seed ^ 2))
+        / 7.0
 }
 
 /// The scene's light.
@@ -309,7 +348,11 @@ impl Prim {
                     None
                 }
             }
-            Shape::Cylinder { base, radius, height } => {
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => {
                 let mut best: Option<(f32, u8)> = None;
                 let mut take = |t: f32, f: u8| {
                     if t > EPS && best.is_none_or(|(b, _)| t < b) {
@@ -381,7 +424,11 @@ impl Prim {
             Shape::Cylinder { base, radius, .. } => {
                 let (x, z) = (p[0] - base[0], p[2] - base[2]);
                 match face {
-                    0 => ([x / radius, 0.0, z / radius], z.atan2(x) * radius, p[1] - base[1]),
+                    0 => (
+                        [x / radius, 0.0, z / radius],
+                        z.atan2(x) * radius,
+                        p[1] - base[1],
+                    ),
                     1 => ([0.0, 1.0, 0.0], x, z),
                     _ => ([0.0, -1.0, 0.0], x, z),
                 }
@@ -413,15 +460,29 @@ impl Aabb {
     fn of(shape: &Shape) -> Option<Aabb> {
         match *shape {
             Shape::Plane { .. } => None,
-            Shape::Box { centre, half, yaw_deg } => {
+            Shape::Box {
+                centre,
+                half,
+                yaw_deg,
+            } => {
                 let (s, c) = yaw_deg.to_radians().sin_cos();
                 let ex = c.abs() * half[0] + s.abs() * half[2];
                 let ez = s.abs() * half[0] + c.abs() * half[2];
                 let e = [ex, half[1], ez];
-                Some(Aabb { lo: sub(centre, e), hi: add(centre, e) })
+                Some(Aabb {
+                    lo: sub(centre, e),
+                    hi: add(centre, e),
+                })
             }
-            Shape::Sphere { centre, radius } => Some(Aabb { lo: sub(centre, [radius; 3]), hi: add(centre, [radius; 3]) }),
-            Shape::Cylinder { base, radius, height } => Some(Aabb {
+            Shape::Sphere { centre, radius } => Some(Aabb {
+                lo: sub(centre, [radius; 3]),
+                hi: add(centre, [radius; 3]),
+            }),
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => Some(Aabb {
                 lo: [base[0] - radius, base[1], base[2] - radius],
                 hi: [base[0] + radius, base[1] + height, base[2] + radius],
             }),
@@ -431,7 +492,10 @@ impl Aabb {
     fn union(self, o: Aabb) -> Aabb {
         let f = |i: usize| (self.lo[i].min(o.lo[i]), self.hi[i].max(o.hi[i]));
         let (x, y, z) = (f(0), f(1), f(2));
-        Aabb { lo: [x.0, y.0, z.0], hi: [x.1, y.1, z.1] }
+        Aabb {
+            lo: [x.0, y.0, z.0],
+            hi: [x.1, y.1, z.1],
+        }
     }
 
     /// True when o + t d meets the box for some t in (0, tmax); `inv` is 1 / d per axis.
@@ -527,13 +591,38 @@ impl Scene {
         let mut unbounded = false;
         for (shape, material) in parts {
             let ok = match *shape {
-                Shape::Plane { normal, offset } => finite(&normal) && offset.is_finite() && dot(normal, normal) > 0.0,
-                Shape::Box { centre, half, yaw_deg } => finite(&centre) && finite(&half) && yaw_deg.is_finite() && half.iter().all(|&h| h > 0.0),
-                Shape::Sphere { centre, radius } => finite(&centre) && radius.is_finite() && radius > 0.0,
-                Shape::Cylinder { base, radius, height } => finite(&base) && radius > 0.0 && height > 0.0 && radius.is_finite() && height.is_finite(),
+                Shape::Plane { normal, offset } => {
+                    finite(&normal) && offset.is_finite() && dot(normal, normal) > 0.0
+                }
+                Shape::Box {
+                    centre,
+                    half,
+                    yaw_deg,
+                } => {
+                    finite(&centre)
+                        && finite(&half)
+                        && yaw_deg.is_finite()
+                        && half.iter().all(|&h| h > 0.0)
+                }
+                Shape::Sphere { centre, radius } => {
+                    finite(&centre) && radius.is_finite() && radius > 0.0
+                }
+                Shape::Cylinder {
+                    base,
+                    radius,
+                    height,
+                } => {
+                    finite(&base)
+                        && radius > 0.0
+                        && height > 0.0
+                        && radius.is_finite()
+                        && height.is_finite()
+                }
             };
             if !ok || !finite(&material.a) || !finite(&material.b) {
-                return Err(Error::Invalid(format!("scene shape {shape:?} with {material:?}: non-finite or non-positive value")));
+                return Err(Error::Invalid(format!(
+                    "scene shape {shape:?} with {material:?}: non-finite or non-positive value"
+                )));
             }
             if self.materials.len() >= u16::MAX as usize {
                 return Err(Error::Invalid("scene: too many materials".into()));
@@ -546,13 +635,20 @@ impl Scene {
                 }
                 _ => (1.0, 0.0),
             };
-            prims.push(Prim { shape: *shape, material: (self.materials.len() - 1) as u16, cs });
+            prims.push(Prim {
+                shape: *shape,
+                material: (self.materials.len() - 1) as u16,
+                cs,
+            });
             match Aabb::of(shape) {
                 Some(b) => bound = Some(bound.map_or(b, |a| a.union(b))),
                 None => unbounded = true,
             }
         }
-        self.objects.push(Object { bound: if unbounded { None } else { bound }, prims });
+        self.objects.push(Object {
+            bound: if unbounded { None } else { bound },
+            prims,
+        });
         Ok(())
     }
 
@@ -563,12 +659,20 @@ impl Scene {
 
     /// True when `p` is inside (or within `margin` of) the bounding box of some bounded object.
     pub fn near_object(&self, p: [f32; 3], margin: f32) -> bool {
-        self.objects.iter().any(|o| o.bound.is_some_and(|b| b.contains(p, margin)))
+        self.objects
+            .iter()
+            .any(|o| o.bound.is_some_and(|b| b.contains(p, margin)))
     }
 
     /// Nearest hit of o + t d, t in (EPS, tmax), among `objects` (indices).
     #[inline]
-    fn nearest(&self, objects: impl IntoIterator<Item = u32>, o: V3, d: V3, tmax: f32) -> Option<(f32, u32, u16, u8)> {
+    fn nearest(
+        &self,
+        objects: impl IntoIterator<Item = u32>,
+        o: V3,
+        d: V3,
+        tmax: f32,
+    ) -> Option<(f32, u32, u16, u8)> {
         let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
         let mut best = tmax;
         let mut found = None;
@@ -601,7 +705,10 @@ impl Scene {
         let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
         self.objects.iter().any(|obj| {
             obj.bound.is_none_or(|b| b.hit(o, inv, tmax))
-                && obj.prims.iter().any(|p| p.hit(o, d).is_some_and(|(t, _)| t < tmax))
+                && obj
+                    .prims
+                    .iter()
+                    .any(|p| p.hit(o, d).is_some_and(|(t, _)| t < tmax))
         })
     }
 
@@ -614,12 +721,22 @@ impl Scene {
         }
         let albedo = self.materials[prim.material as usize].albedo(s, t);
         let (l, dist, intensity) = match self.light {
-            Light::Point { position, intensity } => {
+            Light::Point {
+                position,
+                intensity,
+            } => {
                 let v = sub(position, p);
                 let dist = dot(v, v).sqrt();
-                (mul(v, 1.0 / dist.max(1e-6)), dist, intensity / (1.0 + (dist / 3.0).powi(2)))
+                (
+                    mul(v, 1.0 / dist.max(1e-6)),
+                    dist,
+                    intensity / (1.0 + (dist / 3.0).powi(2)),
+                )
             }
-            Light::Sun { direction, intensity } => (normalize(direction), 1e4, intensity),
+            Light::Sun {
+                direction,
+                intensity,
+            } => (normalize(direction), 1e4, intensity),
         };
         let lambert = dot(n, l);
         let mut light = self.ambient;
@@ -640,7 +757,11 @@ impl Scene {
     fn sky_colour(&self, d: V3) -> V3 {
         let up = (d[1] / dot(d, d).sqrt()).clamp(0.0, 1.0).sqrt();
         let [h, z] = self.sky;
-        [h[0] + (z[0] - h[0]) * up, h[1] + (z[1] - h[1]) * up, h[2] + (z[2] - h[2]) * up]
+        [
+            h[0] + (z[0] - h[0]) * up,
+            h[1] + (z[1] - h[1]) * up,
+            h[2] + (z[2] - h[2]) * up,
+        ]
     }
 
     /// Renders colour and depth from one primary ray per pixel (through the pixel centre), so
@@ -653,11 +774,19 @@ impl Scene {
     ///
     /// # Errors
     /// [`Error::Invalid`] for bad intrinsics or a zero size; [`Error::Spec`] for a bad LIDAR.
-    pub fn render(&self, view: &View, lidar: Option<&LidarSpec>, sensor_noise: bool, rng: &mut Rng) -> Result<Frame> {
+    pub fn render(
+        &self,
+        view: &View,
+        lidar: Option<&LidarSpec>,
+        sensor_noise: bool,
+        rng: &mut Rng,
+    ) -> Result<Frame> {
         let (w, h) = (view.width, view.height);
         let k = view.intrinsics;
         if w == 0 || h == 0 || !(k.fx > 0.0 && k.fy > 0.0 && finite(&[k.fx, k.fy, k.cx, k.cy])) {
-            return Err(Error::Invalid(format!("render {w}x{h} with {k:?}: need a non-empty image and fx, fy > 0")));
+            return Err(Error::Invalid(format!(
+                "render {w}x{h} with {k:?}: need a non-empty image and fx, fy > 0"
+            )));
         }
         let [right, down, forward] = view.camera.axes();
         let origin = view.camera.position;
@@ -677,8 +806,13 @@ impl Scene {
                 })
             })
             .collect();
-        let unbounded: Vec<u32> =
-            self.objects.iter().enumerate().filter(|(_, o)| o.bound.is_none()).map(|(i, _)| i as u32).collect();
+        let unbounded: Vec<u32> = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.bound.is_none())
+            .map(|(i, _)| i as u32)
+            .collect();
         let mut candidates: Vec<u32> = Vec::with_capacity(self.objects.len());
         let shadows = ShadowGrid::new(self);
         for ty in (0..h).step_by(TILE) {
@@ -709,7 +843,12 @@ impl Scene {
                         let cam = [(x as f32 - k.cx) / k.fx, (y as f32 - k.cy) / k.fy, 1.0];
                         // World ray with camera z = 1, so the hit parameter t is the depth z.
                         let d = add(add(mul(right, cam[0]), mul(down, cam[1])), forward);
-                        let colour = match self.nearest(candidates.iter().copied(), origin, d, f32::INFINITY) {
+                        let colour = match self.nearest(
+                            candidates.iter().copied(),
+                            origin,
+                            d,
+                            f32::INFINITY,
+                        ) {
                             Some((t, oi, pi, face)) => {
                                 if (dmin..=dmax).contains(&t) {
                                     depth.set(x, y, t);
@@ -732,7 +871,9 @@ impl Scene {
                 // Approximately normal (sum of four uniforms from one draw, scaled to unit
                 // variance): Box-Muller per value was a tenth of the frame time.
                 let bits = rng.next_u64();
-                let sum: f32 = (0..4).map(|i| ((bits >> (16 * i)) & 0xffff) as f32 / 65536.0).sum();
+                let sum: f32 = (0..4)
+                    .map(|i| ((bits >> (16 * i)) & 0xffff) as f32 / 65536.0)
+                    .sum();
                 *v += 0.015 * (sum - 2.0) * 3f32.sqrt();
             }
         }
@@ -742,12 +883,18 @@ impl Scene {
         let sparse = match lidar {
             Some(spec) => {
                 spec.validate()?;
-                let caster = SceneCaster { scene: self, camera: view.camera, axes: [right, down, forward] };
+                let caster = SceneCaster {
+                    scene: self,
+                    camera: view.camera,
+                    axes: [right, down, forward],
+                };
                 let points = lidar::scan(spec, &caster, rng);
                 let tol = Tolerance::for_spec(spec);
                 let mut s = lidar::project(&points, &k, w, h, Some(&depth), tol)?;
                 for (sv, &dv) in s.data.iter_mut().zip(&depth.data) {
-                    if *sv > 0.0 && (dv == 0.0 || (*sv - dv).abs() > tol.relative * dv + tol.absolute) {
+                    if *sv > 0.0
+                        && (dv == 0.0 || (*sv - dv).abs() > tol.relative * dv + tol.absolute)
+                    {
                         *sv = 0.0;
                     }
                 }
@@ -760,7 +907,11 @@ impl Scene {
 
     /// A [`RayCaster`] over this scene in the frame of `camera` (for the LIDAR).
     pub fn caster(&self, camera: &Camera) -> SceneCaster<'_> {
-        SceneCaster { scene: self, camera: *camera, axes: camera.axes() }
+        SceneCaster {
+            scene: self,
+            camera: *camera,
+            axes: camera.axes(),
+        }
     }
 }
 
@@ -783,12 +934,22 @@ impl ShadowGrid {
     const N: usize = 48;
 
     fn new(scene: &Scene) -> Self {
-        let Light::Sun { direction, .. } = scene.light else { return ShadowGrid::default() };
+        let Light::Sun { direction, .. } = scene.light else {
+            return ShadowGrid::default();
+        };
         let l = normalize(direction);
         // Any vector not parallel to l gives the plane's axes by Gram-Schmidt.
-        let seed = if l[1].abs() < 0.9 { [0.0, 1.0, 0.0] } else { [1.0, 0.0, 0.0] };
+        let seed = if l[1].abs() < 0.9 {
+            [0.0, 1.0, 0.0]
+        } else {
+            [1.0, 0.0, 0.0]
+        };
         let e1 = normalize(sub(seed, mul(l, dot(seed, l))));
-        let e2 = [l[1] * e1[2] - l[2] * e1[1], l[2] * e1[0] - l[0] * e1[2], l[0] * e1[1] - l[1] * e1[0]];
+        let e2 = [
+            l[1] * e1[2] - l[2] * e1[1],
+            l[2] * e1[0] - l[0] * e1[2],
+            l[0] * e1[1] - l[1] * e1[0],
+        ];
         let mut rects = Vec::new();
         let mut unbounded = Vec::new();
         for (i, o) in scene.objects.iter().enumerate() {
@@ -798,7 +959,11 @@ impl ShadowGrid {
             };
             let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
             for c in 0..8 {
-                let p = [if c & 1 == 0 { b.lo[0] } else { b.hi[0] }, if c & 2 == 0 { b.lo[1] } else { b.hi[1] }, if c & 4 == 0 { b.lo[2] } else { b.hi[2] }];
+                let p = [
+                    if c & 1 == 0 { b.lo[0] } else { b.hi[0] },
+                    if c & 2 == 0 { b.lo[1] } else { b.hi[1] },
+                    if c & 4 == 0 { b.lo[2] } else { b.hi[2] },
+                ];
                 let q = [dot(p, e1), dot(p, e2)];
                 for k in 0..2 {
                     lo[k] = lo[k].min(q[k]);
@@ -816,7 +981,10 @@ impl ShadowGrid {
             }
         }
         let n = Self::N;
-        let cell = [((ghi[0] - glo[0]) / n as f32).max(1e-3), ((ghi[1] - glo[1]) / n as f32).max(1e-3)];
+        let cell = [
+            ((ghi[0] - glo[0]) / n as f32).max(1e-3),
+            ((ghi[1] - glo[1]) / n as f32).max(1e-3),
+        ];
         let mut cells = vec![Vec::new(); n * n];
         for (i, lo, hi) in rects {
             let c0 = |k: usize| (((lo[k] - glo[k]) / cell[k]).floor().max(0.0) as usize).min(n - 1);
@@ -827,7 +995,14 @@ impl ShadowGrid {
                 }
             }
         }
-        ShadowGrid { axes: [l, e1, e2], lo: glo, cell, n, cells, unbounded }
+        ShadowGrid {
+            axes: [l, e1, e2],
+            lo: glo,
+            cell,
+            n,
+            cells,
+            unbounded,
+        }
     }
 
     /// True when the ray from `o` along the sun direction `l` hits something.
@@ -835,7 +1010,8 @@ impl ShadowGrid {
         let hits = |i: &u32| {
             let obj = &scene.objects[*i as usize];
             let inv = [1.0 / l[0], 1.0 / l[1], 1.0 / l[2]];
-            obj.bound.is_none_or(|b| b.hit(o, inv, f32::INFINITY)) && obj.prims.iter().any(|p| p.hit(o, l).is_some())
+            obj.bound.is_none_or(|b| b.hit(o, inv, f32::INFINITY))
+                && obj.prims.iter().any(|p| p.hit(o, l).is_some())
         };
         if self.unbounded.iter().any(hits) {
             return true;
@@ -843,11 +1019,17 @@ impl ShadowGrid {
         if self.n == 0 {
             return false;
         }
-        let q = [dot(o, self.axes[1]) - self.lo[0], dot(o, self.axes[2]) - self.lo[1]];
+        let q = [
+            dot(o, self.axes[1]) - self.lo[0],
+            dot(o, self.axes[2]) - self.lo[1],
+        ];
         if q[0] < 0.0 || q[1] < 0.0 {
             return false;
         }
-        let (gx, gy) = ((q[0] / self.cell[0]) as usize, (q[1] / self.cell[1]) as usize);
+        let (gx, gy) = (
+            (q[0] / self.cell[0]) as usize,
+            (q[1] / self.cell[1]) as usize,
+        );
         if gx >= self.n || gy >= self.n {
             return false;
         }
@@ -880,31 +1062,103 @@ mod tests {
 
     #[test]
     fn primitives_hit_where_geometry_says() {
-        let b = Prim { shape: Shape::Box { centre: [0.0, 0.0, 5.0], half: [1.0, 1.0, 1.0], yaw_deg: 0.0 }, material: 0, cs: (1.0, 0.0) };
+        let b = Prim {
+            shape: Shape::Box {
+                centre: [0.0, 0.0, 5.0],
+                half: [1.0, 1.0, 1.0],
+                yaw_deg: 0.0,
+            },
+            material: 0,
+            cs: (1.0, 0.0),
+        };
         assert_eq!(b.hit([0.0; 3], [0.0, 0.0, 1.0]), Some((4.0, 2)));
         // Yawed 45 degrees, the box's edge faces the ray: sqrt(2) nearer than its centre.
         let (s, c) = 45f32.to_radians().sin_cos();
-        let y = Prim { shape: Shape::Box { centre: [0.0, 0.0, 5.0], half: [1.0, 1.0, 1.0], yaw_deg: 45.0 }, material: 0, cs: (c, s) };
+        let y = Prim {
+            shape: Shape::Box {
+                centre: [0.0, 0.0, 5.0],
+                half: [1.0, 1.0, 1.0],
+                yaw_deg: 45.0,
+            },
+            material: 0,
+            cs: (c, s),
+        };
         let (t, _) = y.hit([0.0; 3], [0.0, 0.0, 1.0]).unwrap();
         assert!((t - (5.0 - 2f32.sqrt())).abs() < 1e-5, "{t}");
-        let sp = Prim { shape: Shape::Sphere { centre: [0.0, 0.0, 5.0], radius: 2.0 }, material: 0, cs: (1.0, 0.0) };
+        let sp = Prim {
+            shape: Shape::Sphere {
+                centre: [0.0, 0.0, 5.0],
+                radius: 2.0,
+            },
+            material: 0,
+            cs: (1.0, 0.0),
+        };
         assert_eq!(sp.hit([0.0; 3], [0.0, 0.0, 2.0]).unwrap().0, 1.5);
-        let cy = Prim { shape: Shape::Cylinder { base: [0.0, -1.0, 5.0], radius: 0.5, height: 2.0 }, material: 0, cs: (1.0, 0.0) };
+        let cy = Prim {
+            shape: Shape::Cylinder {
+                base: [0.0, -1.0, 5.0],
+                radius: 0.5,
+                height: 2.0,
+            },
+            material: 0,
+            cs: (1.0, 0.0),
+        };
         assert_eq!(cy.hit([0.0; 3], [0.0, 0.0, 1.0]).unwrap(), (4.5, 0));
         // From above, the top cap at y = 1.
         assert_eq!(cy.hit([0.0, 3.0, 5.0], [0.0, -1.0, 0.0]).unwrap(), (2.0, 1));
-        let pl = Prim { shape: Shape::Plane { normal: [0.0, 1.0, 0.0], offset: 0.0 }, material: 0, cs: (1.0, 0.0) };
+        let pl = Prim {
+            shape: Shape::Plane {
+                normal: [0.0, 1.0, 0.0],
+                offset: 0.0,
+            },
+            material: 0,
+            cs: (1.0, 0.0),
+        };
         assert_eq!(pl.hit([0.0, 2.0, 0.0], [0.0, -1.0, 1.0]).unwrap().0, 2.0);
         assert!(pl.hit([0.0, 2.0, 0.0], [0.0, 1.0, 1.0]).is_none());
     }
 
     #[test]
     fn bad_shapes_are_rejected() {
-        let mut s = Scene::new(Light::Sun { direction: [0.0, 1.0, 0.0], intensity: 1.0 }, 0.3);
+        let mut s = Scene::new(
+            Light::Sun {
+                direction: [0.0, 1.0, 0.0],
+                intensity: 1.0,
+            },
+            0.3,
+        );
         let m = Material::solid([0.5; 3]);
-        assert!(s.add(&[(Shape::Sphere { centre: [0.0; 3], radius: 0.0 }, m)]).is_err());
-        assert!(s.add(&[(Shape::Plane { normal: [0.0; 3], offset: 1.0 }, m)]).is_err());
-        assert!(s.add(&[(Shape::Box { centre: [f32::NAN, 0.0, 0.0], half: [1.0; 3], yaw_deg: 0.0 }, m)]).is_err());
+        assert!(
+            s.add(&[(
+                Shape::Sphere {
+                    centre: [0.0; 3],
+                    radius: 0.0
+                },
+                m
+            )])
+            .is_err()
+        );
+        assert!(
+            s.add(&[(
+                Shape::Plane {
+                    normal: [0.0; 3],
+                    offset: 1.0
+                },
+                m
+            )])
+            .is_err()
+        );
+        assert!(
+            s.add(&[(
+                Shape::Box {
+                    centre: [f32::NAN, 0.0, 0.0],
+                    half: [1.0; 3],
+                    yaw_deg: 0.0
+                },
+                m
+            )])
+            .is_err()
+        );
         assert_eq!(s.shape_count(), 0);
     }
 }
@@ -912,13 +1166,23 @@ mod tests {
 /// A camera's auto exposure: scales the linear image so that its 95th-percentile value maps to
 /// 0.9 (gain limited to 0.5..4), since a room lit by one lamp renders too dark to learn from.
 fn auto_expose(rgb: &mut Rgb) {
-    let mut values: Vec<f32> = rgb.data.iter().step_by(7).copied().filter(|v| v.is_finite()).collect();
+    let mut values: Vec<f32> = rgb
+        .data
+        .iter()
+        .step_by(7)
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
     if values.is_empty() {
         return;
     }
     let k = ((values.len() * 95) / 100).min(values.len() - 1);
     let p95 = *values.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1;
-    let gain = if p95 > 1e-6 { (0.9 / p95).clamp(0.5, 4.0) } else { 1.0 };
+    let gain = if p95 > 1e-6 {
+        (0.9 / p95).clamp(0.5, 4.0)
+    } else {
+        1.0
+    };
     for v in &mut rgb.data {
         *v *= gain;
     }

@@ -17,11 +17,14 @@ pub(crate) const FAMILY: &str = "sans-serif";
 pub(crate) fn ensure() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FAMILY, plotters::style::FontStyle::Normal, DEJAVU_SANS).is_ok()
+        plotters::style::register_font(FAMILY, plotters::style::FontStyle::Normal, DEJAVU_SANS)
+            .is_ok()
     });
     if ok {
         Ok(())
     } else {
-        Err(Error::Invalid("the embedded DejaVu Sans font could not be loaded".into()))
+        Err(Error::Invalid(
+            "the embedded DejaVu Sans font could not be loaded".into(),
+        ))
     }
 }

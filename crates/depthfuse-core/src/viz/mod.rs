@@ -10,8 +10,8 @@ mod font;
 mod panel;
 mod plot;
 
-pub use panel::{panel, write_panel, Tile, LABEL_BAND};
-pub use plot::{plot_lines, PLOT_HEIGHT, PLOT_WIDTH};
+pub use panel::{LABEL_BAND, Tile, panel, write_panel};
+pub use plot::{PLOT_HEIGHT, PLOT_WIDTH, plot_lines};
 
 use crate::error::{Error, Result};
 use crate::image::{DepthMap, Rgb};
@@ -48,9 +48,30 @@ impl Colormap {
         let c = match self {
             Colormap::Turbo => {
                 // Coefficients of the Apache-2.0 GLSL approximation by Ruofei Du (Google, 2019).
-                const R: [f64; 6] = [0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943];
-                const G: [f64; 6] = [0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604];
-                const B: [f64; 6] = [0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973];
+                const R: [f64; 6] = [
+                    0.13572138,
+                    4.61539260,
+                    -42.66032258,
+                    132.13108234,
+                    -152.94239396,
+                    59.28637943,
+                ];
+                const G: [f64; 6] = [
+                    0.09140261,
+                    2.19418839,
+                    4.84296658,
+                    -14.18503333,
+                    4.27729857,
+                    2.82956604,
+                ];
+                const B: [f64; 6] = [
+                    0.10667330,
+                    12.64194608,
+                    -60.58204836,
+                    110.36276771,
+                    -89.90310912,
+                    27.34824973,
+                ];
                 [horner(&R, x), horner(&G, x), horner(&B, x)]
             }
             Colormap::Viridis => {
@@ -109,10 +130,17 @@ impl std::str::FromStr for Colormap {
 
     /// Parses a [`Colormap::name`]; the error lists the valid names.
     fn from_str(s: &str) -> Result<Self> {
-        Colormap::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = Colormap::ALL.iter().map(|c| c.name()).collect();
-            Error::spec(s, "colormap", format!("unknown colormap, expected one of {}", names.join(", ")))
-        })
+        Colormap::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Colormap::ALL.iter().map(|c| c.name()).collect();
+                Error::spec(
+                    s,
+                    "colormap",
+                    format!("unknown colormap, expected one of {}", names.join(", ")),
+                )
+            })
     }
 }
 
@@ -144,12 +172,19 @@ pub fn colorize(depth: &DepthMap, min: f32, max: f32, cmap: Colormap) -> Vec<u8>
 /// A robust common scale for `maps`: the 1st and 99th percentiles of all their valid pixels, so a
 /// few outliers do not wash out the picture. Always `lo < hi`; `(0, 1)` when no pixel is valid.
 pub fn depth_range(maps: &[&DepthMap]) -> (f32, f32) {
-    let mut v: Vec<f32> = maps.iter().flat_map(|m| m.data.iter().copied()).filter(|&d| is_valid(d)).collect();
+    let mut v: Vec<f32> = maps
+        .iter()
+        .flat_map(|m| m.data.iter().copied())
+        .filter(|&d| is_valid(d))
+        .collect();
     if v.is_empty() {
         return (0.0, 1.0);
     }
     let n = v.len();
-    let (i_lo, i_hi) = ((0.01 * (n - 1) as f64).floor() as usize, (0.99 * (n - 1) as f64).ceil() as usize);
+    let (i_lo, i_hi) = (
+        (0.01 * (n - 1) as f64).floor() as usize,
+        (0.99 * (n - 1) as f64).ceil() as usize,
+    );
     let lo = *v.select_nth_unstable_by(i_lo, f32::total_cmp).1;
     let hi = *v.select_nth_unstable_by(i_hi, f32::total_cmp).1;
     if hi > lo {
@@ -169,12 +204,18 @@ pub fn depth_range(maps: &[&DepthMap]) -> (f32, f32) {
 pub fn error_map(pred: &DepthMap, gt: &DepthMap, max_err: f32) -> Result<Vec<u8>> {
     pred.check_size(gt.width, gt.height, "error map: prediction")?;
     if !(max_err.is_finite() && max_err > 0.0) {
-        return Err(Error::Invalid(format!("error map: max_err must be positive and finite, got {max_err}")));
+        return Err(Error::Invalid(format!(
+            "error map: max_err must be positive and finite, got {max_err}"
+        )));
     }
     let mut out = vec![0u8; 3 * gt.data.len()];
     for ((px, &p), &t) in out.chunks_exact_mut(3).zip(&pred.data).zip(&gt.data) {
         if is_valid(t) {
-            let e = if p.is_finite() { (p - t).abs() / max_err } else { 1.0 };
+            let e = if p.is_finite() {
+                (p - t).abs() / max_err
+            } else {
+                1.0
+            };
             px.copy_from_slice(&ERROR_COLORMAP.rgb8(e));
         }
     }
@@ -189,12 +230,27 @@ const OVERLAY_DIM: f32 = 0.4;
 ///
 /// # Errors
 /// [`Error::Invalid`] when `sparse` and `rgb` differ in size.
-pub fn overlay_points(rgb: &Rgb, sparse: &DepthMap, min: f32, max: f32, cmap: Colormap) -> Result<Vec<u8>> {
+pub fn overlay_points(
+    rgb: &Rgb,
+    sparse: &DepthMap,
+    min: f32,
+    max: f32,
+    cmap: Colormap,
+) -> Result<Vec<u8>> {
     sparse.check_size(rgb.width, rgb.height, "overlay: sparse depth")?;
     let (w, h) = (rgb.width, rgb.height);
-    let mut out: Vec<u8> = rgb.to_rgb8().iter().map(|&v| (v as f32 * OVERLAY_DIM).round() as u8).collect();
-    let mut points: Vec<(usize, f32)> =
-        sparse.data.iter().copied().enumerate().filter(|&(_, d)| is_valid(d)).collect();
+    let mut out: Vec<u8> = rgb
+        .to_rgb8()
+        .iter()
+        .map(|&v| (v as f32 * OVERLAY_DIM).round() as u8)
+        .collect();
+    let mut points: Vec<(usize, f32)> = sparse
+        .data
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|&(_, d)| is_valid(d))
+        .collect();
     points.sort_by(|a, b| b.1.total_cmp(&a.1));
     for (i, d) in points {
         let (x, y) = (i % w, i / w);
@@ -219,20 +275,47 @@ mod tests {
     #[test]
     fn colormap_endpoints_and_viridis_luminance_increases() {
         // Published endpoints: viridis #440154 -> #fde725, turbo LUT (0.48, 0.02, 0.01) at 1.
-        let near = |a: [u8; 3], b: [u8; 3], tol: i32| a.iter().zip(b).all(|(&x, y)| (x as i32 - y as i32).abs() <= tol);
-        assert!(near(Colormap::Viridis.rgb8(0.0), [0x44, 0x01, 0x54], 8), "{:?}", Colormap::Viridis.rgb8(0.0));
-        assert!(near(Colormap::Viridis.rgb8(1.0), [0xfd, 0xe7, 0x25], 8), "{:?}", Colormap::Viridis.rgb8(1.0));
+        let near = |a: [u8; 3], b: [u8; 3], tol: i32| {
+            a.iter()
+                .zip(b)
+                .all(|(&x, y)| (x as i32 - y as i32).abs() <= tol)
+        };
+        assert!(
+            near(Colormap::Viridis.rgb8(0.0), [0x44, 0x01, 0x54], 8),
+            "{:?}",
+            Colormap::Viridis.rgb8(0.0)
+        );
+        assert!(
+            near(Colormap::Viridis.rgb8(1.0), [0xfd, 0xe7, 0x25], 8),
+            "{:?}",
+            Colormap::Viridis.rgb8(1.0)
+        );
         // The turbo polynomial is a fit: dark at 0 (its constant terms), dark red at 1.
         assert_eq!(Colormap::Turbo.rgb8(0.0), [35, 23, 27]);
         let [r, g, b] = Colormap::Turbo.rgb8(1.0);
-        assert!(near([r, g, b], [122, 4, 3], 25) && r > 100 && g < 20 && b < 20, "{:?}", [r, g, b]);
-        let lum: Vec<f32> = (0..=255).map(|i| luminance(Colormap::Viridis.rgb_f32(i as f32 / 255.0))).collect();
-        assert!(lum.windows(2).all(|p| p[1] > p[0]), "viridis luminance not increasing");
+        assert!(
+            near([r, g, b], [122, 4, 3], 25) && r > 100 && g < 20 && b < 20,
+            "{:?}",
+            [r, g, b]
+        );
+        let lum: Vec<f32> = (0..=255)
+            .map(|i| luminance(Colormap::Viridis.rgb_f32(i as f32 / 255.0)))
+            .collect();
+        assert!(
+            lum.windows(2).all(|p| p[1] > p[0]),
+            "viridis luminance not increasing"
+        );
         // Clamped outside [0, 1].
         assert_eq!(Colormap::Turbo.rgb8(-3.0), Colormap::Turbo.rgb8(0.0));
         assert_eq!(Colormap::Turbo.rgb8(7.0), Colormap::Turbo.rgb8(1.0));
         assert_eq!("viridis".parse::<Colormap>().unwrap(), Colormap::Viridis);
-        assert!("jet".parse::<Colormap>().unwrap_err().to_string().contains("turbo, viridis"));
+        assert!(
+            "jet"
+                .parse::<Colormap>()
+                .unwrap_err()
+                .to_string()
+                .contains("turbo, viridis")
+        );
     }
 
     #[test]
@@ -254,7 +337,10 @@ mod tests {
         let a = DepthMap::new(1000, 1, v).unwrap();
         let b = DepthMap::zeros(3, 3);
         let (lo, hi) = depth_range(&[&a, &b]);
-        assert!((10.0..=12.0).contains(&lo) && (989.0..=992.0).contains(&hi), "{lo} {hi}");
+        assert!(
+            (10.0..=12.0).contains(&lo) && (989.0..=992.0).contains(&hi),
+            "{lo} {hi}"
+        );
         assert_eq!(depth_range(&[&b]), (0.0, 1.0));
         let c = DepthMap::new(2, 1, vec![5.0, 5.0]).unwrap();
         let (lo, hi) = depth_range(&[&c]);
@@ -269,7 +355,12 @@ mod tests {
         assert_eq!(&e[0..3], &ERROR_COLORMAP.rgb8(0.0));
         assert_eq!(&e[3..6], &[0, 0, 0]);
         assert_eq!(&e[6..9], &ERROR_COLORMAP.rgb8(1.0));
-        assert!(error_map(&pred, &DepthMap::zeros(1, 3), 1.0).unwrap_err().to_string().contains("1x3"));
+        assert!(
+            error_map(&pred, &DepthMap::zeros(1, 3), 1.0)
+                .unwrap_err()
+                .to_string()
+                .contains("1x3")
+        );
         assert!(error_map(&pred, &gt, 0.0).is_err());
     }
 
@@ -279,7 +370,13 @@ mod tests {
         let mut s = DepthMap::zeros(5, 5);
         s.set(2, 2, 10.0);
         let o = overlay_points(&rgb, &s, 0.0, 10.0, Colormap::Turbo).unwrap();
-        let px = |x: usize, y: usize| [o[3 * (y * 5 + x)], o[3 * (y * 5 + x) + 1], o[3 * (y * 5 + x) + 2]];
+        let px = |x: usize, y: usize| {
+            [
+                o[3 * (y * 5 + x)],
+                o[3 * (y * 5 + x) + 1],
+                o[3 * (y * 5 + x) + 2],
+            ]
+        };
         assert_eq!(px(0, 0), [102, 102, 102]);
         for (x, y) in [(1, 1), (2, 2), (3, 3), (3, 1)] {
             assert_eq!(px(x, y), Colormap::Turbo.rgb8(1.0));

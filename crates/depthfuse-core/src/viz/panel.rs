@@ -3,7 +3,7 @@
 
 use super::font;
 use crate::error::{Error, Result};
-use crate::image::{write_png_rgb8, DepthMap, Rgb};
+use crate::image::{DepthMap, Rgb, write_png_rgb8};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
@@ -30,19 +30,40 @@ pub struct Tile {
 
 impl Tile {
     /// A tile; fails when `rgb8` is not 3 * width * height bytes.
-    pub fn new(width: usize, height: usize, rgb8: Vec<u8>, label: impl Into<String>) -> Result<Tile> {
-        let tile = Tile { width, height, rgb8, label: label.into() };
+    pub fn new(
+        width: usize,
+        height: usize,
+        rgb8: Vec<u8>,
+        label: impl Into<String>,
+    ) -> Result<Tile> {
+        let tile = Tile {
+            width,
+            height,
+            rgb8,
+            label: label.into(),
+        };
         tile.check()?;
         Ok(tile)
     }
 
     /// A camera image as a tile.
     pub fn from_rgb(rgb: &Rgb, label: impl Into<String>) -> Tile {
-        Tile { width: rgb.width, height: rgb.height, rgb8: rgb.to_rgb8(), label: label.into() }
+        Tile {
+            width: rgb.width,
+            height: rgb.height,
+            rgb8: rgb.to_rgb8(),
+            label: label.into(),
+        }
     }
 
     /// A depth map coloured on the fixed scale `min`..`max` (see [`super::colorize`]).
-    pub fn from_depth(depth: &DepthMap, min: f32, max: f32, cmap: super::Colormap, label: impl Into<String>) -> Tile {
+    pub fn from_depth(
+        depth: &DepthMap,
+        min: f32,
+        max: f32,
+        cmap: super::Colormap,
+        label: impl Into<String>,
+    ) -> Tile {
         Tile {
             width: depth.width,
             height: depth.height,
@@ -85,13 +106,25 @@ pub fn panel(rows: &[Vec<Tile>], gap: usize) -> Result<(usize, usize, Vec<u8>)> 
     for t in rows.iter().flatten() {
         t.check()?;
     }
-    let col_w: Vec<usize> =
-        (0..ncols).map(|j| rows.iter().filter_map(|r| r.get(j)).map(|t| t.width).max().unwrap_or(0)).collect();
-    let row_h: Vec<usize> = rows.iter().map(|r| r.iter().map(|t| t.height).max().unwrap_or(0) + LABEL_BAND).collect();
+    let col_w: Vec<usize> = (0..ncols)
+        .map(|j| {
+            rows.iter()
+                .filter_map(|r| r.get(j))
+                .map(|t| t.width)
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let row_h: Vec<usize> = rows
+        .iter()
+        .map(|r| r.iter().map(|t| t.height).max().unwrap_or(0) + LABEL_BAND)
+        .collect();
     let width = col_w.iter().sum::<usize>() + gap * (ncols + 1);
     let height = row_h.iter().sum::<usize>() + gap * (rows.len() + 1);
     if width.checked_mul(height).map_or(true, |n| n > MAX_PIXELS) {
-        return Err(Error::Invalid(format!("panel: {width}x{height} is too large")));
+        return Err(Error::Invalid(format!(
+            "panel: {width}x{height} is too large"
+        )));
     }
     let mut buf = vec![255u8; 3 * width * height];
     // Tile origins (label band top-left) in the same order as rows.iter().flatten().
@@ -103,7 +136,8 @@ pub fn panel(rows: &[Vec<Tile>], gap: usize) -> Result<(usize, usize, Vec<u8>)> 
             origins.push((x, y));
             for ty in 0..t.height {
                 let dst = 3 * ((y + LABEL_BAND + ty) * width + x);
-                buf[dst..dst + 3 * t.width].copy_from_slice(&t.rgb8[3 * ty * t.width..3 * (ty + 1) * t.width]);
+                buf[dst..dst + 3 * t.width]
+                    .copy_from_slice(&t.rgb8[3 * ty * t.width..3 * (ty + 1) * t.width]);
             }
             x += cw + gap;
         }
@@ -114,14 +148,23 @@ pub fn panel(rows: &[Vec<Tile>], gap: usize) -> Result<(usize, usize, Vec<u8>)> 
 }
 
 /// Draws each tile's label into its band with the embedded font.
-fn draw_labels(buf: &mut [u8], width: usize, height: usize, rows: &[Vec<Tile>], origins: &[(usize, usize)]) -> Result<()> {
+fn draw_labels(
+    buf: &mut [u8],
+    width: usize,
+    height: usize,
+    rows: &[Vec<Tile>],
+    origins: &[(usize, usize)],
+) -> Result<()> {
     if rows.iter().flatten().all(|t| t.label.is_empty()) {
         return Ok(());
     }
     font::ensure()?;
     let fail = |e: String| Error::Invalid(format!("panel: drawing labels failed: {e}"));
-    let backend = BitMapBackend::<plotters::backend::RGBPixel>::with_buffer_and_format(buf, (width as u32, height as u32))
-        .map_err(|e| fail(e.to_string()))?;
+    let backend = BitMapBackend::<plotters::backend::RGBPixel>::with_buffer_and_format(
+        buf,
+        (width as u32, height as u32),
+    )
+    .map_err(|e| fail(e.to_string()))?;
     let root = backend.into_drawing_area();
     let style = TextStyle::from((font::FAMILY, LABEL_SIZE).into_font())
         .color(&BLACK)
@@ -131,8 +174,12 @@ fn draw_labels(buf: &mut [u8], width: usize, height: usize, rows: &[Vec<Tile>], 
             continue;
         }
         let text = fit(&root, &t.label, &style, t.width.max(1) as u32);
-        root.draw(&Text::new(text, (x as i32 + 2, (y + LABEL_BAND / 2) as i32), style.clone()))
-            .map_err(|e| fail(e.to_string()))?;
+        root.draw(&Text::new(
+            text,
+            (x as i32 + 2, (y + LABEL_BAND / 2) as i32),
+            style.clone(),
+        ))
+        .map_err(|e| fail(e.to_string()))?;
     }
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
@@ -145,7 +192,10 @@ fn fit<DB: DrawingBackend>(
     style: &TextStyle,
     max_w: u32,
 ) -> String {
-    let fits = |s: &str| root.estimate_text_size(s, style).map_or(true, |(w, _)| w + 4 <= max_w);
+    let fits = |s: &str| {
+        root.estimate_text_size(s, style)
+            .map_or(true, |(w, _)| w + 4 <= max_w)
+    };
     if fits(label) {
         return label.to_string();
     }
@@ -179,7 +229,10 @@ mod tests {
     #[test]
     fn dimensions_are_tiles_plus_gaps_plus_label_bands() {
         let rows = vec![
-            vec![solid(30, 10, 0, "rgb"), solid(20, 12, 0, "a long label that cannot fit")],
+            vec![
+                solid(30, 10, 0, "rgb"),
+                solid(20, 12, 0, "a long label that cannot fit"),
+            ],
             vec![solid(25, 8, 0, "")],
         ];
         let (w, h, buf) = panel(&rows, 4).unwrap();
@@ -200,9 +253,17 @@ mod tests {
     fn bad_tiles_and_empty_panels_are_errors() {
         assert!(panel(&[], 2).is_err());
         assert!(panel(&[vec![]], 2).is_err());
-        let bad = Tile { width: 2, height: 2, rgb8: vec![0; 5], label: "x".into() };
+        let bad = Tile {
+            width: 2,
+            height: 2,
+            rgb8: vec![0; 5],
+            label: "x".into(),
+        };
         let err = panel(&[vec![bad]], 0).unwrap_err().to_string();
-        assert!(err.contains("2x2") && err.contains("12") && err.contains('5'), "{err}");
+        assert!(
+            err.contains("2x2") && err.contains("12") && err.contains('5'),
+            "{err}"
+        );
         assert!(Tile::new(1, 1, vec![0; 2], "y").is_err());
     }
 
@@ -212,6 +273,9 @@ mod tests {
         let p = dir.path().join("sub/panel.png");
         write_panel(&p, &[vec![solid(8, 6, 50, "a")]], 1).unwrap();
         let img = ::image::open(&p).unwrap();
-        assert_eq!((img.width(), img.height()), (8 + 2, 6 + LABEL_BAND as u32 + 2));
+        assert_eq!(
+            (img.width(), img.height()),
+            (8 + 2, 6 + LABEL_BAND as u32 + 2)
+        );
     }
 }

@@ -5,8 +5,8 @@ use super::font;
 use crate::error::{Error, Result};
 use crate::image::write_png_rgb8;
 use plotters::backend::RGBPixel;
-use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::prelude::*;
 use std::ops::Range;
 use std::path::Path;
@@ -50,11 +50,21 @@ pub fn plot_lines(
     let usable = |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!log_x || x > 0.0);
     let clean: Vec<(&str, Vec<(f64, f64)>)> = series
         .iter()
-        .map(|(name, pts)| (name.as_str(), pts.iter().copied().filter(usable).collect::<Vec<_>>()))
+        .map(|(name, pts)| {
+            (
+                name.as_str(),
+                pts.iter().copied().filter(usable).collect::<Vec<_>>(),
+            )
+        })
         .filter(|(_, pts)| !pts.is_empty())
         .collect();
     let all = clean.iter().flat_map(|(_, p)| p.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y) in all {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
@@ -68,7 +78,11 @@ pub fn plot_lines(
     }
     // Pad so a single point or a flat line still has an axis, and points are not on the frame.
     let (x_range, y_range) = if log_x {
-        let (a, b) = if x1 > x0 { (x0, x1) } else { (x0 / 2.0, x0 * 2.0) };
+        let (a, b) = if x1 > x0 {
+            (x0, x1)
+        } else {
+            (x0 / 2.0, x0 * 2.0)
+        };
         let f = (b / a).powf(0.03);
         ((a / f)..(b * f), pad(y0, y1))
     } else {
@@ -78,12 +92,22 @@ pub fn plot_lines(
     font::ensure()?;
     let mut buf = vec![255u8; 3 * PLOT_WIDTH * PLOT_HEIGHT];
     {
-        let backend =
-            BitMapBackend::<RGBPixel>::with_buffer_and_format(&mut buf, (PLOT_WIDTH as u32, PLOT_HEIGHT as u32))
-                .map_err(|e| Error::format(path, format!("plotting failed: {e}")))?;
+        let backend = BitMapBackend::<RGBPixel>::with_buffer_and_format(
+            &mut buf,
+            (PLOT_WIDTH as u32, PLOT_HEIGHT as u32),
+        )
+        .map_err(|e| Error::format(path, format!("plotting failed: {e}")))?;
         let root = backend.into_drawing_area();
         let drawn = if log_x {
-            draw(&root, x_range.log_scale(), y_range, title, x_label, y_label, &clean)
+            draw(
+                &root,
+                x_range.log_scale(),
+                y_range,
+                title,
+                x_label,
+                y_label,
+                &clean,
+            )
         } else {
             draw(&root, x_range, y_range, title, x_label, y_label, &clean)
         };
@@ -94,7 +118,11 @@ pub fn plot_lines(
 
 /// `lo..hi` widened by 5% of the span on each side (by 5% of |lo|, at least 1, when flat).
 fn pad(lo: f64, hi: f64) -> Range<f64> {
-    let span = if hi > lo { hi - lo } else { (lo.abs() * 2.0).max(20.0) };
+    let span = if hi > lo {
+        hi - lo
+    } else {
+        (lo.abs() * 2.0).max(20.0)
+    };
     (lo - 0.05 * span)..(hi + 0.05 * span)
 }
 
@@ -159,7 +187,9 @@ where
             .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
             .map_err(|e| s(&e))?
             .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
         chart
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
             .map_err(|e| s(&e))?;
@@ -188,14 +218,31 @@ mod tests {
     fn writes_a_decodable_png_that_is_not_blank() {
         let dir = tempfile::tempdir().unwrap();
         let series = vec![
-            ("ours".to_string(), vec![(50.0, 0.9), (200.0, 0.5), (1000.0, 0.3), (f64::NAN, 1.0)]),
-            ("nearest".to_string(), vec![(50.0, 1.4), (200.0, 0.9), (1000.0, 0.6)]),
+            (
+                "ours".to_string(),
+                vec![(50.0, 0.9), (200.0, 0.5), (1000.0, 0.3), (f64::NAN, 1.0)],
+            ),
+            (
+                "nearest".to_string(),
+                vec![(50.0, 1.4), (200.0, 0.9), (1000.0, 0.6)],
+            ),
         ];
         for log_x in [false, true] {
             let p = dir.path().join(format!("sweep_{log_x}.png"));
-            plot_lines(&p, "RMSE vs points", "depth points", "RMSE (m)", &series, log_x).unwrap();
+            plot_lines(
+                &p,
+                "RMSE vs points",
+                "depth points",
+                "RMSE (m)",
+                &series,
+                log_x,
+            )
+            .unwrap();
             let img = decode(&p);
-            assert_eq!((img.width() as usize, img.height() as usize), (PLOT_WIDTH, PLOT_HEIGHT));
+            assert_eq!(
+                (img.width() as usize, img.height() as usize),
+                (PLOT_WIDTH, PLOT_HEIGHT)
+            );
             let first = img.get_pixel(0, 0);
             assert!(img.pixels().any(|px| px != first), "single colour");
             // The first series colour is drawn somewhere.
@@ -216,10 +263,28 @@ mod tests {
     fn single_point_flat_lines_and_empty_input() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("one.png");
-        plot_lines(&p, "loss", "epoch", "loss", &[("train".into(), vec![(1.0, 0.5)])], false).unwrap();
-        plot_lines(&p, "loss", "epoch", "loss", &[("flat".into(), vec![(1.0, 0.0), (2.0, 0.0)])], true).unwrap();
+        plot_lines(
+            &p,
+            "loss",
+            "epoch",
+            "loss",
+            &[("train".into(), vec![(1.0, 0.5)])],
+            false,
+        )
+        .unwrap();
+        plot_lines(
+            &p,
+            "loss",
+            "epoch",
+            "loss",
+            &[("flat".into(), vec![(1.0, 0.0), (2.0, 0.0)])],
+            true,
+        )
+        .unwrap();
         assert_eq!(decode(&p).width() as usize, PLOT_WIDTH);
-        let err = plot_lines(&p, "t", "x", "y", &[], false).unwrap_err().to_string();
+        let err = plot_lines(&p, "t", "x", "y", &[], false)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("no finite points"), "{err}");
         let only_bad = [("a".to_string(), vec![(f64::NAN, 1.0), (0.0, 1.0)])];
         assert!(plot_lines(&p, "t", "x", "y", &only_bad, true).is_err());
