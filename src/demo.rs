@@ -256,15 +256,15 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
 
 /// A plain-words comparison of the best learned and the best classical method.
 fn reading(summary: &BTreeMap<String, Metrics>) -> String {
-    let best = |names: &[&str]| {
+    fn best(summary: &BTreeMap<String, Metrics>, names: &[&'static str]) -> (&'static str, f64) {
         names
             .iter()
             .filter_map(|n| summary.get(*n).map(|m| (*n, m.rmse)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap_or(("none", f64::NAN))
-    };
-    let (net, net_rmse) = best(&["inductive", "early-ma"]);
-    let (classic, classic_rmse) = best(&["nearest", "ipbasic"]);
+    }
+    let (net, net_rmse) = best(summary, &["inductive", "early-ma"]);
+    let (classic, classic_rmse) = best(summary, &["nearest", "ipbasic"]);
     let verdict = if net_rmse < classic_rmse {
         format!(
             "The best network ({net}, RMSE {net_rmse:.3} m) beats the best classical method ({classic}, {classic_rmse:.3} m)."
