@@ -122,12 +122,16 @@ pub fn synth_preview(cfg: &SynthConfig, rows: usize, path: &Path) -> Result<()> 
 /// spec (`band:200,16`, `lidar:pitch=1,fov=90`), so a piece that does not start with a
 /// sparsifier name continues the previous spec.
 pub fn split_sparsifiers(list: &str) -> Result<Vec<Sparsifier>> {
-    const NAMES: [&str; 6] = ["dataset", "uniform", "bernoulli", "lidar", "band", "lines"];
+    let is_name = |n: &str| {
+        Sparsifier::SPECS
+            .iter()
+            .any(|(spec, _)| spec.split([':', '[']).next() == Some(n))
+    };
     let mut specs: Vec<String> = Vec::new();
     for piece in list.split(',') {
         let name = piece.split(':').next().unwrap_or("").trim();
         match specs.last_mut() {
-            Some(prev) if !NAMES.contains(&name) => {
+            Some(prev) if !is_name(name) => {
                 prev.push(',');
                 prev.push_str(piece);
             }

@@ -85,9 +85,9 @@ struct TrainArgs {
     /// Dataset: DIR (format detected) or DIR:nyu|kitti|folder.
     #[arg(long)]
     data: String,
-    /// Network variant.
-    #[arg(long, value_enum, default_value_t = Variant::Inductive)]
-    model: Variant,
+    /// Network variant [default: the config's, else inductive].
+    #[arg(long, value_enum)]
+    model: Option<Variant>,
     /// Sparse input: dataset, uniform:N, bernoulli:N, lidar[:...], band:N[,rows], lines:K.
     #[arg(long, default_value = "dataset")]
     sparsifier: String,
@@ -386,10 +386,11 @@ fn train(a: TrainArgs) -> Result<()> {
         Some(p) => app::read_train_config(p)?,
         None => depthfuse::train::TrainConfig::default(),
     };
+    let variant = a.model.unwrap_or(cfg.model.variant);
     if let Some(p) = a.preset {
-        cfg.model = depthfuse::model::ModelConfig::preset(p, a.model);
+        cfg.model = depthfuse::model::ModelConfig::preset(p, variant);
     }
-    cfg.model.variant = a.model;
+    cfg.model.variant = variant;
     macro_rules! set {
         ($field:expr, $value:expr) => {
             if let Some(v) = $value {

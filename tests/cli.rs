@@ -433,3 +433,33 @@ fn quick_demo_writes_the_report_and_summary() {
         assert!(dir.path().join("demo").join(f).is_file(), "{f}");
     }
 }
+
+#[test]
+fn a_config_file_sets_the_run_and_flags_override_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset().to_string_lossy().into_owned();
+    let cfg = "epochs = 1\nbatch = 4\ntrain_limit = 8\nval_limit = 2\n[optimizer]\nkind = \"adam\"\nlr = 0.001\n\
+               [model]\nvariant = \"early-ma\"\n[model.context]\nresnet = 18\ndecoder_channels = 32\nout_channels = 4\n";
+    std::fs::write(dir.path().join("cfg.toml"), cfg).unwrap();
+    // Regression: the --model flag's default used to override the config's variant.
+    ok(
+        dir.path(),
+        &[
+            "train", "--data", &data, "--config", "cfg.toml", "--seed", "3", "--out", "run",
+        ],
+    );
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/train.json")).unwrap())
+            .unwrap();
+    assert_eq!(saved["model"]["variant"], "early-ma");
+    assert_eq!(saved["epochs"], 1);
+    assert_eq!(saved["seed"], 3, "a flag overrides the file");
+    std::fs::write(dir.path().join("bad.toml"), "epochs = 1\nbogus = 2\n").unwrap();
+    let err = fails(
+        dir.path(),
+        &[
+            "train", "--data", &data, "--config", "bad.toml", "--out", "run2",
+        ],
+    );
+    assert!(err.contains("bad.toml") && err.contains("bogus"), "{err}");
+}
