@@ -224,12 +224,28 @@ pub enum PredictorSource {
 }
 
 impl PredictorSource {
-    fn load(&self, device: Device) -> Result<Option<Completer>> {
-        match self {
+    /// Loads the network, if any.
+    fn load(&self, device: Device) -> Result<Loaded> {
+        Ok(match self {
             PredictorSource::Checkpoint(p) => {
-                Ok(Some(Completer::load(&resolve_checkpoint(p)?, device)?))
+                Loaded::Network(Box::new(Completer::load(&resolve_checkpoint(p)?, device)?))
             }
-            PredictorSource::Classical(_) => Ok(None),
+            PredictorSource::Classical(b) => Loaded::Classical(*b),
+        })
+    }
+}
+
+/// A loaded [`PredictorSource`].
+enum Loaded {
+    Network(Box<Completer>),
+    Classical(Baseline),
+}
+
+impl Loaded {
+    fn predictor(&self) -> Predictor<'_> {
+        match self {
+            Loaded::Network(c) => Predictor::Network(c),
+            Loaded::Classical(b) => Predictor::Classical(*b),
         }
     }
 }
@@ -248,14 +264,8 @@ pub fn evaluate_command(
     progress: bool,
 ) -> Result<Vec<EvalResult>> {
     let (ds, format, native) = open_dataset(data_spec, Split::Val)?;
-    let completer = source.load(device)?;
-    let predictor = match (&completer, source) {
-        (Some(c), _) => Predictor::Network(c),
-        (None, PredictorSource::Classical(b)) => Predictor::Classical(*b),
-        (None, PredictorSource::Checkpoint(_)) => {
-            unreachable!("a checkpoint source loads a network")
-        }
-    };
+    let loaded = source.load(device)?;
+    let predictor = loaded.predictor();
     let (_, val_transform) = transforms(format, size, native);
     let n = limit.map_or(ds.len(), |l| l.min(ds.len()));
     let mut results = Vec::new();
@@ -335,14 +345,8 @@ pub fn complete_command(
     if let Some(k) = intrinsics {
         data::read_intrinsics_txt(k)?;
     }
-    let completer = source.load(device)?;
-    let predictor = match (&completer, source) {
-        (Some(c), _) => Predictor::Network(c),
-        (None, PredictorSource::Classical(b)) => Predictor::Classical(*b),
-        (None, PredictorSource::Checkpoint(_)) => {
-            unreachable!("a checkpoint source loads a network")
-        }
-    };
+    let loaded = source.load(device)?;
+    let predictor = loaded.predictor();
     let dense = predictor.predict(&rgb, &sparse)?;
     dense.write_png16(out)?;
     if let Some(c) = color {
