@@ -127,17 +127,7 @@ pub fn read_h5(path: &Path) -> Result<(Rgb, DepthMap)> {
 /// [`Error::Invalid`] when the sizes differ, [`Error::Io`]/[`Error::Format`] when writing fails.
 pub fn write_h5(path: &Path, rgb: &Rgb, depth: &DepthMap) -> Result<()> {
     depth.check_size(rgb.width, rgb.height, "depth")?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    }
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::Invalid(format!("{}: not a file path", path.display())))?;
-    let tmp = path.with_file_name(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    let tmp = crate::image::temp_sibling(path)?;
     let (h, w) = (rgb.height, rgb.width);
     let bytes: Vec<u8> = rgb
         .data
