@@ -199,13 +199,11 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
             )
         })
         .collect();
-    depthfuse_core::viz::plot_lines(
+    crate::eval::plot_density(
         &out.join("density.png"),
         "RMSE against LIDAR density (angular resolution)",
         "LIDAR points per image",
-        "RMSE (m)",
         &series,
-        true,
     )?;
     pictures(out, &data_spec, &runs, plan.picture_rows, device)?;
     write_atomic(

@@ -227,14 +227,24 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
                 .map(|r| (r.mean_points, r.metrics.rmse))
                 .collect(),
         )];
-        depthfuse_core::viz::plot_lines(
+        plot_density(
             &out.join("density.png"),
             "RMSE against input density",
             "sparse depth points per image",
-            "RMSE (m)",
             &series,
-            true,
         )?;
     }
     Ok(())
+}
+
+/// The density-sweep plot: RMSE against mean input points, log x axis, one line per method.
+pub fn plot_density(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+) -> Result<()> {
+    Ok(depthfuse_core::viz::plot_lines(
+        path, title, x_label, "RMSE (m)", series, true,
+    )?)
 }

@@ -310,13 +310,7 @@ impl Dataset for FolderDataset {
     }
 
     fn get(&self, index: usize) -> Result<Sample> {
-        let f = self.frames.get(index).ok_or_else(|| {
-            Error::Invalid(format!(
-                "frame index {index} out of range: {} has {} frames",
-                self.describe(),
-                self.frames.len()
-            ))
-        })?;
+        let f = super::frame_at(&self.frames, index, self)?;
         let rgb = Rgb::read_png(&f.rgb)?;
         let (w, h) = (rgb.width, rgb.height);
         let mut depth = DepthMap::read_png16(&f.depth)?;
@@ -429,6 +423,23 @@ pub(crate) mod tests {
             train: 0,
             val: 0,
         }
+    }
+
+    #[test]
+    fn an_index_past_the_end_is_an_error_naming_the_dataset() {
+        let dir = tempfile::tempdir().unwrap();
+        let writer = FolderWriter::create(dir.path(), manifest(6, 4)).unwrap();
+        writer
+            .write(Split::Train, &sample("a", 6, 4, false))
+            .unwrap();
+        writer.finish().unwrap();
+        let ds = FolderDataset::open(dir.path(), Split::Train).unwrap();
+        assert!(ds.get(0).is_ok());
+        let err = ds.get(1).unwrap_err().to_string();
+        assert!(
+            err.contains("frame index 1 out of range") && err.contains("1 frames"),
+            "{err}"
+        );
     }
 
     #[test]

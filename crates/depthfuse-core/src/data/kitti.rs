@@ -299,13 +299,7 @@ impl Dataset for KittiDataset {
     }
 
     fn get(&self, index: usize) -> Result<Sample> {
-        let f = self.frames.get(index).ok_or_else(|| {
-            Error::Invalid(format!(
-                "frame index {index} out of range: {} has {} frames",
-                self.describe(),
-                self.frames.len()
-            ))
-        })?;
+        let f = super::frame_at(&self.frames, index, self)?;
         let rgb = Rgb::read_png(&f.rgb)?;
         let (w, h) = (rgb.width, rgb.height);
         let mut depth = DepthMap::read_png16(&f.depth)?;

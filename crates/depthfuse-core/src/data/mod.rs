@@ -277,6 +277,21 @@ impl InvalidDepth {
     }
 }
 
+/// Frame `index` of a reader's frame list, or an error naming the dataset and its size.
+pub(crate) fn frame_at<'a, T>(
+    frames: &'a [T],
+    index: usize,
+    dataset: &dyn Dataset,
+) -> Result<&'a T> {
+    frames.get(index).ok_or_else(|| {
+        Error::Invalid(format!(
+            "frame index {index} out of range: {} has {} frames",
+            dataset.describe(),
+            frames.len()
+        ))
+    })
+}
+
 pub(crate) fn dataset_err(root: &Path, problem: impl Into<String>) -> Error {
     Error::Dataset {
         root: root.to_path_buf(),

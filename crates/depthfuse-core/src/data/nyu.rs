@@ -230,13 +230,7 @@ impl Dataset for NyuDataset {
     }
 
     fn get(&self, index: usize) -> Result<Sample> {
-        let (id, path) = self.frames.get(index).ok_or_else(|| {
-            Error::Invalid(format!(
-                "frame index {index} out of range: {} has {} frames",
-                self.describe(),
-                self.frames.len()
-            ))
-        })?;
+        let (id, path) = super::frame_at(&self.frames, index, self)?;
         let (rgb, mut depth) = read_h5(path)?;
         self.invalid.sanitize(&mut depth);
         let intrinsics = nyu_intrinsics(rgb.width, rgb.height);
