@@ -84,6 +84,20 @@ pub fn synthesise(cfg: &SynthConfig, count: usize, out: &Path, progress: bool) -
     Ok(manifest)
 }
 
+/// Measures `count` frames of `cfg` ([`depthfuse_core::synth::stats`]) with a progress bar, writes
+/// `out/stats.json` and `out/stats.md`, and returns the Markdown table.
+pub fn synth_stats(cfg: &SynthConfig, count: usize, out: &Path) -> Result<String> {
+    let bar = progress_bar(true, count as u64, "stats");
+    let stats = depthfuse_core::synth::stats::compute(cfg, count, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
+    let table = stats.to_markdown();
+    let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
+    depthfuse_core::image::write_atomic(&out.join("stats.json"), &json)?;
+    depthfuse_core::image::write_atomic(&out.join("stats.md"), table.as_bytes())?;
+    Ok(table)
+}
+
 /// Writes a picture of the first `rows` frames of a synthetic set: rgb | colourised depth |
 /// LIDAR points over the image (what the README shows).
 pub fn synth_preview(cfg: &SynthConfig, rows: usize, path: &Path) -> Result<()> {

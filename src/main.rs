@@ -66,6 +66,10 @@ struct SynthArgs {
     /// Also write a picture of a few frames (rgb | depth | LIDAR points) to this PNG.
     #[arg(long)]
     preview: Option<PathBuf>,
+    /// Measure the --count frames instead of writing them: depth histogram, edges, LIDAR returns,
+    /// classical baselines; prints a table and writes OUT/stats.json and OUT/stats.md.
+    #[arg(long)]
+    stats: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -290,6 +294,11 @@ fn run(cli: Cli) -> Result<()> {
             };
             if let Some(spec) = &a.lidar {
                 cfg.lidar = depthfuse::core::lidar::LidarSpec::parse(spec).context("--lidar")?;
+            }
+            if a.stats {
+                let table = app::synth_stats(&cfg, a.count, &a.out)?;
+                println!("{table}");
+                return Ok(());
             }
             let manifest = app::synthesise(&cfg, a.count, &a.out, true)?;
             if let Some(p) = &a.preview {

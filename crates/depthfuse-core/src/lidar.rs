@@ -591,6 +591,57 @@ pub fn project(
     Ok(out)
 }
 
+/// The number of beams of `spec` whose direction points into a `width` x `height` image seen
+/// through `intrinsics`: a return of such a beam shows in the image unless something nearer hides
+/// it. Decided by where the beam would be 100 m out (the mount's offset is then negligible).
+pub fn beams_in_view(
+    spec: &LidarSpec,
+    intrinsics: &Intrinsics,
+    width: usize,
+    height: usize,
+) -> usize {
+    spec.planes
+        .iter()
+        .filter(|p| p.validate("").is_ok())
+        .map(|p| {
+            (0..p.beam_count())
+                .filter(|&i| {
+                    let d = p.beam_direction(i);
+                    let far = [
+                        p.offset[0] + 100.0 * d[0],
+                        p.offset[1] + 100.0 * d[1],
+                        p.offset[2] + 100.0 * d[2],
+                    ];
+                    pixel_of(intrinsics, width, height, far).is_some()
+                })
+                .count()
+        })
+        .sum()
+}
+
+/// The number of `points` (camera frame) that show in the image: they fall inside it and agree
+/// with the visible depth of their pixel within `tolerance` (neither hidden behind it nor a beam
+/// grazing an edge in front of it). Counts points, not pixels, so it does not fall when several
+/// returns share a pixel.
+pub fn count_visible(
+    points: &[[f32; 3]],
+    intrinsics: &Intrinsics,
+    depth: &DepthMap,
+    tolerance: Tolerance,
+) -> usize {
+    points
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .filter_map(|&p| {
+            pixel_of(intrinsics, depth.width, depth.height, p).map(|(x, y)| (p[2], depth.get(x, y)))
+        })
+        .filter(|&(z, visible)| {
+            visible > 0.0
+                && (z - visible).abs() <= tolerance.relative * visible + tolerance.absolute
+        })
+        .count()
+}
+
 /// A [`RayCaster`] against the surface of a dense depth map seen through `intrinsics`: the depth
 /// map is read as a height field, everything at or behind the visible depth of a pixel being
 /// solid and invalid (0) pixels being free space; outside the camera frustum is free space.

@@ -9,6 +9,7 @@
 
 mod generate;
 pub mod scene;
+pub mod stats;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -174,31 +175,165 @@ impl SynthConfig {
         )
     }
 
-    /// The scene of frame `index` and the view (camera pose) of that frame, without rendering.
-    pub fn scene_and_view(&self, index: usize) -> (Scene, View) {
+    /// The scene of frame `index` (shared by the views of its scene).
+    fn scene(&self, index: usize) -> (Scene, Layout) {
         let scene_no = (index / FRAMES_PER_SCENE) as u64;
-        let mut scene_rng = Rng::fork(self.seed, 2 * scene_no);
-        let mut view_rng = Rng::fork(self.seed ^ 0x7669_6577, index as u64);
-        let (scene, camera) = match self.kind {
+        let mut rng = Rng::fork(self.seed, 2 * scene_no);
+        match self.kind {
             SceneKind::Indoor => {
-                let (s, size) = generate::indoor(&mut scene_rng);
-                let c = generate::indoor_camera(&s, size, &mut view_rng);
-                (s, c)
+                let (s, room) = generate::indoor(&mut rng);
+                (s, Layout::Indoor(room))
             }
             SceneKind::Outdoor => {
-                let (s, street) = generate::outdoor(&mut scene_rng);
-                let c = generate::outdoor_camera(&street, index % FRAMES_PER_SCENE, &mut view_rng);
-                (s, c)
+                let (s, street) = generate::outdoor(&mut rng);
+                (s, Layout::Outdoor(street))
+            }
+        }
+    }
+
+    /// True when the camera and every LIDAR mount lie in free space, [`SceneKind::clearance`]
+    /// or more from any surface.
+    fn in_free_space(&self, scene: &Scene, camera: &Camera) -> bool {
+        let need = self.kind.clearance();
+        scene.clearance(camera.position) >= need
+            && self
+                .lidar
+                .planes
+                .iter()
+                .all(|p| scene.clearance(camera.to_world(p.offset)) >= need)
+    }
+}
+
+/// The scene-level facts the camera search draws poses from.
+enum Layout {
+    Indoor(generate::Indoor),
+    Outdoor(generate::Street),
+}
+
+/// Candidate poses tried per frame (a cheap free-space test each).
+const POSE_TRIES: usize = 96;
+/// Full renders per frame at most; the best one is kept when none passes every test.
+const RENDER_TRIES: usize = 6;
+/// A frame must show at least this share of its in-view LIDAR beams.
+pub const MIN_RETURN_SHARE: f32 = 0.2;
+/// A frame may not have one surface covering more than this share of the image.
+pub const MAX_SURFACE_SHARE: f32 = 0.7;
+
+impl SceneKind {
+    /// The free space the camera and LIDAR mounts keep from every surface, metres.
+    pub fn clearance(self) -> f32 {
+        match self {
+            SceneKind::Indoor => 0.3,
+            SceneKind::Outdoor => 1.0,
+        }
+    }
+
+    /// The camera search skips poses whose mean view depth is below this, metres: a room's far
+    /// side is 3-8 m away, so a view mostly nearer than 1.2 m faces a wall or a wardrobe; a
+    /// street view nearer than 5 m faces a van.
+    pub fn min_mean_view_depth(self) -> f32 {
+        match self {
+            SceneKind::Indoor => 1.2,
+            SceneKind::Outdoor => 5.0,
+        }
+    }
+}
+
+/// A coarse render (1/8 of the size, no shading cost to speak of) to skip poses that face a
+/// wall, are dominated by one surface or see too little valid depth, before the full render.
+fn promising(scene: &Scene, view: &View, kind: SceneKind) -> Result<bool> {
+    let (w, h) = ((view.width / 8).max(8), (view.height / 8).max(6));
+    let (sx, sy) = (w as f32 / view.width as f32, h as f32 / view.height as f32);
+    let k = view.intrinsics;
+    let small = View {
+        intrinsics: Intrinsics {
+            fx: k.fx * sx,
+            fy: k.fy * sy,
+            cx: (k.cx + 0.5) * sx - 0.5,
+            cy: (k.cy + 0.5) * sy - 0.5,
+        },
+        width: w,
+        height: h,
+        ..*view
+    };
+    let f = scene.render(&small, None, false, &mut Rng::new(0))?;
+    let valid = f.depth.count_valid();
+    let mean = f.depth.data.iter().sum::<f32>() / valid.max(1) as f32;
+    Ok(f.largest_surface_share() <= MAX_SURFACE_SHARE - 0.1
+        && valid as f32 >= 0.5 * (w * h) as f32
+        && mean >= kind.min_mean_view_depth())
+}
+
+/// Renders frame `index` with everything the renderer knows (surface ids, beam counts) and the
+/// view it was seen from. The pose is searched: candidates come from the frame's own random
+/// stream; a pose is kept when the camera and the LIDAR mounts are in free space
+/// ([`SceneKind::clearance`]), the LIDAR shows at least [`MIN_RETURN_SHARE`] of its in-view
+/// beams and no surface covers more than [`MAX_SURFACE_SHARE`] of the image. Deterministic.
+///
+/// # Errors
+/// As [`SynthConfig::validate`].
+pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
+    cfg.validate()?;
+    let (scene, layout) = cfg.scene(index);
+    let mut view_rng = Rng::fork(cfg.seed ^ 0x7669_6577, index as u64);
+    let intrinsics = cfg.kind.intrinsics(cfg.width, cfg.height);
+    let mut best: Option<(f32, Frame, View)> = None;
+    let mut renders = 0;
+    let mut fallback = None;
+    for attempt in 0..POSE_TRIES {
+        let camera = match &layout {
+            Layout::Indoor(room) => generate::indoor_camera(room, attempt, &mut view_rng),
+            Layout::Outdoor(street) => {
+                generate::outdoor_camera(street, index % FRAMES_PER_SCENE, attempt, &mut view_rng)
             }
         };
+        let free = cfg.in_free_space(&scene, &camera);
         let view = View {
             camera,
-            intrinsics: self.kind.intrinsics(self.width, self.height),
-            width: self.width,
-            height: self.height,
+            intrinsics,
+            width: cfg.width,
+            height: cfg.height,
         };
-        (scene, view)
+        if !free {
+            if fallback.is_none() {
+                fallback = Some(view);
+            }
+            continue;
+        }
+        // The last render tries are spent without the coarse pre-check, so a frame is found.
+        let last_tries = attempt + (RENDER_TRIES - renders) >= POSE_TRIES;
+        if !last_tries && renders + 1 < RENDER_TRIES && !promising(&scene, &view, cfg.kind)? {
+            continue;
+        }
+        let mut rng = Rng::fork(
+            cfg.seed ^ 0x6e6f_6973_6500,
+            (index * POSE_TRIES + attempt) as u64,
+        );
+        let frame = scene.render(&view, Some(&cfg.lidar), cfg.sensor_noise, &mut rng)?;
+        renders += 1;
+        let returns_ok = frame.return_share() >= MIN_RETURN_SHARE;
+        let surface_ok = frame.largest_surface_share() <= MAX_SURFACE_SHARE;
+        if returns_ok && surface_ok {
+            return Ok((frame, view));
+        }
+        // Prefer enough LIDAR returns over a less dominant surface.
+        let score = f32::from(returns_ok) * 2.0 + frame.return_share().min(1.0)
+            - frame.largest_surface_share();
+        if best.as_ref().is_none_or(|(b, ..)| score > *b) {
+            best = Some((score, frame, view));
+        }
+        if renders >= RENDER_TRIES {
+            break;
+        }
     }
+    if let Some((_, frame, view)) = best {
+        return Ok((frame, view));
+    }
+    // No pose in free space at all (a LIDAR mounted far from the camera, say): the first pose.
+    let view = fallback.expect("POSE_TRIES > 0");
+    let mut rng = Rng::fork(cfg.seed ^ 0x6e6f_6973_6500, (index * POSE_TRIES) as u64);
+    let frame = scene.render(&view, Some(&cfg.lidar), cfg.sensor_noise, &mut rng)?;
+    Ok((frame, view))
 }
 
 /// Renders frame `index` of the set (deterministic: a pure function of the config and index).
@@ -228,10 +363,7 @@ pub fn render(cfg: &SynthConfig, index: usize) -> Sample {
 /// # Errors
 /// As [`SynthConfig::validate`].
 pub fn try_render(cfg: &SynthConfig, index: usize) -> Result<Sample> {
-    cfg.validate()?;
-    let (scene, view) = cfg.scene_and_view(index);
-    let mut rng = Rng::fork(cfg.seed ^ 0x6e6f_6973_6500, index as u64);
-    let frame = scene.render(&view, Some(&cfg.lidar), cfg.sensor_noise, &mut rng)?;
+    let (frame, view) = render_frame(cfg, index)?;
     Ok(Sample {
         rgb: frame.rgb,
         depth: frame.depth,
@@ -366,6 +498,61 @@ mod tests {
         }
     }
 
+    /// The rules over 1000 seeds of each kind (frame `seed % 8` of each, small images):
+    /// camera and LIDAR mount in free space, at least 20% of the in-view beams shown, and at most
+    /// 5% of the frames dominated (> 70%) by one surface.
+    #[test]
+    fn a_thousand_seeds_keep_free_space_and_see_their_lidar() {
+        for kind in SceneKind::ALL {
+            let (w, h) = match kind {
+                SceneKind::Indoor => (64, 48),
+                SceneKind::Outdoor => (128, 40),
+            };
+            let results: Vec<(f32, f32, f32)> = (0..1000u64)
+                .into_par_iter()
+                .map(|seed| {
+                    let cfg = SynthConfig::new(kind, w, h, seed);
+                    let index = (seed % 8) as usize;
+                    let (frame, view) = render_frame(&cfg, index).unwrap();
+                    let (scene, _) = cfg.scene(index);
+                    let mount = view.camera.to_world(cfg.lidar.planes[0].offset);
+                    let free = scene
+                        .clearance(view.camera.position)
+                        .min(scene.clearance(mount));
+                    (free, frame.return_share(), frame.largest_surface_share())
+                })
+                .collect();
+            for (seed, (free, returns, _)) in results.iter().enumerate() {
+                assert!(
+                    *free >= kind.clearance(),
+                    "{kind} seed {seed}: clearance {free}"
+                );
+                assert!(
+                    *returns >= MIN_RETURN_SHARE,
+                    "{kind} seed {seed}: returns {returns}"
+                );
+            }
+            let dominated = results.iter().filter(|r| r.2 > MAX_SURFACE_SHARE).count();
+            assert!(
+                dominated <= 50,
+                "{kind}: {dominated} of 1000 frames dominated by one surface"
+            );
+        }
+    }
+
+    #[test]
+    fn camera_search_keeps_an_offset_lidar_mount_in_free_space() {
+        // A mount 0.5 m to the side: the search must still find a pose with both points free.
+        let mut cfg = SynthConfig::new(SceneKind::Indoor, 48, 36, 9);
+        cfg.lidar = LidarSpec::parse("x=0.5").unwrap();
+        for index in 0..8 {
+            let (_, view) = render_frame(&cfg, index).unwrap();
+            let (scene, _) = cfg.scene(index);
+            let mount = view.camera.to_world([0.5, 0.1, 0.0]);
+            assert!(scene.clearance(mount) >= 0.3, "frame {index}");
+        }
+    }
+
     #[test]
     fn outdoor_sky_has_no_depth_and_other_colour() {
         let cfg = SynthConfig::new(SceneKind::Outdoor, 160, 48, 3);
@@ -391,6 +578,7 @@ mod tests {
             position: [0.0, 1.5, 0.0],
             yaw_deg: 0.0,
             pitch_deg: 0.0,
+            roll_deg: 0.0,
         };
         let view = View {
             camera: cam,
@@ -448,6 +636,7 @@ mod tests {
             position: [0.0, 1.5, 0.0],
             yaw_deg: 0.0,
             pitch_deg: 0.0,
+            roll_deg: 0.0,
         };
         let f = wall
             .render(
@@ -489,6 +678,7 @@ mod tests {
             position: [1.0, 2.0, 3.0],
             yaw_deg: 37.0,
             pitch_deg: 90.0,
+            roll_deg: 0.0,
         };
         let mut scene = Scene::new(
             Light::Sun {
@@ -586,6 +776,7 @@ mod tests {
                     centre: [0.0, 1.0, 2.5],
                     half: [0.5, 1.0, 0.3],
                     yaw_deg: 0.0,
+                    pitch_deg: 0.0,
                 },
                 m,
             )])
@@ -594,6 +785,7 @@ mod tests {
             position: [0.0, 1.0, 0.0],
             yaw_deg: 0.0,
             pitch_deg: 0.0,
+            roll_deg: 0.0,
         };
         let view = View {
             camera: cam,

@@ -51,18 +51,43 @@ pub struct Camera {
     pub yaw_deg: f32,
     /// Tilt, degrees; positive looks down.
     pub pitch_deg: f32,
+    /// Rotation about the optical axis, degrees; positive turns the image's right side down.
+    pub roll_deg: f32,
 }
 
 impl Camera {
+    /// A camera at `position` with the given yaw and pitch and no roll.
+    pub fn level(position: [f32; 3], yaw_deg: f32, pitch_deg: f32) -> Self {
+        Camera {
+            position,
+            yaw_deg,
+            pitch_deg,
+            roll_deg: 0.0,
+        }
+    }
+
     /// World directions of the camera axes (right, down, forward).
-    fn axes(&self) -> [V3; 3] {
+    pub fn axes(&self) -> [V3; 3] {
         let (sy, cy) = self.yaw_deg.to_radians().sin_cos();
         let (sp, cp) = self.pitch_deg.to_radians().sin_cos();
-        let right = [cy, 0.0, -sy];
+        let right0 = [cy, 0.0, -sy];
         let forward = [sy * cp, -sp, cy * cp];
         // right x forward: the image's down direction in the world frame.
-        let down = [-sy * sp, -cp, -cy * sp];
+        let down0 = [-sy * sp, -cp, -cy * sp];
+        // Roll turns right towards down about the forward axis.
+        let (sr, cr) = self.roll_deg.to_radians().sin_cos();
+        let right = add(mul(right0, cr), mul(down0, sr));
+        let down = sub(mul(down0, cr), mul(right0, sr));
         [right, down, forward]
+    }
+
+    /// World position of a point given in this camera's frame (x right, y down, z forward).
+    pub fn to_world(&self, p: [f32; 3]) -> [f32; 3] {
+        let [r, d, f] = self.axes();
+        add(
+            self.position,
+            add(add(mul(r, p[0]), mul(d, p[1])), mul(f, p[2])),
+        )
     }
 }
 
@@ -76,7 +101,8 @@ pub enum Shape {
         /// Signed offset along the normal, metres (for a unit normal).
         offset: f32,
     },
-    /// A box with the given half extents, rotated by `yaw_deg` about the vertical axis.
+    /// A box with the given half extents, tilted by `pitch_deg` about its own x axis (positive
+    /// raises its +z end: a ramp going up), then turned by `yaw_deg` about the vertical axis.
     Box {
         /// Centre, metres.
         centre: [f32; 3],
@@ -84,6 +110,8 @@ pub enum Shape {
         half: [f32; 3],
         /// Rotation about world Y, degrees.
         yaw_deg: f32,
+        /// Tilt about the box's own x axis, degrees.
+        pitch_deg: f32,
     },
     /// A sphere.
     Sphere {
@@ -121,8 +149,9 @@ pub enum Pattern {
     Stripes(f32),
     /// A checkerboard of the given square size (m).
     Checker(f32),
-    /// Asphalt (noise) with a dashed centre line along the second coordinate at 0.
-    Road,
+    /// Asphalt (noise) with a dashed centre line along the second coordinate, where the first
+    /// coordinate equals the given value.
+    Road(f32),
 }
 
 /// A surface's appearance.
@@ -202,8 +231,8 @@ impl Material {
                     1.0
                 }
             }
-            Pattern::Road => {
-                let line = s.abs() < 0.08 && t.rem_euclid(9.0) < 3.0;
+            Pattern::Road(centre) => {
+                let line = (s - centre).abs() < 0.08 && t.rem_euclid(9.0) < 3.0;
                 if line {
                     1.0
                 } else {
@@ -271,9 +300,24 @@ pub enum Light {
 struct Prim {
     shape: Shape,
     material: u16,
-    /// cos and sin of a box's yaw.
-    cs: (f32, f32),
+    /// A box's own x, y, z axes in the world frame (identity for other shapes).
+    axes: [V3; 3],
 }
+
+/// The world directions of a box's own axes: pitch about its x axis, then yaw about world Y.
+fn box_axes(yaw_deg: f32, pitch_deg: f32) -> [V3; 3] {
+    let (sy, cy) = yaw_deg.to_radians().sin_cos();
+    let (sp, cp) = pitch_deg.to_radians().sin_cos();
+    // Pitch: local z (0, sp, cp), local y (0, cp, -sp); yaw turns x and z about Y.
+    let yaw = |v: V3| [cy * v[0] + sy * v[2], v[1], -sy * v[0] + cy * v[2]];
+    [
+        yaw([1.0, 0.0, 0.0]),
+        yaw([0.0, cp, -sp]),
+        yaw([0.0, sp, cp]),
+    ]
+}
+
+const IDENTITY: [V3; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
 impl Prim {
     /// Nearest t > EPS along o + t d (d need not be unit) and the face hit.
@@ -289,11 +333,11 @@ impl Prim {
                 (t > EPS).then_some((t, 0))
             }
             Shape::Box { centre, half, .. } => {
-                let (c, s) = self.cs;
+                let a = &self.axes;
                 let p = sub(o, centre);
-                // Into the box's frame (inverse yaw).
-                let lo = [c * p[0] - s * p[2], p[1], s * p[0] + c * p[2]];
-                let ld = [c * d[0] - s * d[2], d[1], s * d[0] + c * d[2]];
+                // Into the box's frame.
+                let lo = [dot(a[0], p), dot(a[1], p), dot(a[2], p)];
+                let ld = [dot(a[0], d), dot(a[1], d), dot(a[2], d)];
                 let (mut tn, mut tf) = (f32::NEG_INFINITY, f32::INFINITY);
                 let (mut fn_, mut ff) = (0u8, 0u8);
                 for k in 0..3 {
@@ -389,6 +433,38 @@ impl Prim {
         }
     }
 
+    /// Signed distance from `p` to the shape's surface: negative inside a solid (box, sphere,
+    /// cylinder), the unsigned distance for a plane (a plane has no inside).
+    fn distance(&self, p: V3) -> f32 {
+        match self.shape {
+            Shape::Plane { normal, offset } => {
+                (dot(normal, p) - offset).abs() / dot(normal, normal).sqrt()
+            }
+            Shape::Box { centre, half, .. } => {
+                let a = &self.axes;
+                let q = sub(p, centre);
+                let e: V3 = std::array::from_fn(|k| dot(a[k], q).abs() - half[k]);
+                let out: V3 = std::array::from_fn(|k| e[k].max(0.0));
+                dot(out, out).sqrt() + e[0].max(e[1]).max(e[2]).min(0.0)
+            }
+            Shape::Sphere { centre, radius } => {
+                let q = sub(p, centre);
+                dot(q, q).sqrt() - radius
+            }
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => {
+                let radial = ((p[0] - base[0]).powi(2) + (p[2] - base[2]).powi(2)).sqrt() - radius;
+                let half = height / 2.0;
+                let axial = (p[1] - base[1] - half).abs() - half;
+                let (a, b) = (radial.max(0.0), axial.max(0.0));
+                (a * a + b * b).sqrt() + radial.max(axial).min(0.0)
+            }
+        }
+    }
+
     /// Unit normal (not yet facing the ray) and texture coordinates at world point `p` on `face`.
     fn surface(&self, p: V3, face: u8) -> (V3, f32, f32) {
         match self.shape {
@@ -398,15 +474,12 @@ impl Prim {
                 (n, s, t)
             }
             Shape::Box { centre, half, .. } => {
-                let (c, s) = self.cs;
+                let a = &self.axes;
                 let q = sub(p, centre);
-                let l = [c * q[0] - s * q[2], q[1], s * q[0] + c * q[2]];
+                let l = [dot(a[0], q), dot(a[1], q), dot(a[2], q)];
                 let k = face as usize;
                 let sign = if l[k] >= 0.0 { 1.0 } else { -1.0 };
-                let mut ln = [0.0; 3];
-                ln[k] = sign;
-                // Back to the world (yaw).
-                let n = [c * ln[0] + s * ln[2], ln[1], -s * ln[0] + c * ln[2]];
+                let n = mul(a[k], sign);
                 // Coordinates from the box corner, so patterns start at an edge.
                 let u = [l[0] + half[0], l[1] + half[1], l[2] + half[2]];
                 let (a, b) = match k {
@@ -464,11 +537,10 @@ impl Aabb {
                 centre,
                 half,
                 yaw_deg,
+                pitch_deg,
             } => {
-                let (s, c) = yaw_deg.to_radians().sin_cos();
-                let ex = c.abs() * half[0] + s.abs() * half[2];
-                let ez = s.abs() * half[0] + c.abs() * half[2];
-                let e = [ex, half[1], ez];
+                let a = box_axes(yaw_deg, pitch_deg);
+                let e: V3 = std::array::from_fn(|i| (0..3).map(|k| a[k][i].abs() * half[k]).sum());
                 Some(Aabb {
                     lo: sub(centre, e),
                     hi: add(centre, e),
@@ -562,6 +634,48 @@ pub struct Frame {
     pub depth: DepthMap,
     /// LIDAR returns projected into the image, 0 elsewhere.
     pub sparse: Option<DepthMap>,
+    /// Per pixel, the flat face (or curved surface) its ray hit, [`Frame::SKY`] for none: a
+    /// box face, a plane, a cylinder's side. For statistics (how much of the image one face covers).
+    pub surface: Vec<u32>,
+    /// LIDAR beams whose direction points into the image (they would show if they hit).
+    pub beams_in_view: usize,
+    /// LIDAR returns that show in the image (pass the occlusion check), before pixel merging.
+    pub returns_in_view: usize,
+}
+
+impl Frame {
+    /// The surface id of a pixel whose ray hit nothing.
+    pub const SKY: u32 = u32::MAX;
+
+    /// The share of the image covered by its largest single surface (0 for an all-sky frame).
+    pub fn largest_surface_share(&self) -> f32 {
+        let mut ids: Vec<u32> = self
+            .surface
+            .iter()
+            .copied()
+            .filter(|&s| s != Frame::SKY)
+            .collect();
+        if ids.is_empty() {
+            return 0.0;
+        }
+        ids.sort_unstable();
+        let longest = ids
+            .chunk_by(|a, b| a == b)
+            .map(|run| run.len())
+            .max()
+            .unwrap_or(0);
+        longest as f32 / self.surface.len() as f32
+    }
+
+    /// The share of the in-view LIDAR beams that returned and show in the image (1 without a LIDAR
+    /// or with no beam in view).
+    pub fn return_share(&self) -> f32 {
+        if self.beams_in_view == 0 {
+            1.0
+        } else {
+            self.returns_in_view as f32 / self.beams_in_view as f32
+        }
+    }
 }
 
 /// Tile size of the primary-ray culling.
@@ -598,10 +712,12 @@ impl Scene {
                     centre,
                     half,
                     yaw_deg,
+                    pitch_deg,
                 } => {
                     finite(&centre)
                         && finite(&half)
                         && yaw_deg.is_finite()
+                        && pitch_deg.is_finite()
                         && half.iter().all(|&h| h > 0.0)
                 }
                 Shape::Sphere { centre, radius } => {
@@ -628,17 +744,16 @@ impl Scene {
                 return Err(Error::Invalid("scene: too many materials".into()));
             }
             self.materials.push(*material);
-            let cs = match *shape {
-                Shape::Box { yaw_deg, .. } => {
-                    let (s, c) = yaw_deg.to_radians().sin_cos();
-                    (c, s)
-                }
-                _ => (1.0, 0.0),
+            let axes = match *shape {
+                Shape::Box {
+                    yaw_deg, pitch_deg, ..
+                } => box_axes(yaw_deg, pitch_deg),
+                _ => IDENTITY,
             };
             prims.push(Prim {
                 shape: *shape,
                 material: (self.materials.len() - 1) as u16,
-                cs,
+                axes,
             });
             match Aabb::of(shape) {
                 Some(b) => bound = Some(bound.map_or(b, |a| a.union(b))),
@@ -662,6 +777,26 @@ impl Scene {
         self.objects
             .iter()
             .any(|o| o.bound.is_some_and(|b| b.contains(p, margin)))
+    }
+
+    /// Signed distance from `p` to the nearest surface of the scene: negative inside a solid.
+    /// The free-space rule of the generator keeps cameras and LIDAR mounts where this is large.
+    pub fn clearance(&self, p: [f32; 3]) -> f32 {
+        let mut best = f32::INFINITY;
+        for obj in &self.objects {
+            if let Some(b) = &obj.bound {
+                // Distance to the bounding box bounds the distance to anything inside it.
+                let out: V3 =
+                    std::array::from_fn(|k| (b.lo[k] - p[k]).max(p[k] - b.hi[k]).max(0.0));
+                if dot(out, out).sqrt() >= best {
+                    continue;
+                }
+            }
+            for prim in &obj.prims {
+                best = best.min(prim.distance(p));
+            }
+        }
+        best
     }
 
     /// Nearest hit of o + t d, t in (EPS, tmax), among `objects` (indices).
@@ -792,6 +927,7 @@ impl Scene {
         let origin = view.camera.position;
         let mut rgb = Rgb::zeros(w, h);
         let mut depth = DepthMap::zeros(w, h);
+        let mut surface = vec![Frame::SKY; w * h];
         let (dmin, dmax) = self.depth_range;
         let bounded: Vec<(u32, V3, f32)> = self
             .objects
@@ -853,6 +989,7 @@ impl Scene {
                                 if (dmin..=dmax).contains(&t) {
                                     depth.set(x, y, t);
                                 }
+                                surface[y * w + x] = (oi << 12) | ((pi as u32) << 3) | face as u32;
                                 let prim = &self.objects[oi as usize].prims[pi as usize];
                                 self.shade(prim, add(origin, mul(d, t)), face, d, &shadows)
                             }
@@ -880,6 +1017,7 @@ impl Scene {
         for v in &mut rgb.data {
             *v = v.clamp(0.0, 1.0);
         }
+        let (mut beams_in_view, mut returns_in_view) = (0, 0);
         let sparse = match lidar {
             Some(spec) => {
                 spec.validate()?;
@@ -890,6 +1028,8 @@ impl Scene {
                 };
                 let points = lidar::scan(spec, &caster, rng);
                 let tol = Tolerance::for_spec(spec);
+                beams_in_view = lidar::beams_in_view(spec, &k, w, h);
+                returns_in_view = lidar::count_visible(&points, &k, &depth, tol);
                 let mut s = lidar::project(&points, &k, w, h, Some(&depth), tol)?;
                 for (sv, &dv) in s.data.iter_mut().zip(&depth.data) {
                     if *sv > 0.0
@@ -902,7 +1042,14 @@ impl Scene {
             }
             None => None,
         };
-        Ok(Frame { rgb, depth, sparse })
+        Ok(Frame {
+            rgb,
+            depth,
+            sparse,
+            surface,
+            beams_in_view,
+            returns_in_view,
+        })
     }
 
     /// A [`RayCaster`] over this scene in the frame of `camera` (for the LIDAR).
@@ -1067,21 +1214,22 @@ mod tests {
                 centre: [0.0, 0.0, 5.0],
                 half: [1.0, 1.0, 1.0],
                 yaw_deg: 0.0,
+                pitch_deg: 0.0,
             },
             material: 0,
-            cs: (1.0, 0.0),
+            axes: IDENTITY,
         };
         assert_eq!(b.hit([0.0; 3], [0.0, 0.0, 1.0]), Some((4.0, 2)));
         // Yawed 45 degrees, the box's edge faces the ray: sqrt(2) nearer than its centre.
-        let (s, c) = 45f32.to_radians().sin_cos();
         let y = Prim {
             shape: Shape::Box {
                 centre: [0.0, 0.0, 5.0],
                 half: [1.0, 1.0, 1.0],
                 yaw_deg: 45.0,
+                pitch_deg: 0.0,
             },
             material: 0,
-            cs: (c, s),
+            axes: box_axes(45.0, 0.0),
         };
         let (t, _) = y.hit([0.0; 3], [0.0, 0.0, 1.0]).unwrap();
         assert!((t - (5.0 - 2f32.sqrt())).abs() < 1e-5, "{t}");
@@ -1091,7 +1239,7 @@ mod tests {
                 radius: 2.0,
             },
             material: 0,
-            cs: (1.0, 0.0),
+            axes: IDENTITY,
         };
         assert_eq!(sp.hit([0.0; 3], [0.0, 0.0, 2.0]).unwrap().0, 1.5);
         let cy = Prim {
@@ -1101,7 +1249,7 @@ mod tests {
                 height: 2.0,
             },
             material: 0,
-            cs: (1.0, 0.0),
+            axes: IDENTITY,
         };
         assert_eq!(cy.hit([0.0; 3], [0.0, 0.0, 1.0]).unwrap(), (4.5, 0));
         // From above, the top cap at y = 1.
@@ -1112,10 +1260,117 @@ mod tests {
                 offset: 0.0,
             },
             material: 0,
-            cs: (1.0, 0.0),
+            axes: IDENTITY,
         };
         assert_eq!(pl.hit([0.0, 2.0, 0.0], [0.0, -1.0, 1.0]).unwrap().0, 2.0);
         assert!(pl.hit([0.0, 2.0, 0.0], [0.0, 1.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn pitched_box_is_a_ramp() {
+        // A 10 m long slab pitched 30 degrees, centred at the origin: a vertical ray down at
+        // z = 2 meets its top face (half thickness 0.1) at y = 2 tan 30 + 0.1 / cos 30.
+        let shape = Shape::Box {
+            centre: [0.0; 3],
+            half: [1.0, 0.1, 5.0],
+            yaw_deg: 0.0,
+            pitch_deg: 30.0,
+        };
+        let p = Prim {
+            shape,
+            material: 0,
+            axes: box_axes(0.0, 30.0),
+        };
+        let (t, face) = p.hit([0.0, 10.0, 2.0], [0.0, -1.0, 0.0]).unwrap();
+        let want = 10.0 - (2.0 * 30f32.to_radians().tan() + 0.1 / 30f32.to_radians().cos());
+        assert!((t - want).abs() < 1e-4, "{t} vs {want}");
+        assert_eq!(face, 1);
+        let (n, ..) = p.surface([0.0, 10.0 - t, 2.0], face);
+        assert!(
+            (n[1] - 30f32.to_radians().cos()).abs() < 1e-5 && n[2] < 0.0,
+            "{n:?}"
+        );
+        // Its bounding box holds the raised end: z = 5 cos 30, y = 5 sin 30 (+ thickness).
+        let b = Aabb::of(&shape).unwrap();
+        assert!(
+            (b.hi[1] - (2.5 + 0.1 * 30f32.to_radians().cos())).abs() < 1e-4,
+            "{b:?}"
+        );
+        assert!(
+            (b.hi[2] - (5.0 * 30f32.to_radians().cos() + 0.05)).abs() < 1e-4,
+            "{b:?}"
+        );
+    }
+
+    #[test]
+    fn clearance_is_the_distance_to_the_nearest_surface() {
+        let mut s = Scene::new(
+            Light::Sun {
+                direction: [0.0, 1.0, 0.0],
+                intensity: 1.0,
+            },
+            0.3,
+        );
+        let m = Material::solid([0.5; 3]);
+        s.add(&[(
+            Shape::Plane {
+                normal: [0.0, 2.0, 0.0],
+                offset: 0.0,
+            },
+            m,
+        )])
+        .unwrap();
+        s.add(&[(
+            Shape::Box {
+                centre: [0.0, 1.0, 5.0],
+                half: [1.0, 1.0, 1.0],
+                yaw_deg: 0.0,
+                pitch_deg: 0.0,
+            },
+            m,
+        )])
+        .unwrap();
+        s.add(&[(
+            Shape::Cylinder {
+                base: [10.0, 0.0, 0.0],
+                radius: 0.5,
+                height: 2.0,
+            },
+            m,
+        )])
+        .unwrap();
+        // 1.5 m above the floor, 2 m in front of the box: the floor is nearer.
+        assert!((s.clearance([0.0, 1.5, 2.0]) - 1.5).abs() < 1e-6);
+        // 0.4 m in front of the box face at z = 4, 1 m up.
+        assert!((s.clearance([0.0, 1.0, 3.6]) - 0.4).abs() < 1e-6);
+        // Off the box's corner edge (x = 1, z = 4): sqrt(0.3^2 + 0.4^2) = 0.5.
+        assert!((s.clearance([1.3, 1.0, 3.6]) - 0.5).abs() < 1e-6);
+        // Inside the box: negative, minus the distance to its nearest face (0.5).
+        assert!((s.clearance([0.0, 1.0, 4.5]) + 0.5).abs() < 1e-6);
+        // Beside the cylinder, 1 m up: 0.25 from its side; above its top cap: 0.5.
+        assert!((s.clearance([10.75, 1.0, 0.0]) - 0.25).abs() < 1e-6);
+        assert!((s.clearance([10.0, 2.5, 0.0]) - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn roll_turns_the_image_axes_about_the_optical_axis() {
+        let level = Camera::level([0.0, 1.0, 0.0], 30.0, 10.0);
+        let rolled = Camera {
+            roll_deg: 90.0,
+            ..level
+        };
+        let [r0, d0, f0] = level.axes();
+        let [r1, d1, f1] = rolled.axes();
+        // Rolled 90 degrees, the image's right is the level camera's down, and its down the
+        // level camera's left; forward stays.
+        for k in 0..3 {
+            assert!((r1[k] - d0[k]).abs() < 1e-6);
+            assert!((d1[k] + r0[k]).abs() < 1e-6);
+            assert!((f1[k] - f0[k]).abs() < 1e-6);
+        }
+        // to_world maps the camera frame's axes onto them.
+        let p = rolled.to_world([0.0, 0.0, 2.0]);
+        assert!((p[1] - (1.0 - 2.0 * 10f32.to_radians().sin())).abs() < 1e-5);
     }
 
     #[test]
@@ -1153,7 +1408,8 @@ mod tests {
                 Shape::Box {
                     centre: [f32::NAN, 0.0, 0.0],
                     half: [1.0; 3],
-                    yaw_deg: 0.0
+                    yaw_deg: 0.0,
+                    pitch_deg: 0.0,
                 },
                 m
             )])
