@@ -933,6 +933,7 @@ pub(super) fn indoor(rng: &mut Rng) -> (Scene, Indoor) {
                     .add(&place.parts(item.parts))
                     .expect("valid furniture");
                 blocked.push(fp);
+                targets.push([place.x, 0.5, place.z]);
                 break;
             }
         }
