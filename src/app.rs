@@ -408,6 +408,8 @@ pub struct TrainJob {
     pub resume: bool,
     /// Torchvision encoder weights.
     pub pretrained: Option<PathBuf>,
+    /// Staged init may copy only the tensors that fit (`--allow-partial-init`).
+    pub allow_partial_init: bool,
     /// Stop after N steps (resume tests).
     pub max_steps: Option<usize>,
     /// Show progress.
@@ -443,6 +445,11 @@ pub fn train_command(
         |variant: Variant, run: &Path, init: Vec<(PathBuf, Vec<&str>)>| -> Result<TrainSummary> {
             let mut c = cfg.clone();
             c.model.variant = variant;
+            if variant == Variant::Rgb {
+                // The context stage trains the RGB-only context network; a dense prior enters the
+                // fusion network, which the context weights then initialise unchanged.
+                c.model.prior = crate::model::Prior::None;
+            }
             if job.progress {
                 eprintln!(
                     "training {variant} on {} -> {}",
@@ -460,6 +467,7 @@ pub fn train_command(
                 device: job.device,
                 resume: job.resume,
                 init,
+                allow_partial_init: job.allow_partial_init,
                 pretrained,
                 progress: job.progress,
                 max_steps: job.max_steps,

@@ -73,35 +73,76 @@ impl Completer {
     }
 
     /// Copies from the checkpoint in `dir` every variable whose name starts with one of
-    /// `prefixes` (e.g. `context.`) and exists here with the same shape; returns how many.
-    /// Used by staged training to assemble the whole network from pre-trained parts.
+    /// `prefixes` (e.g. `context.`). Used by staged training to assemble the whole network from
+    /// pre-trained parts.
+    ///
+    /// Every variable under the prefixes must match: same names, same shapes, in the file and in
+    /// this network. Otherwise nothing is copied and the error names each mismatch, unless
+    /// `allow_partial`: then the variables that fit are copied and the others listed in
+    /// [`PartsLoaded::skipped`] (they keep their initialisation).
     ///
     /// # Errors
-    /// An unreadable checkpoint, or one that provides none of the requested variables.
-    pub fn load_parts(&mut self, dir: &Path, prefixes: &[&str]) -> Result<usize> {
+    /// An unreadable checkpoint, a mismatch without `allow_partial`, or a checkpoint that provides
+    /// none of the requested variables.
+    pub fn load_parts(
+        &mut self,
+        dir: &Path,
+        prefixes: &[&str],
+        allow_partial: bool,
+    ) -> Result<PartsLoaded> {
         let weights = dir.join(WEIGHTS_FILE);
         let src = Tensor::read_safetensors(&weights)
             .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        let wanted = |name: &str| prefixes.iter().any(|p| name.starts_with(p));
         let vars = self.vs.variables();
-        let mut n = 0;
-        tch::no_grad(|| {
-            for (name, t) in &src {
-                if !prefixes.iter().any(|p| name.starts_with(p)) {
-                    continue;
-                }
-                if let Some(dst) = vars.get(name).filter(|d| d.size() == t.size()) {
-                    dst.shallow_clone().copy_(t);
-                    n += 1;
-                }
+        let mut fits = Vec::new();
+        let mut skipped = Vec::new();
+        for (name, t) in src.iter().filter(|(n, _)| wanted(n)) {
+            match vars.get(name) {
+                Some(dst) if dst.size() == t.size() => fits.push((dst.shallow_clone(), t)),
+                Some(dst) => skipped.push(format!(
+                    "`{name}`: shape {:?} in the file, {:?} in the network",
+                    t.size(),
+                    dst.size()
+                )),
+                None => skipped.push(format!("`{name}`: in the file, not in the network")),
             }
-        });
-        if n == 0 {
+        }
+        let mut missing: Vec<&String> = vars
+            .keys()
+            .filter(|n| wanted(n) && !src.iter().any(|(s, _)| s == *n))
+            .collect();
+        missing.sort();
+        skipped.extend(
+            missing
+                .into_iter()
+                .map(|n| format!("`{n}`: in the network, not in the file")),
+        );
+        if fits.is_empty() {
             return Err(Error::Model(format!(
-                "{}: holds no variables under {prefixes:?} that fit this network",
-                weights.display()
+                "{}: holds no variables under {prefixes:?} that fit this network{}",
+                weights.display(),
+                list_mismatches(&skipped)
             )));
         }
-        Ok(n)
+        if !skipped.is_empty() && !allow_partial {
+            return Err(Error::Model(format!(
+                "{}: {} variable(s) under {prefixes:?} do not match this network (ask for a \
+                 partial load, e.g. `train --allow-partial-init`, to copy only those that fit){}",
+                weights.display(),
+                skipped.len(),
+                list_mismatches(&skipped)
+            )));
+        }
+        tch::no_grad(|| {
+            for (dst, t) in &fits {
+                dst.shallow_clone().copy_(t);
+            }
+        });
+        Ok(PartsLoaded {
+            copied: fits.len(),
+            skipped,
+        })
     }
 
     /// Completes one frame: dense depth of the input's size. Runs in eval mode without gradients.
@@ -118,6 +159,28 @@ impl Completer {
         let out = tch::no_grad(|| self.model.forward_t(&r, &s, false));
         tensor_to_depth(&out.squeeze_dim(0))
     }
+}
+
+/// What [`Completer::load_parts`] copied.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PartsLoaded {
+    /// Variables copied.
+    pub copied: usize,
+    /// The mismatches left out by a partial load, one description each (name and shapes).
+    pub skipped: Vec<String>,
+}
+
+/// `: a; b; ...` for an error message, at most 12 items then a count.
+fn list_mismatches(items: &[String]) -> String {
+    const SHOWN: usize = 12;
+    if items.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(": {}", items[..items.len().min(SHOWN)].join("; "));
+    if items.len() > SHOWN {
+        s.push_str(&format!("; and {} more", items.len() - SHOWN));
+    }
+    s
 }
 
 /// (3, H, W) float tensor of an image.

@@ -8,8 +8,7 @@ use crate::checkpoint::Completer;
 use crate::error::Result;
 use crate::eval::{EvalResult, Predictor};
 use crate::loader::Pipeline;
-use crate::model::{ModelConfig, Preset, Variant};
-use crate::optim::OptimizerKind;
+use crate::model::{Preset, Variant};
 use crate::train::TrainConfig;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::Split;
@@ -94,18 +93,14 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     let data_spec = format!("{}:folder", data_dir.display());
 
     // 2. Train the paper's network and the early-fusion baseline on the LIDAR channel.
+    // The preset's own recipe (Adam for the CPU presets, see TrainConfig::preset), as
+    // `train --preset` gives it.
     let mut cfg = TrainConfig {
-        epochs: plan.epochs,
         batch: 8,
         seed: 1,
         checkpoint_every: 0,
-        ..TrainConfig::default()
+        ..TrainConfig::preset(plan.preset, Variant::Inductive, Some(plan.epochs))
     };
-    // Adam converges far faster than the paper's SGD in a few hundred steps.
-    cfg.optimizer.kind = OptimizerKind::Adam;
-    cfg.optimizer.lr = 1e-3;
-    cfg.optimizer.lr_step_epochs = plan.epochs.div_ceil(2).max(1);
-    cfg.optimizer.lr_gamma = 0.3;
     let job = app::TrainJob {
         data: data_spec.clone(),
         sparsifier: Sparsifier::Dataset,
@@ -113,6 +108,7 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
         device,
         resume: false,
         pretrained: None,
+        allow_partial_init: false,
         max_steps: None,
         progress: true,
     };
@@ -121,7 +117,7 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
         .into_iter()
         .enumerate()
     {
-        cfg.model = ModelConfig::preset(plan.preset, variant);
+        cfg.model.variant = variant;
         let run = out.join("runs").join(variant.name());
         let _ = std::fs::remove_dir_all(&run);
         eprintln!(

@@ -6,7 +6,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use depthfuse::core::baselines::Baseline;
 use depthfuse::core::data::sparsify::Sparsifier;
 use depthfuse::core::synth::{SceneKind, SynthConfig};
-use depthfuse::model::{Preset, Variant};
+use depthfuse::model::{Preset, Prior, Variant};
 use depthfuse::optim::OptimizerKind;
 use depthfuse::{app, bench, demo};
 use std::path::PathBuf;
@@ -101,11 +101,15 @@ struct TrainArgs {
     /// TOML training config (see `TrainConfig`); flags below override it.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Network size preset.
+    /// Preset: network size and its training recipe (paper: SGD 0.01 x0.1/5 epochs, 30 epochs;
+    /// small, tiny: Adam 1e-3 x0.3 halfway, 8 epochs); the config file and flags override it.
     #[arg(long, value_enum)]
     preset: Option<Preset>,
     /// Epochs.
     #[arg(long)]
+    /// Dense classical prior the network corrects (default: the config's, else none).
+    #[arg(long, value_enum)]
+    prior: Option<Prior>,
     epochs: Option<usize>,
     /// Batch size.
     #[arg(long)]
@@ -133,6 +137,10 @@ struct TrainArgs {
     init_depth: Option<PathBuf>,
     /// Torchvision ResNet weights (safetensors) for the encoder.
     #[arg(long)]
+    /// Let --init-context / --init-depth copy only the tensors that fit this network (names and
+    /// shapes); without it any mismatch is an error naming the tensors.
+    #[arg(long)]
+    allow_partial_init: bool,
     pretrained: Option<PathBuf>,
     /// Optimizer.
     #[arg(long, value_enum)]
@@ -391,34 +399,20 @@ fn run(cli: Cli) -> Result<()> {
 
 fn train(a: TrainArgs) -> Result<()> {
     let device = app::parse_device(&a.device)?;
-    let mut cfg = match &a.config {
-        Some(p) => app::read_train_config(p)?,
-        None => depthfuse::train::TrainConfig::default(),
+    let overrides = depthfuse::train::TrainOverrides {
+        preset: a.preset,
+        variant: a.model,
+        prior: a.prior,
+        epochs: a.epochs,
+        batch: a.batch,
+        seed: a.seed,
+        workers: a.workers,
+        optimizer: a.optimizer,
+        lr: a.lr,
+        train_limit: a.train_limit,
+        val_limit: a.val_limit,
     };
-    let variant = a.model.unwrap_or(cfg.model.variant);
-    if let Some(p) = a.preset {
-        cfg.model = depthfuse::model::ModelConfig::preset(p, variant);
-    }
-    cfg.model.variant = variant;
-    macro_rules! set {
-        ($field:expr, $value:expr) => {
-            if let Some(v) = $value {
-                $field = v;
-            }
-        };
-    }
-    set!(cfg.epochs, a.epochs);
-    set!(cfg.batch, a.batch);
-    set!(cfg.seed, a.seed);
-    set!(cfg.workers, a.workers);
-    set!(cfg.optimizer.kind, a.optimizer);
-    set!(cfg.optimizer.lr, a.lr);
-    if a.train_limit.is_some() {
-        cfg.train_limit = a.train_limit;
-    }
-    if a.val_limit.is_some() {
-        cfg.val_limit = a.val_limit;
-    }
+    let cfg = depthfuse::train::resolve_config(a.config.as_deref(), &overrides)?;
     let size = a.size.as_deref().map(app::parse_size).transpose()?;
     let sparsifier = Sparsifier::parse(&a.sparsifier).context("--sparsifier")?;
     let job = app::TrainJob {
@@ -457,3 +451,4 @@ fn train(a: TrainArgs) -> Result<()> {
     );
     Ok(())
 }
+        allow_partial_init: a.allow_partial_init,

@@ -11,8 +11,8 @@ use crate::checkpoint::Completer;
 use crate::error::{Error, Result};
 use crate::eval::{Predictor, evaluate};
 use crate::loader::{Pipeline, batches_per_epoch, epoch_batches};
-use crate::model::ModelConfig;
-use crate::optim::{Optimizer, OptimizerConfig};
+use crate::model::{ModelConfig, Preset, Prior, Variant};
+use crate::optim::{Optimizer, OptimizerConfig, OptimizerKind};
 use depthfuse_core::data::Dataset;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
@@ -62,6 +62,145 @@ impl Default for TrainConfig {
             train_limit: None,
             val_limit: None,
         }
+    }
+}
+
+impl TrainConfig {
+    /// A preset's whole recipe: its network for `variant` and the optimizer, schedule and length
+    /// it was validated with, for a run of `epochs` (None: the preset's own length).
+    ///
+    /// - `paper`: the paper's SGD, lr 0.01, momentum 0.9, weight decay 1e-4, lr x0.1 every 5
+    ///   epochs, 30 epochs of batch 8 (= [`TrainConfig::default`]).
+    /// - `small` and `tiny` (CPU budgets of a few hundred steps, where Adam converges far faster
+    ///   than SGD): Adam, lr 1e-3, weight decay 1e-4, lr x0.3 once halfway, 8 epochs of batch 8
+    ///   (what the demo validated).
+    pub fn preset(preset: Preset, variant: Variant, epochs: Option<usize>) -> TrainConfig {
+        let mut c = TrainConfig {
+            model: ModelConfig::preset(preset, variant),
+            ..TrainConfig::default()
+        };
+        match preset {
+            Preset::Paper => {}
+            Preset::Small | Preset::Tiny => {
+                c.epochs = 8;
+                c.optimizer.kind = OptimizerKind::Adam;
+                c.optimizer.lr = 1e-3;
+                c.optimizer.lr_gamma = 0.3;
+            }
+        }
+        if let Some(e) = epochs {
+            c.epochs = e;
+        }
+        if preset != Preset::Paper {
+            c.optimizer.lr_step_epochs = c.epochs.div_ceil(2).max(1);
+        }
+        c
+    }
+}
+
+/// Command-line values that override a config (None: not given).
+#[derive(Clone, Debug, Default)]
+pub struct TrainOverrides {
+    /// Start from this preset's recipe ([`TrainConfig::preset`]).
+    pub preset: Option<Preset>,
+    /// Network variant.
+    pub variant: Option<Variant>,
+    /// Dense prior.
+    pub prior: Option<Prior>,
+    /// Epochs.
+    pub epochs: Option<usize>,
+    /// Batch size.
+    pub batch: Option<usize>,
+    /// Seed.
+    pub seed: Option<u64>,
+    /// Loader threads.
+    pub workers: Option<usize>,
+    /// Optimizer.
+    pub optimizer: Option<OptimizerKind>,
+    /// Initial learning rate.
+    pub lr: Option<f64>,
+    /// Training frames.
+    pub train_limit: Option<usize>,
+    /// Validation frames.
+    pub val_limit: Option<usize>,
+}
+
+/// The config of a `train` invocation. Later sources override earlier ones, field by field:
+/// the paper's defaults, or the `--preset` recipe ([`TrainConfig::preset`], its schedule fitted
+/// to the run's epochs); then the TOML file `file` (a [`TrainConfig`], any subset of fields);
+/// then the flags in `o`.
+///
+/// # Errors
+/// An unreadable or invalid file (unknown field, wrong type), naming the file.
+pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainConfig> {
+    let table = match file {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
+            let bad = |e: &dyn std::fmt::Display| Error::Config(format!("{}: {e}", path.display()));
+            // Parsed as a whole config first for toml's messages (line, unknown field).
+            toml::from_str::<TrainConfig>(&text).map_err(|e| bad(&e))?;
+            let table: toml::Table = toml::from_str(&text).map_err(|e| bad(&e))?;
+            Some((path, serde_json::to_value(table).map_err(|e| bad(&e))?))
+        }
+        None => None,
+    };
+    let file_epochs = table
+        .as_ref()
+        .and_then(|(_, t)| t.get("epochs"))
+        .and_then(|e| e.as_u64())
+        .map(|e| e as usize);
+    let base = match o.preset {
+        Some(p) => TrainConfig::preset(p, Variant::Inductive, o.epochs.or(file_epochs)),
+        None => TrainConfig::default(),
+    };
+    let mut cfg = match table {
+        Some((path, t)) => {
+            let mut merged = serde_json::to_value(&base).expect("config serialises");
+            merge_json(&mut merged, t);
+            serde_json::from_value(merged)
+                .map_err(|e| Error::Config(format!("{}: {e}", path.display())))?
+        }
+        None => base,
+    };
+    macro_rules! set {
+        ($field:expr, $value:expr) => {
+            if let Some(v) = $value {
+                $field = v;
+            }
+        };
+    }
+    set!(cfg.model.variant, o.variant);
+    set!(cfg.model.prior, o.prior);
+    set!(cfg.epochs, o.epochs);
+    set!(cfg.batch, o.batch);
+    set!(cfg.seed, o.seed);
+    set!(cfg.workers, o.workers);
+    set!(cfg.optimizer.kind, o.optimizer);
+    set!(cfg.optimizer.lr, o.lr);
+    if o.train_limit.is_some() {
+        cfg.train_limit = o.train_limit;
+    }
+    if o.val_limit.is_some() {
+        cfg.val_limit = o.val_limit;
+    }
+    Ok(cfg)
+}
+
+/// Writes `over` into `base`: objects key by key (recursively), anything else replaced.
+fn merge_json(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge_json(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
     }
 }
 
@@ -211,6 +350,8 @@ pub struct RunOptions<'a> {
     pub resume: bool,
     /// Checkpoints whose variables under the given prefixes initialise the network.
     pub init: Vec<(PathBuf, Vec<&'a str>)>,
+    /// Let `init` copy only the variables that fit (see [`Completer::load_parts`]).
+    pub allow_partial_init: bool,
     /// Torchvision ResNet weights (safetensors) for the encoder of a fresh run.
     pub pretrained: Option<PathBuf>,
     /// Show progress bars.
@@ -280,11 +421,15 @@ pub fn train(
                 eprintln!("loaded {n} encoder tensors from {}", path.display());
             }
             for (dir, prefixes) in &opts.init {
-                let n = completer.load_parts(dir, prefixes)?;
+                let loaded = completer.load_parts(dir, prefixes, opts.allow_partial_init)?;
                 eprintln!(
-                    "initialised {n} tensors under {prefixes:?} from {}",
+                    "initialised {} tensors under {prefixes:?} from {}",
+                    loaded.copied,
                     dir.display()
                 );
+                for s in &loaded.skipped {
+                    eprintln!("warning: partial init, left as initialised: {s}");
+                }
             }
             let _ = std::fs::remove_file(run.log());
         }
@@ -456,4 +601,118 @@ fn plot_losses(run: &RunDir) -> Result<()> {
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: {e}", path.display())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_carry_their_training_recipe() {
+        let small = TrainConfig::preset(Preset::Small, Variant::Inductive, None);
+        assert_eq!(
+            small.model,
+            ModelConfig::preset(Preset::Small, Variant::Inductive)
+        );
+        assert_eq!(small.optimizer.kind, OptimizerKind::Adam);
+        assert_eq!(small.optimizer.lr, 1e-3);
+        assert_eq!(small.epochs, 8);
+        assert_eq!(
+            (small.optimizer.lr_step_epochs, small.optimizer.lr_gamma),
+            (4, 0.3)
+        );
+        // The schedule follows the run's length: one decay halfway.
+        let long = TrainConfig::preset(Preset::Small, Variant::Late, Some(20));
+        assert_eq!((long.epochs, long.optimizer.lr_step_epochs), (20, 10));
+        assert_eq!(long.model.variant, Variant::Late);
+        assert_eq!(
+            TrainConfig::preset(Preset::Tiny, Variant::Sparse, Some(1))
+                .optimizer
+                .lr_step_epochs,
+            1
+        );
+        // The paper: SGD 0.01, momentum 0.9, weight decay 1e-4, x0.1 every 5 epochs, 30 epochs.
+        let paper = TrainConfig::preset(Preset::Paper, Variant::Inductive, Some(12));
+        let o = &paper.optimizer;
+        assert_eq!(o.kind, OptimizerKind::Sgd);
+        assert_eq!((o.lr, o.momentum, o.weight_decay), (0.01, 0.9, 1e-4));
+        assert_eq!((o.lr_step_epochs, o.lr_gamma), (5, 0.1));
+        assert_eq!(paper.epochs, 12);
+        assert_eq!(
+            TrainConfig::preset(Preset::Paper, Variant::Inductive, None),
+            TrainConfig::default()
+        );
+    }
+
+    #[test]
+    fn a_config_file_overrides_the_preset_and_flags_override_both() {
+        let dir = tempfile::tempdir().unwrap();
+        let small = TrainOverrides {
+            preset: Some(Preset::Small),
+            ..Default::default()
+        };
+        // `train --preset small` gets the preset's optimizer.
+        let cfg = resolve_config(None, &small).unwrap();
+        assert_eq!(
+            (cfg.optimizer.kind, cfg.optimizer.lr),
+            (OptimizerKind::Adam, 1e-3)
+        );
+        assert_eq!(cfg.model.context.resnet, 18);
+        // No preset: the paper's recipe, as before.
+        let cfg = resolve_config(None, &TrainOverrides::default()).unwrap();
+        assert_eq!(
+            (cfg.optimizer.kind, cfg.optimizer.lr),
+            (OptimizerKind::Sgd, 0.01)
+        );
+        // A file sets some fields; the preset keeps the others.
+        let file = dir.path().join("cfg.toml");
+        std::fs::write(
+            &file,
+            "epochs = 10\n[optimizer]\nlr = 0.005\n[model]\nprior = \"nearest\"\n[model.fusion]\nchannels = 24\n",
+        )
+        .unwrap();
+        let cfg = resolve_config(Some(&file), &small).unwrap();
+        assert_eq!(cfg.optimizer.kind, OptimizerKind::Adam);
+        assert_eq!(cfg.optimizer.lr, 0.005);
+        assert_eq!((cfg.epochs, cfg.optimizer.lr_step_epochs), (10, 5));
+        assert_eq!(cfg.model.prior, Prior::Nearest);
+        assert_eq!(cfg.model.fusion.channels, 24);
+        assert!(
+            cfg.model.fusion.global,
+            "the preset's other fusion fields stay"
+        );
+        assert_eq!(cfg.model.context.resnet, 18);
+        // Flags win over the file and the preset.
+        let flags = TrainOverrides {
+            lr: Some(0.02),
+            epochs: Some(6),
+            optimizer: Some(OptimizerKind::Sgd),
+            variant: Some(Variant::EarlyMa),
+            prior: Some(Prior::None),
+            ..small.clone()
+        };
+        let cfg = resolve_config(Some(&file), &flags).unwrap();
+        assert_eq!(
+            (cfg.optimizer.kind, cfg.optimizer.lr),
+            (OptimizerKind::Sgd, 0.02)
+        );
+        assert_eq!((cfg.epochs, cfg.optimizer.lr_step_epochs), (6, 3));
+        assert_eq!(
+            (cfg.model.variant, cfg.model.prior),
+            (Variant::EarlyMa, Prior::None)
+        );
+        // An explicit schedule in the file is kept.
+        std::fs::write(&file, "[optimizer]\nlr_step_epochs = 2\n").unwrap();
+        assert_eq!(
+            resolve_config(Some(&file), &small)
+                .unwrap()
+                .optimizer
+                .lr_step_epochs,
+            2
+        );
+        // A bad file names itself and the field.
+        std::fs::write(&file, "epochs = 1\nbogus = 2\n").unwrap();
+        let err = resolve_config(Some(&file), &small).unwrap_err().to_string();
+        assert!(err.contains("cfg.toml") && err.contains("bogus"), "{err}");
+    }
 }

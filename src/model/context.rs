@@ -21,21 +21,25 @@ pub fn unpool2x2(x: &Tensor, size: (i64, i64)) -> Tensor {
 }
 
 /// Residual up-projection block as drawn: UnPool(2x2) -> Conv5x5 -> ReLU -> Conv3x3 -> ReLU ->
-/// Conv3x3 -> Sum with the Conv5x5 output. BatchNorm after each conv when enabled.
+/// Conv3x3 -> Sum with the Conv5x5 output, then a ReLU when `relu` (Ma et al.'s UpProj has one
+/// there; without it one block's last 3x3 conv composes linearly with the next block's 5x5).
+/// BatchNorm after each conv when enabled.
 #[derive(Debug)]
 pub struct ResUpProj {
     conv5: ConvBn,
     conv3a: ConvBn,
     conv3b: ConvBn,
+    relu: bool,
 }
 
 impl ResUpProj {
-    /// A block from `c_in` to `c_out` channels.
-    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, batch_norm: bool) -> Self {
+    /// A block from `c_in` to `c_out` channels, with a ReLU after the sum when `relu`.
+    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, batch_norm: bool, relu: bool) -> Self {
         ResUpProj {
             conv5: ConvBn::new(p, ("conv5", "bn5"), c_in, c_out, 5, 1, batch_norm),
             conv3a: ConvBn::new(p, ("conv3a", "bn3a"), c_out, c_out, 3, 1, batch_norm),
             conv3b: ConvBn::new(p, ("conv3b", "bn3b"), c_out, c_out, 3, 1, batch_norm),
+            relu,
         }
     }
 
@@ -53,7 +57,8 @@ impl ResUpProj {
         }
         let r = self.conv5.forward_t(&h, train);
         let y = self.conv3a.forward_t(&r.relu(), train).relu();
-        self.conv3b.forward_t(&y, train) + r
+        let sum = self.conv3b.forward_t(&y, train) + r;
+        if self.relu { sum.relu() } else { sum }
     }
 }
 
@@ -95,6 +100,7 @@ impl ContextNet {
                     c + skips[i],
                     widths[i],
                     cfg.batch_norm,
+                    cfg.upproj_relu,
                 );
                 c = widths[i];
                 b
@@ -136,7 +142,8 @@ struct UpProj {
 }
 
 /// Ma et al. (ICRA 2018): RGB-D ResNet, 1x1 conv + BN to half the channels, 4 UpProj halving
-/// channels, 3x3 conv to one channel, bilinear upsample to the input size.
+/// channels, 3x3 conv to one channel, bilinear upsample to the input size. With a dense prior the
+/// input has more channels and the head starts at 0 (a residual on the prior).
 #[derive(Debug)]
 pub struct MaNet {
     encoder: ResNet,
@@ -146,8 +153,9 @@ pub struct MaNet {
 }
 
 impl MaNet {
-    /// Builds it under `p` with a `resnet`-deep encoder on `c_in` channels.
-    pub fn new(p: &nn::Path, resnet: usize, c_in: i64, batch_norm: bool) -> Self {
+    /// Builds it under `p` with a `resnet`-deep encoder on `c_in` channels; `zero_head` starts
+    /// the output at exactly 0.
+    pub fn new(p: &nn::Path, resnet: usize, c_in: i64, batch_norm: bool, zero_head: bool) -> Self {
         let encoder = ResNet::new(&(p / "encoder"), resnet, c_in);
         let c4 = encoder.stage_channels[3];
         let mut c = c4 / 2;
@@ -168,7 +176,11 @@ impl MaNet {
             encoder,
             reduce,
             blocks,
-            head: Conv::new(p / "head", c, 1, 3, 1, true),
+            head: if zero_head {
+                Conv::zeros(p / "head", c, 1, 3)
+            } else {
+                Conv::new(p / "head", c, 1, 3, 1, true)
+            },
         }
     }
 

@@ -19,16 +19,38 @@ impl DepthNet {
     /// Builds `cfg.kernels.len()` layers under `p / "layers" / i`.
     pub fn new(p: &nn::Path, cfg: &DepthConfig) -> Self {
         let c = cfg.channels;
+        // The first layer reads raw (normalised) depth; the others ReLU'd features.
+        let gain = |i: usize| {
+            if i == 0 {
+                1.0
+            } else {
+                std::f64::consts::SQRT_2
+            }
+        };
         let layers = cfg
             .kernels
             .iter()
             .enumerate()
-            .map(|(i, &k)| SparseConv::new(&(p / "layers" / i), if i == 0 { 1 } else { c }, c, k))
+            .map(|(i, &k)| {
+                SparseConv::new(
+                    &(p / "layers" / i),
+                    if i == 0 { 1 } else { c },
+                    c,
+                    k,
+                    gain(i),
+                )
+            })
             .collect();
         DepthNet {
             layers,
             out_channels: c,
         }
+    }
+
+    /// The sparse convolutions, in order (for tests of their statistics).
+    #[cfg(test)]
+    pub(crate) fn layers(&self) -> &[SparseConv] {
+        &self.layers
     }
 
     /// Features (N, C, H, W) and propagated mask (N, 1, H, W) from normalised sparse depth `d`

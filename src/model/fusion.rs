@@ -63,9 +63,20 @@ pub struct InductiveFusion {
     global: bool,
 }
 
+/// The 1x1 output head: zero at init when it predicts a residual on a prior.
+fn head(p: nn::Path, c: i64, residual: bool) -> Conv {
+    if residual {
+        Conv::zeros(p, c, 1, 1)
+    } else {
+        Conv::new(p, c, 1, 1, 1, true)
+    }
+}
+
 impl InductiveFusion {
-    /// Builds it for `c_ctx` context and `c_depth` depth feature channels.
-    pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64) -> Self {
+    /// Builds it for `c_ctx` context and `c_depth` depth feature channels. `c_prior` channels of
+    /// dense input with a prior (sparse depth, mask, prior; 0 without) join the prediction net's
+    /// input, and the head then starts at 0.
+    pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64, c_prior: i64) -> Self {
         let c = cfg.channels;
         InductiveFusion {
             demonstration: ResidualStack::new(
@@ -76,20 +87,26 @@ impl InductiveFusion {
             ),
             prediction: ResidualStack::new(
                 &(p / "prediction"),
-                c_ctx + c + 1 + if cfg.global { c } else { 0 },
+                c_ctx + c + 1 + (if cfg.global { c } else { 0 }) + c_prior,
                 c,
                 &cfg.prediction_kernels,
             ),
-            head: Conv::new(p / "head", c, 1, 1, 1, true),
+            head: head(p / "head", c, c_prior > 0),
             patch: cfg.patch,
             aggregation: cfg.aggregation,
             global: cfg.global,
         }
     }
 
-    /// One-channel pre-activation depth from context features, depth features and the
-    /// observation mask (N, 1, H, W).
-    pub fn forward(&self, ctx: &Tensor, depth: &Tensor, mask: &Tensor) -> Tensor {
+    /// One-channel pre-activation depth from context features, depth features, the observation
+    /// mask (N, 1, H, W) and the dense input with the prior when the block was built for one.
+    pub fn forward(
+        &self,
+        ctx: &Tensor,
+        depth: &Tensor,
+        mask: &Tensor,
+        prior: Option<&Tensor>,
+    ) -> Tensor {
         let x = Tensor::cat(&[ctx * mask, depth.shallow_clone()], 1);
         let r = self.demonstration.forward(&x);
         let mut parts = vec![
@@ -98,6 +115,9 @@ impl InductiveFusion {
         ];
         if self.global {
             parts.push(global_mean(&r, mask));
+        }
+        if let Some(p) = prior {
+            parts.push(p.shallow_clone());
         }
         let y = self.prediction.forward(&Tensor::cat(&parts, 1));
         self.head.forward(&y)
@@ -113,8 +133,9 @@ pub struct LateFusion {
 }
 
 impl LateFusion {
-    /// Builds it with the same widths and kernels as [`InductiveFusion`].
-    pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64) -> Self {
+    /// Builds it with the same widths and kernels as [`InductiveFusion`]; `c_prior` channels of
+    /// dense input with a prior join the input.
+    pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64, c_prior: i64) -> Self {
         let kernels: Vec<i64> = cfg
             .demonstration_kernels
             .iter()
@@ -122,16 +143,23 @@ impl LateFusion {
             .copied()
             .collect();
         LateFusion {
-            blocks: ResidualStack::new(&(p / "blocks"), c_ctx + c_depth, cfg.channels, &kernels),
-            head: Conv::new(p / "head", cfg.channels, 1, 1, 1, true),
+            blocks: ResidualStack::new(
+                &(p / "blocks"),
+                c_ctx + c_depth + c_prior,
+                cfg.channels,
+                &kernels,
+            ),
+            head: head(p / "head", cfg.channels, c_prior > 0),
         }
     }
 
-    /// One-channel pre-activation depth.
-    pub fn forward(&self, ctx: &Tensor, depth: &Tensor) -> Tensor {
-        self.head.forward(&self.blocks.forward(&Tensor::cat(
-            &[ctx.shallow_clone(), depth.shallow_clone()],
-            1,
-        )))
+    /// One-channel pre-activation depth (with the dense input with a prior when built for one).
+    pub fn forward(&self, ctx: &Tensor, depth: &Tensor, prior: Option<&Tensor>) -> Tensor {
+        let mut parts = vec![ctx.shallow_clone(), depth.shallow_clone()];
+        if let Some(p) = prior {
+            parts.push(p.shallow_clone());
+        }
+        self.head
+            .forward(&self.blocks.forward(&Tensor::cat(&parts, 1)))
     }
 }

@@ -4,7 +4,7 @@
 
 use std::cell::Cell;
 use tch::Tensor;
-use tch::nn::{self, ModuleT};
+use tch::nn::{self, Init, ModuleT};
 
 thread_local! {
     /// Multiply-accumulates of the convolutions run on this thread while counting is enabled.
@@ -35,13 +35,59 @@ pub struct Conv {
     per_output: u64,
 }
 
+/// torchvision's ResNet conv init: Kaiming normal, fan_out, ReLU gain (std sqrt(2 / fan_out),
+/// fan_out = c_out k^2).
+pub const KAIMING_FAN_OUT: Init = Init::Kaiming {
+    dist: nn::init::NormalOrUniform::Normal,
+    fan: nn::init::FanInOut::FanOut,
+    non_linearity: nn::init::NonLinearity::ReLU,
+};
+
 impl Conv {
-    /// `k` x `k` convolution from `c_in` to `c_out` channels with padding `k / 2`.
+    /// `k` x `k` convolution from `c_in` to `c_out` channels with padding `k / 2`, tch's default
+    /// init (Kaiming uniform, fan_in, ReLU gain).
     pub fn new(p: nn::Path, c_in: i64, c_out: i64, k: i64, stride: i64, bias: bool) -> Self {
+        Self::with_init(
+            p,
+            c_in,
+            c_out,
+            k,
+            stride,
+            bias,
+            nn::init::DEFAULT_KAIMING_UNIFORM,
+        )
+    }
+
+    /// As [`Conv::new`] with the weight drawn from `ws_init` (the bias starts at 0).
+    pub fn with_init(
+        p: nn::Path,
+        c_in: i64,
+        c_out: i64,
+        k: i64,
+        stride: i64,
+        bias: bool,
+        ws_init: Init,
+    ) -> Self {
         let cfg = nn::ConvConfig {
             stride,
             padding: k / 2,
             bias,
+            ws_init,
+            ..Default::default()
+        };
+        Conv {
+            inner: nn::conv2d(p, c_in, c_out, k, cfg),
+            per_output: (c_in * k * k) as u64,
+        }
+    }
+
+    /// A convolution whose weight and bias start at 0: a residual head whose output is exactly 0
+    /// at initialisation (the prediction then equals the prior it corrects).
+    pub fn zeros(p: nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {
+        let cfg = nn::ConvConfig {
+            padding: k / 2,
+            ws_init: Init::Const(0.0),
+            bs_init: Init::Const(0.0),
             ..Default::default()
         };
         Conv {
@@ -63,6 +109,17 @@ impl Conv {
     }
 }
 
+/// BatchNorm over `c` channels starting as the identity, as in PyTorch: weight 1, bias 0.
+/// (tch's `BatchNormConfig::default()` draws the weight uniformly in [0, 1].)
+pub fn batch_norm(p: nn::Path, c: i64) -> nn::BatchNorm {
+    let cfg = nn::BatchNormConfig {
+        ws_init: Init::Const(1.0),
+        bs_init: Init::Const(0.0),
+        ..Default::default()
+    };
+    nn::batch_norm2d(p, c, cfg)
+}
+
 /// Conv followed by BatchNorm when enabled (the conv then has no bias, as in torchvision).
 #[derive(Debug)]
 pub struct ConvBn {
@@ -82,7 +139,7 @@ impl ConvBn {
         batch_norm: bool,
     ) -> Self {
         let conv = Conv::new(p / names.0, c_in, c_out, k, stride, !batch_norm);
-        let bn = batch_norm.then(|| nn::batch_norm2d(p / names.1, c_out, Default::default()));
+        let bn = batch_norm.then(|| self::batch_norm(p / names.1, c_out));
         ConvBn { conv, bn }
     }
 
@@ -159,6 +216,16 @@ impl ResidualStack {
 /// `out = conv(x * m) / (conv_ones(m) + eps) + b`, and the mask propagated by a stride-1
 /// max-pool of the same kernel. The normaliser counts observed pixels in each window, so the
 /// output is a weighted mean of the observed inputs, whatever the density.
+///
+/// Initialisation: a normal conv's init is scaled for a *sum* over `c_in k^2` taps, but this
+/// layer takes a *mean* over the `n` observed taps of each window, so it shrank activations about
+/// tenfold per layer (five layers: the depth path all but dead at init). With i.i.d. zero-mean
+/// weights of variance `s^2` the output's variance is `s^2 c_in E[x^2] / n` whatever the inputs'
+/// correlation, and `n` runs from 1 (an isolated point) to `k^2` (a dense window). The weights are
+/// drawn Kaiming-normal with fan `c_in k`, i.e. `s^2 = gain^2 k / c_in`, matched to `n = k`, the
+/// geometric middle: the gain stays within `sqrt(k)^(+-1)` at every density. (A kernel constant over
+/// its taps would keep the scale exactly but, on positive depth, makes each channel a signed copy
+/// of the local mean depth: half the channels dead everywhere.)
 #[derive(Debug)]
 pub struct SparseConv {
     conv: Conv,
@@ -170,9 +237,15 @@ pub struct SparseConv {
 pub const SPARSE_EPS: f64 = 1e-8;
 
 impl SparseConv {
-    /// `k` x `k` sparse convolution from `c_in` to `c_out` channels.
-    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {
-        let conv = Conv::new(p / "conv", c_in, c_out, k, 1, false);
+    /// `k` x `k` sparse convolution from `c_in` to `c_out` channels. `gain` is Kaiming's for the
+    /// input: 1 for raw depth, `sqrt(2)` for features that went through a ReLU (which halves
+    /// their second moment).
+    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, k: i64, gain: f64) -> Self {
+        let init = Init::Randn {
+            mean: 0.0,
+            stdev: gain * (k as f64 / c_in as f64).sqrt(),
+        };
+        let conv = Conv::with_init(p / "conv", c_in, c_out, k, 1, false, init);
         let bias = p.zeros("bias", &[1, c_out, 1, 1]);
         SparseConv { conv, bias, k }
     }

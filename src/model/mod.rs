@@ -10,6 +10,7 @@ pub mod context;
 pub mod depth;
 pub mod fusion;
 pub mod layers;
+pub mod prior;
 pub mod resnet;
 
 use crate::error::{Error, Result};
@@ -91,6 +92,29 @@ pub enum DepthNorm {
     Observed,
 }
 
+/// A classical densification of the sparse input that the network corrects (not in the paper;
+/// "classical prior + learned residual", as DenseLiDAR).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Prior {
+    /// None: the network predicts depth itself (the paper).
+    None,
+    /// The nearest-neighbour fill ([`prior::nearest_fill`], the `nearest` baseline) joins the
+    /// network's dense inputs, normalised like the sparse depth, beside the raw points and their
+    /// mask; the network predicts a log-ratio on it, and starts at exactly the fill.
+    Nearest,
+}
+
+impl Prior {
+    /// The config / command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Prior::None => "none",
+            Prior::Nearest => "nearest",
+        }
+    }
+}
+
 /// Context network settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -103,6 +127,9 @@ pub struct ContextConfig {
     pub out_channels: i64,
     /// BatchNorm after each decoder conv (Ma et al.'s choice; not drawn).
     pub batch_norm: bool,
+    /// A ReLU after each ResUpProj's residual sum, as Ma et al.'s UpProj (not drawn in the
+    /// paper's figure; off by default, so older configs keep their network).
+    pub upproj_relu: bool,
 }
 
 /// Depth network settings.
@@ -150,6 +177,8 @@ pub struct ModelConfig {
     pub depth: DepthConfig,
     /// Fusion block.
     pub fusion: FusionConfig,
+    /// Dense classical prior the network corrects (`none` = the paper's network).
+    pub prior: Prior,
 }
 
 impl Default for ContextConfig {
@@ -159,6 +188,7 @@ impl Default for ContextConfig {
             decoder_channels: 0,
             out_channels: 32,
             batch_norm: true,
+            upproj_relu: false,
         }
     }
 }
@@ -214,6 +244,7 @@ impl ModelConfig {
             context: ContextConfig::default(),
             depth: DepthConfig::default(),
             fusion: FusionConfig::default(),
+            prior: Prior::None,
         }
     }
 
@@ -228,6 +259,7 @@ impl ModelConfig {
                     decoder_channels: 128,
                     out_channels: 16,
                     batch_norm: true,
+                    upproj_relu: false,
                 };
                 c.depth.channels = 16;
                 c.fusion.channels = 16;
@@ -242,6 +274,7 @@ impl ModelConfig {
                     decoder_channels: 32,
                     out_channels: 4,
                     batch_norm: true,
+                    upproj_relu: false,
                 };
                 c.depth.channels = 4;
                 c.fusion.channels = 4;
@@ -304,6 +337,15 @@ impl ModelConfig {
         if !(self.depth_scale > 0.0 && self.depth_scale.is_finite()) {
             return bad("depth_scale", format!("{} must be > 0", self.depth_scale));
         }
+        if self.prior != Prior::None && self.variant == Variant::Rgb {
+            return bad(
+                "prior",
+                format!(
+                    "`{}` needs the sparse input, which the rgb variant does not see",
+                    self.prior.name()
+                ),
+            );
+        }
         Ok(())
     }
 
@@ -352,6 +394,12 @@ pub struct DepthModel {
     net: Net,
 }
 
+/// Channels of the dense input with a prior: sparse depth, mask, prior.
+const PRIOR_CHANNELS: i64 = 3;
+
+/// Bound of the predicted log-ratio on a prior (a factor e^4, about 55).
+const RESIDUAL_LOG_LIMIT: f64 = 4.0;
+
 const IMAGENET_MEAN: [f64; 3] = [0.485, 0.456, 0.406];
 const IMAGENET_STD: [f64; 3] = [0.229, 0.224, 0.225];
 
@@ -365,6 +413,20 @@ impl DepthModel {
         let ctx_cfg = config.context_with_decoder();
         let context = |c_in| ContextNet::new(&(p / "context"), &ctx_cfg, c_in);
         let depth = || DepthNet::new(&(p / "depth"), &config.depth);
+        // With a prior, the dense inputs are the sparse depth, its mask (which pixels were
+        // measured, which filled) and the prior; every output head starts at 0 so the prediction
+        // starts at the prior. Early fusion reads them next to RGB, the other variants next to
+        // the features that reach the prediction.
+        let residual = config.prior != Prior::None;
+        let c_prior = if residual { PRIOR_CHANNELS } else { 0 };
+        let c_early = if residual { 3 + PRIOR_CHANNELS } else { 4 };
+        let head = |name: &str, c_in, k| {
+            if residual {
+                Conv::zeros(p / name, c_in, 1, k)
+            } else {
+                Conv::new(p / name, c_in, 1, k, 1, true)
+            }
+        };
         let net = match config.variant {
             Variant::Inductive => {
                 let (context, depth) = (context(3), depth());
@@ -373,6 +435,7 @@ impl DepthModel {
                     &config.fusion,
                     context.out_channels,
                     depth.out_channels,
+                    c_prior,
                 );
                 Net::Inductive {
                     context,
@@ -387,6 +450,7 @@ impl DepthModel {
                     &config.fusion,
                     context.out_channels,
                     depth.out_channels,
+                    c_prior,
                 );
                 Net::Late {
                     context,
@@ -395,21 +459,27 @@ impl DepthModel {
                 }
             }
             Variant::EarlyMa => Net::EarlyMa {
-                net: MaNet::new(&(p / "ma"), ctx_cfg.resnet, 4, ctx_cfg.batch_norm),
+                net: MaNet::new(
+                    &(p / "ma"),
+                    ctx_cfg.resnet,
+                    c_early,
+                    ctx_cfg.batch_norm,
+                    residual,
+                ),
             },
             Variant::EarlyFu => {
-                let context = context(4);
-                let head = Conv::new(p / "early_head", context.out_channels, 1, 3, 1, true);
+                let context = context(c_early);
+                let head = head("early_head", context.out_channels, 3);
                 Net::EarlyFu { context, head }
             }
             Variant::Rgb => {
                 let context = context(3);
-                let head = Conv::new(p / "rgb_head", context.out_channels, 1, 3, 1, true);
+                let head = head("rgb_head", context.out_channels, 3);
                 Net::Rgb { context, head }
             }
             Variant::Sparse => {
                 let depth = depth();
-                let head = Conv::new(p / "sparse_head", depth.out_channels, 1, 1, 1, true);
+                let head = head("sparse_head", depth.out_channels + c_prior, 1);
                 Net::Sparse { depth, head }
             }
         };
@@ -439,8 +509,27 @@ impl DepthModel {
             }
         };
         let d = sparse / &scale;
+        // The prior in network units, like `d`; 1 (the unit depth) in an image without any
+        // observation, where there is nothing to fill from.
+        let prior = match self.config.prior {
+            Prior::None => None,
+            Prior::Nearest => {
+                let p = prior::nearest_fill(sparse) / &scale;
+                Some(p.where_self(&p.gt(0.0), &p.ones_like()))
+            }
+        };
+        // (N, PRIOR_CHANNELS, H, W): the raw points and their mask beside the prior.
+        let dense = prior.as_ref().map(|p| {
+            Tensor::cat(
+                &[d.shallow_clone(), mask.shallow_clone(), p.shallow_clone()],
+                1,
+            )
+        });
         let image = normalize_rgb(rgb);
-        let rgbd = || Tensor::cat(&[image.shallow_clone(), d.shallow_clone()], 1);
+        let rgbd = || match &dense {
+            Some(x) => Tensor::cat(&[image.shallow_clone(), x.shallow_clone()], 1),
+            None => Tensor::cat(&[image.shallow_clone(), d.shallow_clone()], 1),
+        };
         let raw = match &self.net {
             Net::Inductive {
                 context,
@@ -449,7 +538,7 @@ impl DepthModel {
             } => {
                 let ctx = context.forward_t(&image, train);
                 let (feat, _) = depth.forward(&d, &mask);
-                fusion.forward(&ctx, &feat, &mask)
+                fusion.forward(&ctx, &feat, &mask, dense.as_ref())
             }
             Net::Late {
                 context,
@@ -458,17 +547,31 @@ impl DepthModel {
             } => {
                 let ctx = context.forward_t(&image, train);
                 let (feat, _) = depth.forward(&d, &mask);
-                fusion.forward(&ctx, &feat)
+                fusion.forward(&ctx, &feat, dense.as_ref())
             }
             Net::EarlyMa { net } => net.forward_t(&rgbd(), train),
             Net::EarlyFu { context, head } => {
                 head.forward(&context.forward_t(&rgbd(), train).relu())
             }
             Net::Rgb { context, head } => head.forward(&context.forward_t(&image, train).relu()),
-            Net::Sparse { depth, head } => head.forward(&depth.forward(&d, &mask).0),
+            Net::Sparse { depth, head } => {
+                let feat = depth.forward(&d, &mask).0;
+                head.forward(&match &dense {
+                    Some(x) => Tensor::cat(&[feat, x.shallow_clone()], 1),
+                    None => feat,
+                })
+            }
         };
-        // softplus keeps depth positive with a useful gradient everywhere.
-        raw.softplus() * scale
+        match prior {
+            // softplus keeps depth positive with a useful gradient everywhere.
+            None => raw.softplus() * scale,
+            // A log-ratio on the prior rather than an additive correction: positive by
+            // construction, scale-free (an error of 10% costs the same at 1 m and at 50 m, and
+            // DepthNorm::Observed's invariance holds), and exactly the prior for raw = 0, which
+            // the zero-initialised heads give at init. tanh bounds the ratio to e^+-4 so an early
+            // large step cannot overflow, with a gradient everywhere (a clamp would have none).
+            Some(p) => p * scale * ((raw / RESIDUAL_LOG_LIMIT).tanh() * RESIDUAL_LOG_LIMIT).exp(),
+        }
     }
 
     /// Multiply-accumulates of one forward pass at `height` x `width` (batch 1; FLOPs = 2 x MACs).
@@ -503,8 +606,8 @@ pub fn parameter_count(vs: &nn::VarStore) -> i64 {
 /// Loads a torchvision ResNet state_dict (converted to safetensors, names like `conv1.weight`,
 /// `layer1.0.bn1.running_mean`) into the encoder under `prefix` (e.g. `context.encoder`).
 /// `fc.*` and `num_batches_tracked` are skipped; a 3-channel `conv1` fills the RGB part of a
-/// 4-channel (RGB-D) conv1, leaving the depth channel as initialised. Returns the number of
-/// tensors set.
+/// conv1 with more input channels (RGB-D, or RGB + depth + mask + prior), leaving the others as
+/// initialised. Returns the number of tensors set.
 ///
 /// # Errors
 /// An unreadable file, a shape mismatch, or a file that sets nothing (wrong names).
@@ -532,7 +635,7 @@ pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) ->
             } else if name == "conv1.weight"
                 && ds.len() == 4
                 && ss.len() == 4
-                && ds[1] == 4
+                && ds[1] > 3
                 && ss[1] == 3
                 && ds[0] == ss[0]
             {

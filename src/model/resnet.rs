@@ -2,7 +2,7 @@
 //! `layer1.0.conv1`, `layer2.0.downsample.0`, ...), so a torchvision state_dict converted to
 //! safetensors loads by name. Returns the feature maps of every stage for skip connections.
 
-use super::layers::Conv;
+use super::layers::{Conv, KAIMING_FAN_OUT, batch_norm};
 use tch::Tensor;
 use tch::nn::{self, ModuleT};
 
@@ -27,33 +27,34 @@ struct Block {
 
 impl Block {
     fn new(p: &nn::Path, c_in: i64, width: i64, stride: i64, bottleneck: bool) -> Self {
-        let bn = |name: &str, c| nn::batch_norm2d(p / name, c, Default::default());
+        let bn = |name: &str, c| batch_norm(p / name, c);
+        // torchvision's init for every encoder conv.
+        let conv = |q: nn::Path, c_in, c_out, k, stride| {
+            Conv::with_init(q, c_in, c_out, k, stride, false, KAIMING_FAN_OUT)
+        };
         let c_out = if bottleneck { width * 4 } else { width };
         let downsample = (stride != 1 || c_in != c_out).then(|| {
             let d = p / "downsample";
             (
-                Conv::new(&d / "0", c_in, c_out, 1, stride, false),
-                nn::batch_norm2d(&d / "1", c_out, Default::default()),
+                conv(&d / "0", c_in, c_out, 1, stride),
+                batch_norm(&d / "1", c_out),
             )
         });
         if bottleneck {
             // torchvision v1.5: the stride sits on the 3x3 conv.
             Block {
-                conv1: Conv::new(p / "conv1", c_in, width, 1, 1, false),
+                conv1: conv(p / "conv1", c_in, width, 1, 1),
                 bn1: bn("bn1", width),
-                conv2: Conv::new(p / "conv2", width, width, 3, stride, false),
+                conv2: conv(p / "conv2", width, width, 3, stride),
                 bn2: bn("bn2", width),
-                conv3: Some((
-                    Conv::new(p / "conv3", width, c_out, 1, 1, false),
-                    bn("bn3", c_out),
-                )),
+                conv3: Some((conv(p / "conv3", width, c_out, 1, 1), bn("bn3", c_out))),
                 downsample,
             }
         } else {
             Block {
-                conv1: Conv::new(p / "conv1", c_in, width, 3, stride, false),
+                conv1: conv(p / "conv1", c_in, width, 3, stride),
                 bn1: bn("bn1", width),
-                conv2: Conv::new(p / "conv2", width, width, 3, 1, false),
+                conv2: conv(p / "conv2", width, width, 3, 1),
                 bn2: bn("bn2", width),
                 conv3: None,
                 downsample,
@@ -112,8 +113,8 @@ impl ResNet {
                 .collect()
         });
         ResNet {
-            conv1: Conv::new(p / "conv1", c_in, 64, 7, 2, false),
-            bn1: nn::batch_norm2d(p / "bn1", 64, Default::default()),
+            conv1: Conv::with_init(p / "conv1", c_in, 64, 7, 2, false, KAIMING_FAN_OUT),
+            bn1: batch_norm(p / "bn1", 64),
             layers,
             stage_channels: widths.map(|w| w * expansion),
         }

@@ -57,7 +57,7 @@ fn inductive_runs_at_full_kitti_size() {
 #[test]
 fn sparse_conv_is_the_normalised_weighted_mean_of_observed_inputs() {
     let vs = nn::VarStore::new(Device::Cpu);
-    let conv = SparseConv::new(&vs.root(), 1, 1, 3);
+    let conv = SparseConv::new(&vs.root(), 1, 1, 3, 1.0);
     tch::no_grad(|| {
         let w: Vec<f32> = (1..=9).map(|v| v as f32).collect();
         conv.weight()
@@ -368,4 +368,380 @@ fn global_mean_averages_every_observation_of_the_image() {
         &m.view([1, 1, 6]).index_select(2, &perm).view([1, 1, 2, 3]),
     );
     assert!(g.allclose(&gp, 1e-6, 1e-6, false));
+}
+
+/// Sparse input on a 96x128 image: one planar scan line (row 60, a room's depth profile) or
+/// `n` uniform random points (depths 1-6 m). Depth is normalised by its mean, as the network's
+/// `observed` unit does (the ratios below do not depend on the unit: bias 0, ReLU homogeneous).
+fn scan_inputs(line: bool, n: i64, seed: i64) -> (Tensor, Tensor) {
+    let (h, w) = (96i64, 128i64);
+    tch::manual_seed(seed);
+    let opts = (Kind::Float, Device::Cpu);
+    let sparse = if line {
+        // A wall at 4 m seen at an angle, a cupboard at 2.5 m in columns 40..70.
+        let x = Tensor::arange(w, opts) / (w as f64);
+        let row = (x * 2.0 + 3.0).view([w]);
+        let _ = row.narrow(0, 40, 30).fill_(2.5);
+        let s = Tensor::zeros([1, 1, h, w], opts);
+        s.narrow(2, 60, 1).copy_(&row.view([1, 1, 1, w]));
+        s
+    } else {
+        let idx = Tensor::randperm(h * w, (Kind::Int64, Device::Cpu)).narrow(0, 0, n);
+        let values = Tensor::rand([n], opts) * 5.0 + 1.0;
+        Tensor::zeros([h * w], opts)
+            .index_put(&[Some(idx)], &values, false)
+            .view([1, 1, h, w])
+    };
+    let mask = sparse.gt(0.0).to_kind(Kind::Float);
+    let mean = sparse.sum(Kind::Float) / mask.sum(Kind::Float);
+    (sparse / mean, mask)
+}
+
+/// Standard deviation and root mean square of `x` (N, C, H, W) over the pixels where `m` = 1.
+fn masked_stats(x: &Tensor, m: &Tensor) -> (f64, f64) {
+    let sel = m.expand_as(x).gt(0.5);
+    let v = x.masked_select(&sel);
+    let rms = v.square().mean(Kind::Float).sqrt().double_value(&[]);
+    (v.std(true).double_value(&[]), rms)
+}
+
+/// Per sparse layer of `net`: (input std, output std, input rms, output rms), inputs as
+/// DepthNet::forward feeds them (ReLU'd features zeroed outside the propagated mask).
+fn sparse_layer_stats(
+    net: &super::depth::DepthNet,
+    d: &Tensor,
+    m: &Tensor,
+) -> Vec<(f64, f64, f64, f64)> {
+    let (mut x, mut mask) = (d.shallow_clone(), m.shallow_clone());
+    let mut stats = Vec::new();
+    for layer in net.layers() {
+        let (y, m2) = layer.forward(&x, &mask);
+        let (si, ri) = masked_stats(&x, &mask);
+        let (so, ro) = masked_stats(&y, &m2);
+        stats.push((si, so, ri, ro));
+        x = y.relu() * &m2;
+        mask = m2;
+    }
+    stats
+}
+
+#[test]
+fn sparse_layers_keep_the_activation_scale_at_init() {
+    // Regression: with the default conv init (scaled for a sum over k*k*c_in taps) each layer's
+    // output was about 0.1x its input and five layers left 1e-4 of the depth signal. And no
+    // channel may be dead everywhere (a failure of kernels constant over their taps).
+    // Scale = root mean square over the observed pixels, for every layer; the standard deviation
+    // too from the second layer on. (The first layer's input is depth, positive: its std is its
+    // spread around the mean, which no zero-mean init maps to; a constant depth has std 0.)
+    for (name, line, n) in [("scan line", true, 0), ("uniform:200", false, 200)] {
+        for seed in 1..=5 {
+            let (d, m) = scan_inputs(line, n, seed);
+            let vs = nn::VarStore::new(Device::Cpu);
+            let net = super::depth::DepthNet::new(&vs.root(), &DepthConfig::default());
+            let stats = sparse_layer_stats(&net, &d, &m);
+            assert_eq!(stats.len(), 5);
+            let (feat, mask) = net.forward(&d, &m);
+            let active = (feat * mask).amax([0i64, 2, 3].as_slice(), false).gt(0.0);
+            assert_eq!(
+                active.sum(Kind::Int64).int64_value(&[]),
+                16,
+                "{name} seed {seed}"
+            );
+            for (i, &(std_in, std_out, rms_in, rms_out)) in stats.iter().enumerate() {
+                let what = format!("{name} seed {seed} layer {i}: {stats:.3?}");
+                assert!((0.3..=3.0).contains(&(rms_out / rms_in)), "rms: {what}");
+                if i > 0 {
+                    assert!((0.3..=3.0).contains(&(std_out / std_in)), "std: {what}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn batch_norms_start_as_identity_and_encoder_convs_use_torchvision_init() {
+    // Regression: tch's BatchNormConfig::default() draws the weight uniformly in [0, 1].
+    for variant in [Variant::Inductive, Variant::EarlyMa, Variant::EarlyFu] {
+        tch::manual_seed(14);
+        let c = Completer::new(&ModelConfig::preset(Preset::Small, variant), Device::Cpu).unwrap();
+        let vars = c.vs.variables();
+        let mut bns = 0;
+        for (name, t) in &vars {
+            // BatchNorm weights are the only 1-d `weight`s (conv weights are 4-d).
+            if let Some(base) = name.strip_suffix(".weight")
+                && t.dim() == 1
+            {
+                assert!(t.eq(1.0).all().int64_value(&[]) == 1, "{variant}: {name}");
+                let bias = &vars[&format!("{base}.bias")];
+                assert!(
+                    bias.eq(0.0).all().int64_value(&[]) == 1,
+                    "{variant}: {base}.bias"
+                );
+                bns += 1;
+            }
+        }
+        // ResNet-18 has 20 BatchNorms; the decoders add theirs.
+        assert!(bns > 20, "{variant}: only {bns} BatchNorms found");
+        // Every encoder conv: Kaiming normal, fan_out, ReLU gain -> std sqrt(2 / (c_out k^2)).
+        let prefix = if variant == Variant::EarlyMa {
+            "ma.encoder."
+        } else {
+            "context.encoder."
+        };
+        let mut convs = 0;
+        for (name, t) in vars
+            .iter()
+            .filter(|(n, t)| n.starts_with(prefix) && t.dim() == 4)
+        {
+            let s = t.size();
+            let want = (2.0 / (s[0] * s[2] * s[3]) as f64).sqrt();
+            let std = t.std(true).double_value(&[]);
+            let mean = t.mean(Kind::Float).double_value(&[]);
+            assert!(
+                (std / want - 1.0).abs() < 0.05,
+                "{name}: std {std}, want {want}"
+            );
+            assert!(mean.abs() < 0.05 * want, "{name}: mean {mean}");
+            convs += 1;
+        }
+        assert_eq!(convs, 20, "{variant}: ResNet-18 has 20 convs");
+    }
+}
+
+#[test]
+fn upproj_relu_clips_the_residual_sum_when_on() {
+    use super::context::ResUpProj;
+    let (rgb, sparse) = inputs(2, 9, 11, 15);
+    let x = Tensor::cat(&[rgb, sparse], 1).repeat([1, 2, 1, 1]); // 8 channels
+    let out = |relu: bool| {
+        tch::manual_seed(16);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let block = ResUpProj::new(&vs.root(), 8, 6, true, relu);
+        tch::no_grad(|| block.forward_t(&x, None, (18, 22), false))
+    };
+    let (plain, clipped) = (out(false), out(true));
+    assert_eq!(clipped.size(), vec![2, 6, 18, 22]);
+    assert!(
+        plain.min().double_value(&[]) < 0.0,
+        "the plain sum has negatives"
+    );
+    assert!(clipped.min().double_value(&[]) >= 0.0);
+    assert!(clipped.equal(&plain.relu()));
+    // As a config field it changes the network's output, and it round-trips through JSON.
+    let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Rgb);
+    let (rgb, sparse) = inputs(1, 40, 48, 17);
+    let predict = |cfg: &ModelConfig| {
+        tch::manual_seed(18);
+        let c = Completer::new(cfg, Device::Cpu).unwrap();
+        tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false))
+    };
+    let before = predict(&cfg);
+    cfg.context.upproj_relu = true;
+    let after = predict(&cfg);
+    assert!(!before.allclose(&after, 1e-4, 1e-4, false));
+    let back: ModelConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+    assert!(back.context.upproj_relu);
+    // A config written before the field existed loads with it off.
+    let old: ModelConfig =
+        serde_json::from_str(r#"{"variant":"inductive","context":{"resnet":18}}"#).unwrap();
+    assert!(!old.context.upproj_relu);
+    assert_eq!(old.prior, Prior::None);
+}
+
+#[test]
+fn load_parts_names_every_mismatch_unless_a_partial_load_is_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+    tch::manual_seed(19);
+    let src = Completer::new(&cfg, Device::Cpu).unwrap();
+    src.save(dir.path()).unwrap();
+    let src_vars = src.vs.variables();
+
+    // The same network: everything under the prefix is copied.
+    tch::manual_seed(20);
+    let mut same = Completer::new(&cfg, Device::Cpu).unwrap();
+    let loaded = same.load_parts(dir.path(), &["context."], false).unwrap();
+    assert!(loaded.skipped.is_empty());
+    let n_context = src_vars
+        .keys()
+        .filter(|k| k.starts_with("context."))
+        .count();
+    assert_eq!(loaded.copied, n_context);
+    assert!(
+        same.vs.variables()["context.encoder.conv1.weight"]
+            .equal(&src_vars["context.encoder.conv1.weight"])
+    );
+
+    // Another width of context features: `context.out` differs in shape.
+    let mut other_cfg = cfg.clone();
+    other_cfg.context.out_channels = 8;
+    tch::manual_seed(21);
+    let mut other = Completer::new(&other_cfg, Device::Cpu).unwrap();
+    let before = other.vs.variables();
+    let before_conv1 = before["context.encoder.conv1.weight"].copy();
+    let err = other
+        .load_parts(dir.path(), &["context."], false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(
+            "`context.out.weight`: shape [4, 2, 3, 3] in the file, [8, 2, 3, 3] in the network"
+        ),
+        "{err}"
+    );
+    assert!(
+        err.contains("`context.out.bias`: shape [4] in the file, [8] in the network"),
+        "{err}"
+    );
+    assert!(err.contains("--allow-partial-init"), "{err}");
+    // Nothing was copied.
+    assert!(other.vs.variables()["context.encoder.conv1.weight"].equal(&before_conv1));
+
+    // Asked for: what fits is copied, the rest keeps its initialisation and is reported.
+    let out_w = before["context.out.weight"].copy();
+    let loaded = other.load_parts(dir.path(), &["context."], true).unwrap();
+    assert_eq!(loaded.copied, n_context - 2);
+    assert_eq!(loaded.skipped.len(), 2, "{:?}", loaded.skipped);
+    let after = other.vs.variables();
+    assert!(after["context.encoder.conv1.weight"].equal(&src_vars["context.encoder.conv1.weight"]));
+    assert!(after["context.out.weight"].equal(&out_w));
+
+    // Variables the network has under the prefix but the file lacks are mismatches too.
+    let mut global_cfg = cfg.clone();
+    global_cfg.fusion.global = true;
+    let mut g = Completer::new(&global_cfg, Device::Cpu).unwrap();
+    let err = g
+        .load_parts(dir.path(), &["fusion."], false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("fusion.prediction.0.conv1.weight"), "{err}");
+    // And a checkpoint with nothing under the prefix is an error even for a partial load.
+    assert!(g.load_parts(dir.path(), &["nope."], true).is_err());
+}
+
+#[test]
+fn the_nearest_prior_is_the_nearest_baseline_fill() {
+    use depthfuse_core::DepthMap;
+    use depthfuse_core::baselines::nearest;
+    // A hand-made 4x6 map with three points, and an empty one in the same batch.
+    let mut map = DepthMap::zeros(6, 4);
+    map.set(0, 0, 2.0);
+    map.set(5, 1, 7.0);
+    map.set(2, 3, 4.0);
+    let t = Tensor::stack(
+        &[
+            crate::checkpoint::depth_tensor(&map),
+            Tensor::zeros([1, 4, 6], (Kind::Float, Device::Cpu)),
+        ],
+        0,
+    );
+    let p = prior::nearest_fill(&t);
+    assert_eq!(p.size(), vec![2, 1, 4, 6]);
+    let want = nearest::fill(&map).unwrap();
+    let got = Vec::<f32>::try_from(p.get(0).view([-1])).unwrap();
+    assert_eq!(got, want.data);
+    // By hand: the first row is 2 2 2 7 7 7 ((3, 0) is sqrt(5) from (5, 1), 3 from (0, 0)),
+    // the last row 4 4 4 4 4 7 ((5, 3) is 2 from (5, 1), 3 from (2, 3)).
+    assert_eq!(&got[0..6], &[2.0, 2.0, 2.0, 7.0, 7.0, 7.0]);
+    assert_eq!(&got[18..24], &[4.0, 4.0, 4.0, 4.0, 4.0, 7.0]);
+    // Nothing observed: zeros (the model then uses its unit depth).
+    assert_eq!(p.get(1).abs().sum(Kind::Float).double_value(&[]), 0.0);
+}
+
+fn with_prior(variant: Variant) -> ModelConfig {
+    let mut cfg = ModelConfig::preset(Preset::Tiny, variant);
+    cfg.prior = Prior::Nearest;
+    cfg
+}
+
+#[test]
+fn with_a_prior_every_variant_starts_at_the_nearest_fill_at_any_size() {
+    for variant in Variant::ALL {
+        if variant == Variant::Rgb {
+            let err = with_prior(variant).validate().unwrap_err().to_string();
+            assert!(err.contains("prior"), "{err}");
+            continue;
+        }
+        for norm in [DepthNorm::Fixed, DepthNorm::Observed] {
+            let mut cfg = with_prior(variant);
+            cfg.depth_norm = norm;
+            let c = Completer::new(&cfg, Device::Cpu).unwrap();
+            for (h, w) in [(37, 53), (57, 131)] {
+                let (rgb, sparse) = inputs(2, h, w, 22);
+                let fill = prior::nearest_fill(&sparse);
+                for train in [true, false] {
+                    let out = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, train));
+                    assert_eq!(out.size(), vec![2, 1, h, w], "{variant} {h}x{w}");
+                    assert!(
+                        out.allclose(&fill, 1e-5, 1e-5, false),
+                        "{variant} {norm:?} {h}x{w} train={train}: max diff {}",
+                        (&out - &fill).abs().max().double_value(&[])
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_prior_network_predicts_frames_trains_and_keeps_the_lidar_scale_invariance() {
+    use depthfuse_core::baselines::nearest;
+    use depthfuse_core::{DepthMap, Rgb};
+    // Inference path: Completer::predict on an odd-sized frame gives the fill at init.
+    let c = Completer::new(&with_prior(Variant::Inductive), Device::Cpu).unwrap();
+    let (w, h) = (29usize, 23usize);
+    let rgb = Rgb::new(w, h, (0..3 * w * h).map(|i| (i % 7) as f32 / 7.0).collect()).unwrap();
+    let mut sparse = DepthMap::zeros(w, h);
+    for (x, y, d) in [(3, 4, 2.0), (20, 5, 3.5), (11, 19, 6.0), (27, 22, 1.5)] {
+        sparse.set(x, y, d);
+    }
+    let dense = c.predict(&rgb, &sparse).unwrap();
+    let want = nearest::fill(&sparse).unwrap();
+    for (a, b) in dense.data.iter().zip(&want.data) {
+        assert!((a - b).abs() <= 1e-5 * b, "{a} vs {b}");
+    }
+    // An image without observations gets the unit depth, finite.
+    let none = c.predict(&rgb, &DepthMap::zeros(w, h)).unwrap();
+    assert!(none.data.iter().all(|&v| (v - 10.0).abs() < 1e-4));
+
+    // Training path: a step moves the prediction off the prior and then every parameter learns.
+    let mut cfg = with_prior(Variant::Inductive);
+    cfg.depth_norm = DepthNorm::Observed;
+    cfg.fusion.global = true;
+    let c = Completer::new(&cfg, Device::Cpu).unwrap();
+    let (rgb, sparse) = inputs(2, 40, 56, 23);
+    let gt = prior::nearest_fill(&sparse) * 1.3;
+    let mut opt = nn::Adam::default().build(&c.vs, 1e-2).unwrap();
+    let loss_at = || {
+        (c.model.forward_t(&rgb, &sparse, true) - &gt)
+            .abs()
+            .mean(Kind::Float)
+    };
+    let first = loss_at();
+    opt.backward_step(&first);
+    opt.zero_grad();
+    loss_at().backward();
+    for (name, t) in c.vs.variables() {
+        if t.requires_grad() {
+            let g = t.grad();
+            assert!(
+                g.defined() && g.abs().sum(Kind::Float).double_value(&[]) > 0.0,
+                "{name} has no gradient after the first step"
+            );
+        }
+    }
+    for _ in 0..30 {
+        opt.backward_step(&loss_at());
+    }
+    let last = tch::no_grad(loss_at).double_value(&[]);
+    assert!(
+        last < 0.5 * first.double_value(&[]),
+        "{} -> {last}",
+        first.double_value(&[])
+    );
+
+    // Scaling the LIDAR by k scales the prediction by k.
+    let y1 = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
+    let y3 = tch::no_grad(|| c.model.forward_t(&rgb, &(&sparse * 3.0), false));
+    assert!((y1 * 3.0).allclose(&y3, 1e-4, 1e-4, false));
 }
