@@ -416,12 +416,6 @@ pub struct TrainJob {
     pub progress: bool,
 }
 
-/// Reads a TOML training config.
-pub fn read_train_config(path: &Path) -> Result<TrainConfig> {
-    let text = std::fs::read_to_string(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
-    toml::from_str(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
-}
-
 /// `depthfuse train`, with or without `--stage`.
 pub fn train_command(
     cfg: &TrainConfig,

@@ -150,8 +150,14 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
         .and_then(|(_, t)| t.get("epochs"))
         .and_then(|e| e.as_u64())
         .map(|e| e as usize);
+    // The preset is built for the run's variant (presets differ by variant: rgb has no prior).
+    let file_variant = table
+        .as_ref()
+        .and_then(|(_, t)| t.get("model")?.get("variant").cloned())
+        .and_then(|v| serde_json::from_value::<Variant>(v).ok());
+    let variant = o.variant.or(file_variant).unwrap_or(Variant::Inductive);
     let base = match o.preset {
-        Some(p) => TrainConfig::preset(p, Variant::Inductive, o.epochs.or(file_epochs)),
+        Some(p) => TrainConfig::preset(p, variant, o.epochs.or(file_epochs)),
         None => TrainConfig::default(),
     };
     let mut cfg = match table {
@@ -701,6 +707,19 @@ mod tests {
             (cfg.model.variant, cfg.model.prior),
             (Variant::EarlyMa, Prior::None)
         );
+        // The preset follows the variant: `--preset small --model rgb` has no prior to fill.
+        let rgb = TrainOverrides {
+            variant: Some(Variant::Rgb),
+            ..small.clone()
+        };
+        let cfg = resolve_config(None, &rgb).unwrap();
+        assert_eq!(
+            (cfg.model.variant, cfg.model.prior),
+            (Variant::Rgb, Prior::None)
+        );
+        cfg.model.validate().unwrap();
+        let cfg = resolve_config(None, &small).unwrap();
+        assert_eq!(cfg.model.prior, Prior::Nearest, "the small preset's prior");
         // An explicit schedule in the file is kept.
         std::fs::write(&file, "[optimizer]\nlr_step_epochs = 2\n").unwrap();
         assert_eq!(

@@ -435,6 +435,62 @@ fn quick_demo_writes_the_report_and_summary() {
 }
 
 #[test]
+fn a_network_with_the_nearest_prior_trains_evaluates_and_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = [
+        "--prior",
+        "nearest",
+        "--train-limit",
+        "8",
+        "--val-limit",
+        "4",
+    ];
+    assert!(tiny_train(dir.path(), "prior", &extra).status.success());
+    let saved: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("prior/best/config.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(saved["prior"], "nearest");
+    let data = dataset().to_string_lossy().into_owned();
+    let run_dir = dir.path().join("prior").to_string_lossy().into_owned();
+    ok(
+        dir.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            &run_dir,
+            "--data",
+            &data,
+            "--limit",
+            "4",
+            "--out",
+            "ev",
+        ],
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("ev/metrics.json")).unwrap())
+            .unwrap();
+    assert!(m["rmse"].as_f64().unwrap() > 0.0);
+    let (rgb, sparse) = odd_frame(dir.path(), 53, 37);
+    ok(
+        dir.path(),
+        &[
+            "complete",
+            "--checkpoint",
+            &run_dir,
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            "dense.png",
+        ],
+    );
+    let dense = image::open(dir.path().join("dense.png")).unwrap();
+    assert_eq!((dense.width(), dense.height()), (53, 37));
+}
+
+#[test]
 fn a_config_file_sets_the_run_and_flags_override_it() {
     let dir = tempfile::tempdir().unwrap();
     let data = dataset().to_string_lossy().into_owned();

@@ -142,8 +142,8 @@ struct UpProj {
 }
 
 /// Ma et al. (ICRA 2018): RGB-D ResNet, 1x1 conv + BN to half the channels, 4 UpProj halving
-/// channels, 3x3 conv to one channel, bilinear upsample to the input size. With a dense prior the
-/// input has more channels and the head starts at 0 (a residual on the prior).
+/// channels, 3x3 conv to one channel (starting at 0, see [`super::DepthModel::new`]), bilinear
+/// upsample to the input size. With a dense prior the input has more channels.
 #[derive(Debug)]
 pub struct MaNet {
     encoder: ResNet,
@@ -153,9 +153,8 @@ pub struct MaNet {
 }
 
 impl MaNet {
-    /// Builds it under `p` with a `resnet`-deep encoder on `c_in` channels; `zero_head` starts
-    /// the output at exactly 0.
-    pub fn new(p: &nn::Path, resnet: usize, c_in: i64, batch_norm: bool, zero_head: bool) -> Self {
+    /// Builds it under `p` with a `resnet`-deep encoder on `c_in` channels.
+    pub fn new(p: &nn::Path, resnet: usize, c_in: i64, batch_norm: bool) -> Self {
         let encoder = ResNet::new(&(p / "encoder"), resnet, c_in);
         let c4 = encoder.stage_channels[3];
         let mut c = c4 / 2;
@@ -176,11 +175,7 @@ impl MaNet {
             encoder,
             reduce,
             blocks,
-            head: if zero_head {
-                Conv::zeros(p / "head", c, 1, 3)
-            } else {
-                Conv::new(p / "head", c, 1, 3, 1, true)
-            },
+            head: Conv::zeros(p / "head", c, 1, 3),
         }
     }
 

@@ -63,19 +63,10 @@ pub struct InductiveFusion {
     global: bool,
 }
 
-/// The 1x1 output head: zero at init when it predicts a residual on a prior.
-fn head(p: nn::Path, c: i64, residual: bool) -> Conv {
-    if residual {
-        Conv::zeros(p, c, 1, 1)
-    } else {
-        Conv::new(p, c, 1, 1, 1, true)
-    }
-}
-
 impl InductiveFusion {
     /// Builds it for `c_ctx` context and `c_depth` depth feature channels. `c_prior` channels of
     /// dense input with a prior (sparse depth, mask, prior; 0 without) join the prediction net's
-    /// input, and the head then starts at 0.
+    /// input. The head starts at 0 (see [`super::DepthModel::new`]).
     pub fn new(p: &nn::Path, cfg: &FusionConfig, c_ctx: i64, c_depth: i64, c_prior: i64) -> Self {
         let c = cfg.channels;
         InductiveFusion {
@@ -91,7 +82,7 @@ impl InductiveFusion {
                 c,
                 &cfg.prediction_kernels,
             ),
-            head: head(p / "head", c, c_prior > 0),
+            head: Conv::zeros(p / "head", c, 1, 1),
             patch: cfg.patch,
             aggregation: cfg.aggregation,
             global: cfg.global,
@@ -149,7 +140,7 @@ impl LateFusion {
                 cfg.channels,
                 &kernels,
             ),
-            head: head(p / "head", cfg.channels, c_prior > 0),
+            head: Conv::zeros(p / "head", cfg.channels, 1, 1),
         }
     }
 

@@ -81,8 +81,8 @@ impl Conv {
         }
     }
 
-    /// A convolution whose weight and bias start at 0: a residual head whose output is exactly 0
-    /// at initialisation (the prediction then equals the prior it corrects).
+    /// A convolution whose weight and bias start at 0: an output head whose output is exactly 0
+    /// at initialisation.
     pub fn zeros(p: nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {
         let cfg = nn::ConvConfig {
             padding: k / 2,
@@ -164,12 +164,17 @@ pub struct ResidualBlock {
 }
 
 impl ResidualBlock {
-    /// RB with kernel `k` from `c_in` to `c_out` channels.
-    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {
+    /// RB with kernel `k` from `c_in` to `c_out` channels; the branch's last conv starts scaled
+    /// by `branch_scale` (see [`ResidualStack::new`]).
+    pub fn new(p: &nn::Path, c_in: i64, c_out: i64, k: i64, branch_scale: f64) -> Self {
+        let c3 = Conv::new(p / "conv3", c_out, c_out, k, 1, true);
+        tch::no_grad(|| {
+            let _ = c3.weight().shallow_clone().g_mul_scalar_(branch_scale);
+        });
         ResidualBlock {
             c1: Conv::new(p / "conv1", c_in, c_out, k, 1, true),
             c2: Conv::new(p / "conv2", c_out, c_out, 1, 1, true),
-            c3: Conv::new(p / "conv3", c_out, c_out, k, 1, true),
+            c3,
             proj: (c_in != c_out).then(|| Conv::new(p / "proj", c_in, c_out, 1, 1, false)),
         }
     }
@@ -195,11 +200,21 @@ pub struct ResidualStack {
 
 impl ResidualStack {
     /// Blocks of `kernels[i]`, the first from `c_in`, all to `c` channels.
+    ///
+    /// These stacks have no normalisation, and a Kaiming-initialised branch adds about twice its
+    /// input's second moment at each block: nine blocks multiplied the activations' scale by
+    /// tens at init (the late-fusion output saturated softplus at 0 or hundreds of metres). Each
+    /// branch's last conv therefore starts scaled by `1 / sqrt(blocks)`, so the whole stack
+    /// grows the scale by a bounded factor (Fixup's idea, Zhang et al. 2019), with a gradient
+    /// for every weight (unlike a zero init).
     pub fn new(p: &nn::Path, c_in: i64, c: i64, kernels: &[i64]) -> Self {
+        let branch_scale = 1.0 / (kernels.len().max(1) as f64).sqrt();
         let blocks = kernels
             .iter()
             .enumerate()
-            .map(|(i, &k)| ResidualBlock::new(&(p / i), if i == 0 { c_in } else { c }, c, k))
+            .map(|(i, &k)| {
+                ResidualBlock::new(&(p / i), if i == 0 { c_in } else { c }, c, k, branch_scale)
+            })
             .collect();
         ResidualStack { blocks }
     }

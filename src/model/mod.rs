@@ -227,8 +227,8 @@ impl Default for ModelConfig {
 pub enum Preset {
     /// The paper's sizes (ResNet-50).
     Paper,
-    /// ResNet-18, narrow heads, depth relative to the observations and global aggregation:
-    /// trains on a CPU in minutes.
+    /// ResNet-18, narrow heads, depth relative to the observations, global aggregation and the
+    /// nearest-fill prior: trains on a CPU in minutes.
     Small,
     /// The narrowest network that still has every part; for tests.
     Tiny,
@@ -263,10 +263,17 @@ impl ModelConfig {
                 };
                 c.depth.channels = 16;
                 c.fusion.channels = 16;
-                // Two extensions that make minutes of CPU training useful (see DepthNorm and
-                // FusionConfig::global); the paper preset keeps the paper's design.
+                // Extensions that make minutes of CPU training useful (see DepthNorm,
+                // FusionConfig::global and Prior); the paper preset keeps the paper's design.
+                // With the nearest prior, 195 steps on 316 synthetic indoor frames reached val
+                // RMSE 0.335 m against 0.447 m without it and 0.356 m for the nearest fill itself
+                // (same seed and schedule; README, "The network").
                 c.depth_norm = DepthNorm::Observed;
                 c.fusion.global = true;
+                // The rgb variant sees no sparse input, so it has nothing to fill.
+                if variant != Variant::Rgb {
+                    c.prior = Prior::Nearest;
+                }
             }
             Preset::Tiny => {
                 c.context = ContextConfig {
@@ -414,19 +421,16 @@ impl DepthModel {
         let context = |c_in| ContextNet::new(&(p / "context"), &ctx_cfg, c_in);
         let depth = || DepthNet::new(&(p / "depth"), &config.depth);
         // With a prior, the dense inputs are the sparse depth, its mask (which pixels were
-        // measured, which filled) and the prior; every output head starts at 0 so the prediction
-        // starts at the prior. Early fusion reads them next to RGB, the other variants next to
-        // the features that reach the prediction.
+        // measured, which filled) and the prior. Early fusion reads them next to RGB, the other
+        // variants next to the features that reach the prediction.
         let residual = config.prior != Prior::None;
         let c_prior = if residual { PRIOR_CHANNELS } else { 0 };
         let c_early = if residual { 3 + PRIOR_CHANNELS } else { 4 };
-        let head = |name: &str, c_in, k| {
-            if residual {
-                Conv::zeros(p / name, c_in, 1, k)
-            } else {
-                Conv::new(p / name, c_in, 1, k, 1, true)
-            }
-        };
+        // Every output head starts at 0: the prediction starts at the prior, or without one at
+        // softplus(0) = 0.69 units everywhere. (A Kaiming head reads features that are all >= 0
+        // with a mean of several units, so it started with a random offset of several units:
+        // softplus saturated at 0 or at tens of metres.)
+        let head = |name: &str, c_in, k| Conv::zeros(p / name, c_in, 1, k);
         let net = match config.variant {
             Variant::Inductive => {
                 let (context, depth) = (context(3), depth());
@@ -459,13 +463,7 @@ impl DepthModel {
                 }
             }
             Variant::EarlyMa => Net::EarlyMa {
-                net: MaNet::new(
-                    &(p / "ma"),
-                    ctx_cfg.resnet,
-                    c_early,
-                    ctx_cfg.batch_norm,
-                    residual,
-                ),
+                net: MaNet::new(&(p / "ma"), ctx_cfg.resnet, c_early, ctx_cfg.batch_norm),
             },
             Variant::EarlyFu => {
                 let context = context(c_early);

@@ -140,6 +140,10 @@ fn every_parameter_of_every_variant_gets_a_gradient() {
     for variant in Variant::ALL {
         let c = Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
         let (rgb, sparse) = inputs(2, 40, 56, 5);
+        // The output heads start at 0, so only they learn on the first step; after it, all.
+        let mut opt = nn::Sgd::default().build(&c.vs, 1e-2).unwrap();
+        opt.backward_step(&c.model.forward_t(&rgb, &sparse, true).mean(Kind::Float));
+        opt.zero_grad();
         let out = c.model.forward_t(&rgb, &sparse, true);
         out.mean(Kind::Float).backward();
         for (name, t) in c.vs.variables() {
@@ -527,17 +531,19 @@ fn upproj_relu_clips_the_residual_sum_when_on() {
     );
     assert!(clipped.min().double_value(&[]) >= 0.0);
     assert!(clipped.equal(&plain.relu()));
-    // As a config field it changes the network's output, and it round-trips through JSON.
+    // As a config field it changes the context network's features, and round-trips.
     let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Rgb);
-    let (rgb, sparse) = inputs(1, 40, 48, 17);
-    let predict = |cfg: &ModelConfig| {
+    let (rgb, _) = inputs(1, 40, 48, 17);
+    let features = |cfg: &ModelConfig| {
         tch::manual_seed(18);
-        let c = Completer::new(cfg, Device::Cpu).unwrap();
-        tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false))
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = super::context::ContextNet::new(&vs.root(), &cfg.context, 3);
+        tch::no_grad(|| net.forward_t(&rgb, false))
     };
-    let before = predict(&cfg);
+    let before = features(&cfg);
     cfg.context.upproj_relu = true;
-    let after = predict(&cfg);
+    let after = features(&cfg);
+    assert_eq!(before.size(), after.size());
     assert!(!before.allclose(&after, 1e-4, 1e-4, false));
     let back: ModelConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
     assert!(back.context.upproj_relu);
@@ -744,4 +750,49 @@ fn a_prior_network_predicts_frames_trains_and_keeps_the_lidar_scale_invariance()
     let y1 = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
     let y3 = tch::no_grad(|| c.model.forward_t(&rgb, &(&sparse * 3.0), false));
     assert!((y1 * 3.0).allclose(&y3, 1e-4, 1e-4, false));
+}
+
+#[test]
+fn residual_stacks_keep_the_activation_scale_at_init() {
+    use super::layers::{ResidualBlock, ResidualStack};
+    // The late-fusion ablation's 9 blocks, on non-negative features of unit scale.
+    let kernels = [3i64, 3, 3, 1, 3, 3, 3, 1, 1];
+    tch::manual_seed(24);
+    let x = Tensor::randn([2, 16, 24, 32], (Kind::Float, Device::Cpu)).relu() * 2f64.sqrt();
+    let rms = |t: &Tensor| t.square().mean(Kind::Float).sqrt().double_value(&[]);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let stack = ResidualStack::new(&vs.root(), 16, 16, &kernels);
+    let gain = tch::no_grad(|| rms(&stack.forward(&x))) / rms(&x);
+    assert!((0.5..=4.0).contains(&gain), "9 blocks: x{gain}");
+    // Regression: with full-scale branches (the former init) the same stack grew it tens of times.
+    let vs = nn::VarStore::new(Device::Cpu);
+    let blocks: Vec<ResidualBlock> = (0..kernels.len())
+        .map(|i| ResidualBlock::new(&(vs.root() / i), 16, 16, kernels[i], 1.0))
+        .collect();
+    let y = tch::no_grad(|| blocks.iter().fold(x.shallow_clone(), |h, b| b.forward(&h)));
+    assert!(rms(&y) / rms(&x) > 10.0, "x{}", rms(&y) / rms(&x));
+}
+
+#[test]
+fn without_a_prior_every_variant_starts_at_a_constant_fraction_of_its_depth_unit() {
+    // Zero heads: softplus(0) = ln 2 units everywhere, not a random offset saturating softplus.
+    for variant in Variant::ALL {
+        for norm in [DepthNorm::Fixed, DepthNorm::Observed] {
+            let mut cfg = ModelConfig::preset(Preset::Small, variant);
+            cfg.prior = Prior::None;
+            cfg.depth_norm = norm;
+            let c = Completer::new(&cfg, Device::Cpu).unwrap();
+            let (rgb, sparse) = inputs(1, 40, 56, 25);
+            let out = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
+            let unit = match norm {
+                DepthNorm::Fixed => cfg.depth_scale,
+                DepthNorm::Observed => {
+                    sparse.sum(Kind::Float).double_value(&[])
+                        / sparse.gt(0.0).sum(Kind::Float).double_value(&[])
+                }
+            };
+            let want = out.full_like(unit * std::f64::consts::LN_2);
+            assert!(out.allclose(&want, 1e-5, 1e-5, false), "{variant} {norm:?}");
+        }
+    }
 }
