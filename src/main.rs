@@ -422,6 +422,7 @@ fn train(a: TrainArgs) -> Result<()> {
         device,
         resume: a.resume,
         pretrained: a.pretrained.clone(),
+        allow_partial_init: a.allow_partial_init,
         max_steps: a.max_steps,
         progress: true,
     };
@@ -451,4 +452,3 @@ fn train(a: TrainArgs) -> Result<()> {
     );
     Ok(())
 }
-        allow_partial_init: a.allow_partial_init,
