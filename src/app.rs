@@ -212,6 +212,13 @@ fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
 /// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
 /// `RUN` itself when it holds `model.safetensors`.
 pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
+    // A shipped model's name (`indoor`, `outdoor`) when no such folder exists here.
+    if !path.exists()
+        && let Some(name) = path.to_str()
+        && crate::models::SHIPPED.iter().any(|(n, _)| *n == name)
+    {
+        return crate::models::require(name);
+    }
     let candidates = [
         path.join("best"),
         path.join("last"),
@@ -231,20 +238,32 @@ pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
 
 /// A network checkpoint or a classical method.
 pub enum PredictorSource {
-    /// A run or checkpoint folder.
+    /// A run or checkpoint folder, or a shipped model's name.
     Checkpoint(PathBuf),
     /// Nearest-neighbour fill or IP-Basic.
     Classical(Baseline),
+    /// The shipped model that suits the input ([`crate::models::name_for_input`]; `complete`).
+    Shipped,
 }
 
 impl PredictorSource {
-    /// Loads the network, if any.
-    fn load(&self, device: Device) -> Result<Loaded> {
+    /// Loads the network, if any; `sparse` is the input a [`PredictorSource::Shipped`] model
+    /// is chosen for.
+    fn load(&self, device: Device, sparse: Option<&DepthMap>) -> Result<Loaded> {
         Ok(match self {
             PredictorSource::Checkpoint(p) => {
                 Loaded::Network(Box::new(Completer::load(&resolve_checkpoint(p)?, device)?))
             }
             PredictorSource::Classical(b) => Loaded::Classical(*b),
+            PredictorSource::Shipped => {
+                let sparse = sparse.ok_or_else(|| {
+                    Error::Invalid(
+                        "a shipped model is chosen per input: give --checkpoint NAME".into(),
+                    )
+                })?;
+                let dir = crate::models::require(crate::models::name_for_input(sparse)?)?;
+                Loaded::Network(Box::new(Completer::load(&dir, device)?))
+            }
         })
     }
 }
@@ -278,7 +297,7 @@ pub fn evaluate_command(
     progress: bool,
 ) -> Result<Vec<EvalResult>> {
     let (ds, format, native) = open_dataset(data_spec, Split::Val)?;
-    let loaded = source.load(device)?;
+    let loaded = source.load(device, None)?;
     let predictor = loaded.predictor();
     let (_, val_transform) = transforms(format, size, native);
     let n = limit.map_or(ds.len(), |l| l.min(ds.len()));
@@ -359,7 +378,7 @@ pub fn complete_command(
     if let Some(k) = intrinsics {
         data::read_intrinsics_txt(k)?;
     }
-    let loaded = source.load(device)?;
+    let loaded = source.load(device, Some(&sparse))?;
     let predictor = loaded.predictor();
     let dense = predictor.predict(&rgb, &sparse)?;
     dense.write_png16(out)?;

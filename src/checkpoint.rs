@@ -69,6 +69,9 @@ impl Completer {
         }
         c.vs.load(&weights)
             .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        // Loading takes the file's dtype; shipped models hold fp16 weights (crate::models), and
+        // the network computes in fp32.
+        c.vs.float();
         Ok(c)
     }
 

@@ -1,7 +1,10 @@
-//! `depthfuse demo`, the embedded default: synthesise a small indoor set with a planar LIDAR,
-//! train a small inductive model and the early-fusion baseline of Ma et al. briefly, evaluate
-//! them with the classical baselines (nearest fill, IP-Basic) and across LIDAR densities, and
-//! write `report.html` and `summary.json`. No download; minutes on a 2-core CPU.
+//! `depthfuse demo`, the embedded default: synthesise fresh indoor scenes with a planar LIDAR
+//! (from a seed no shipped model was trained on), evaluate the shipped `indoor` model
+//! (`models/indoor`, see [`crate::models`]) with the classical baselines (nearest fill,
+//! IP-Basic) at the LIDAR, at 200 uniform points and across LIDAR densities, and write
+//! `report.html`, `summary.json` and pictures. With `--train` it instead trains a small
+//! inductive model and Ma et al.'s early fusion from scratch on the synthesised frames first.
+//! No download; minutes on a 2-core CPU.
 
 use crate::app::{self, PredictorSource};
 use crate::checkpoint::Completer;
@@ -26,6 +29,15 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 use tch::Device;
+
+/// Which networks the demo evaluates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Networks {
+    /// The shipped models (`models/`), on frames they never saw.
+    Shipped,
+    /// Train the small inductive network and early-ma from scratch first (`--train`).
+    Train,
+}
 
 /// How big a demo.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -72,15 +84,32 @@ impl Scale {
     }
 }
 
+/// Seed of the demo's scenes; the shipped models were trained on other seeds
+/// ([`crate::reproduce::data_seed`]), so every frame is new to them.
+pub const DEMO_SEED: u64 = 7;
+
 /// Runs the demo into `out`; returns the path of `report.html`.
-pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
+pub fn run(out: &Path, scale: Scale, networks: Networks, device: Device) -> Result<PathBuf> {
     let started = Instant::now();
     let plan = scale.plan();
     std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
+    // Fail before any work when the shipped model is missing.
+    let shipped = match networks {
+        Networks::Shipped => Some(crate::models::require("indoor").map_err(|e| {
+            crate::error::Error::Model(format!(
+                "{e}; `depthfuse demo --train` trains the networks from scratch instead"
+            ))
+        })?),
+        Networks::Train => None,
+    };
 
-    // 1. Data: indoor rooms seen by a camera with a planar LIDAR 10 cm below it.
+    // 1. Data: indoor rooms seen by a camera with a planar LIDAR 10 cm below it; with the
+    //    shipped model every frame is a val frame (nothing is trained here).
     let data_dir = out.join("data");
-    let synth = SynthConfig::new(SceneKind::Indoor, plan.width, plan.height, 7);
+    let mut synth = SynthConfig::new(SceneKind::Indoor, plan.width, plan.height, DEMO_SEED);
+    if shipped.is_some() {
+        synth.val_fraction = 1.0;
+    }
     eprintln!(
         "[1/4] synthesising {} indoor frames at {}x{} -> {}",
         plan.frames,
@@ -92,46 +121,15 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     let manifest = app::synthesise(&synth, plan.frames, &data_dir, true)?;
     let data_spec = format!("{}:folder", data_dir.display());
 
-    // 2. Train the paper's network and the early-fusion baseline on the LIDAR channel.
-    // The preset's own recipe (Adam for the CPU presets, see TrainConfig::preset), as
-    // `train --preset` gives it.
-    let mut cfg = TrainConfig {
-        batch: 8,
-        seed: 1,
-        checkpoint_every: 0,
-        ..TrainConfig::preset(plan.preset, Variant::Inductive, Some(plan.epochs))
+    // 2. The networks: the shipped model, or the paper's network and the early-fusion
+    //    baseline trained here on the LIDAR channel.
+    let runs: Vec<(String, PathBuf)> = match &shipped {
+        Some(dir) => {
+            eprintln!("[2/4] shipped model: {}", dir.display());
+            vec![("inductive".to_string(), dir.clone())]
+        }
+        None => train_networks(out, &plan, &data_spec, device)?,
     };
-    let job = app::TrainJob {
-        data: data_spec.clone(),
-        sparsifier: Sparsifier::Dataset,
-        size: None,
-        device,
-        resume: false,
-        pretrained: None,
-        allow_partial_init: false,
-        max_steps: None,
-        progress: true,
-    };
-    let mut runs = Vec::new();
-    for (i, variant) in [Variant::Inductive, Variant::EarlyMa]
-        .into_iter()
-        .enumerate()
-    {
-        cfg.model.variant = variant;
-        let run = out.join("runs").join(variant.name());
-        let _ = std::fs::remove_dir_all(&run);
-        eprintln!(
-            "[2/4] training {variant} ({} of 2), {} epochs",
-            i + 1,
-            plan.epochs
-        );
-        let summary = app::train_command(&cfg, &job, None, None, None, &run)?;
-        eprintln!(
-            "      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s",
-            summary.best_rmse, summary.steps, summary.seconds
-        );
-        runs.push((variant, run));
-    }
 
     // 3. Evaluate everything on the val split: the dataset's LIDAR, then a density sweep.
     eprintln!("[3/4] evaluating");
@@ -145,10 +143,11 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
             PredictorSource::Classical(Baseline::IpBasic),
         ),
     ];
-    for (v, run) in &runs {
-        sources.push((v.name().into(), PredictorSource::Checkpoint(run.clone())));
+    for (name, run) in &runs {
+        sources.push((name.clone(), PredictorSource::Checkpoint(run.clone())));
     }
-    let mut sweep_specs = vec![Sparsifier::Dataset];
+    // The dataset's LIDAR, 200 uniform points, then the LIDAR density sweep.
+    let mut sweep_specs = vec![Sparsifier::Dataset, Sparsifier::Uniform(200)];
     for &res in plan.sweep {
         let mut lidar = LidarSpec::indoor();
         for p in &mut lidar.planes {
@@ -157,6 +156,7 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
         sweep_specs.push(Sparsifier::Lidar(lidar));
     }
     let mut summary: BTreeMap<String, Metrics> = BTreeMap::new();
+    let mut summary_uniform: BTreeMap<String, Metrics> = BTreeMap::new();
     let mut all_results: Vec<(String, Vec<EvalResult>)> = Vec::new();
     for (name, src) in &sources {
         let eval_dir = out.join("eval").join(name);
@@ -172,6 +172,7 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
             true,
         )?;
         summary.insert(name.clone(), results[0].metrics);
+        summary_uniform.insert(name.clone(), results[1].metrics);
         all_results.push((name.clone(), results));
     }
     app::print_results(
@@ -188,7 +189,7 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
         .map(|(n, rs)| {
             (
                 n.clone(),
-                rs[1..]
+                rs[2..]
                     .iter()
                     .map(|r| (r.mean_points, r.metrics.rmse))
                     .collect(),
@@ -206,10 +207,14 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
         &out.join("summary.json"),
         &serde_json::to_vec_pretty(&summary).expect("json"),
     )?;
+    write_atomic(
+        &out.join("summary_uniform200.json"),
+        &serde_json::to_vec_pretty(&summary_uniform).expect("json"),
+    )?;
 
     let mut sweep_rows = Vec::new();
     for (name, rs) in &all_results {
-        for r in &rs[1..] {
+        for r in &rs[2..] {
             sweep_rows.push(vec![
                 name.clone(),
                 r.sparsifier.clone(),
@@ -222,23 +227,37 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     }
     let report = Report {
         title: "depthfuse demo: planar LIDAR + camera depth completion".into(),
-        intro: format!(
-            "Synthetic indoor scenes ({} train / {} val frames at {}x{}), sparse input from a simulated planar LIDAR mounted 10 cm below the camera. \
-             Networks trained {} epochs with Adam on the CPU ({} preset); classical baselines need no training. Total time {:.0} s. \
-             Reproduce with `depthfuse demo --out {}`.",
-            manifest.train,
-            manifest.val,
-            plan.height,
-            plan.width,
-            plan.epochs,
-            format!("{:?}", plan.preset).to_lowercase(),
-            started.elapsed().as_secs_f64(),
-            out.display()
-        ),
+        intro: match &shipped {
+            Some(dir) => format!(
+                "{} synthetic indoor scenes at {}x{} (seed {DEMO_SEED}, which no shipped model was trained on), sparse input from a simulated planar LIDAR \
+                 mounted 10 cm below the camera. The network is the shipped model {} (the small inductive preset; its recipe is in that folder); \
+                 classical baselines need no training. Total time {:.0} s. Reproduce with `depthfuse demo --out {}`.",
+                manifest.val,
+                plan.height,
+                plan.width,
+                dir.display(),
+                started.elapsed().as_secs_f64(),
+                out.display()
+            ),
+            None => format!(
+                "Synthetic indoor scenes ({} train / {} val frames at {}x{}), sparse input from a simulated planar LIDAR mounted 10 cm below the camera. \
+                 Networks trained {} epochs with Adam on the CPU ({} preset); classical baselines need no training. Total time {:.0} s. \
+                 Reproduce with `depthfuse demo --train --out {}`.",
+                manifest.train,
+                manifest.val,
+                plan.height,
+                plan.width,
+                plan.epochs,
+                format!("{:?}", plan.preset).to_lowercase(),
+                started.elapsed().as_secs_f64(),
+                out.display()
+            ),
+        },
         sections: vec![
             Section::Text { heading: "Reading the numbers".into(), body: reading(&summary) },
-            Section::MetricsTable { heading: "Validation metrics (dataset LIDAR, metres)".into(), rows: summary.iter().map(|(k, v)| (k.clone(), *v)).collect() },
-            Section::Image { heading: "Examples".into(), path: "examples.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | early fusion (Ma et al.) | inductive fusion | |error| of inductive".into() },
+            Section::MetricsTable { heading: "Metrics at the planar LIDAR (metres)".into(), rows: summary.iter().map(|(k, v)| (k.clone(), *v)).collect() },
+            Section::MetricsTable { heading: "Metrics at 200 uniform points (metres)".into(), rows: summary_uniform.iter().map(|(k, v)| (k.clone(), *v)).collect() },
+            Section::Image { heading: "Examples".into(), path: "examples.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | the networks | |error| of inductive".into() },
             Section::Image { heading: "Density sweep".into(), path: "density.png".into(), caption: "RMSE against the number of LIDAR points (angular resolution 4, 2, 1, 0.5 deg)".into() },
             Section::Table { heading: "Density sweep".into(), header: ["model", "sparsifier", "points", "RMSE", "MAE", "delta1"].map(String::from).to_vec(), rows: sweep_rows },
         ],
@@ -246,6 +265,55 @@ pub fn run(out: &Path, scale: Scale, device: Device) -> Result<PathBuf> {
     let path = out.join("report.html");
     report.write(&path)?;
     Ok(path)
+}
+
+/// Trains the small inductive network and early-ma from scratch on the demo's train split.
+fn train_networks(
+    out: &Path,
+    plan: &Plan,
+    data_spec: &str,
+    device: Device,
+) -> Result<Vec<(String, PathBuf)>> {
+    let job = app::TrainJob {
+        data: data_spec.to_string(),
+        sparsifier: Sparsifier::Dataset,
+        size: None,
+        device,
+        resume: false,
+        pretrained: None,
+        allow_partial_init: false,
+        max_steps: None,
+        progress: true,
+    };
+    let mut runs = Vec::new();
+    for (i, variant) in [Variant::Inductive, Variant::EarlyMa]
+        .into_iter()
+        .enumerate()
+    {
+        // The preset's own recipe for the variant (Adam for the CPU presets, see
+        // TrainConfig::preset), as `train --preset` gives it.
+        let cfg = TrainConfig {
+            batch: 8,
+            seed: 1,
+            checkpoint_every: 0,
+            ..TrainConfig::preset(plan.preset, variant, Some(plan.epochs))
+        };
+        let run = out.join("runs").join(variant.name());
+        let _ = std::fs::remove_dir_all(&run);
+        eprintln!(
+            "[2/4] training {variant} ({} of 2), {} epochs",
+            i + 1,
+            plan.epochs
+        );
+        let summary = app::train_command(&cfg, &job, None, None, None, &run)?;
+        eprintln!(
+            "      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s",
+            summary.best_rmse, summary.steps, summary.seconds
+        );
+        runs.push((variant.name().to_string(), run));
+    }
+
+    Ok(runs)
 }
 
 /// A plain-words comparison of the best learned and the best classical method.
@@ -280,15 +348,20 @@ fn reading(summary: &BTreeMap<String, Metrics>) -> String {
 fn pictures(
     out: &Path,
     data_spec: &str,
-    runs: &[(Variant, PathBuf)],
+    runs: &[(String, PathBuf)],
     rows: usize,
     device: Device,
 ) -> Result<()> {
     let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
-    let nets: Vec<(Variant, Completer)> = runs
+    let nets: Vec<(&str, Completer)> = runs
         .iter()
-        .map(|(v, r)| Ok((*v, Completer::load(&app::resolve_checkpoint(r)?, device)?)))
+        .map(|(n, r)| {
+            Ok((
+                n.as_str(),
+                Completer::load(&app::resolve_checkpoint(r)?, device)?,
+            ))
+        })
         .collect::<Result<_>>()?;
     let step = (ds.len() / rows.max(1)).max(1);
     let mut grid = Vec::new();
@@ -320,10 +393,10 @@ fn pictures(
             ),
             "IP-Basic",
         ));
-        for (v, c) in &nets {
+        for (name, c) in &nets {
             let pred = c.predict(&p.sample.rgb, &p.sparse)?;
-            row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), v.name()));
-            if *v == Variant::Inductive {
+            row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), name));
+            if *name == "inductive" {
                 inductive = Some(pred);
             }
         }

@@ -14,7 +14,9 @@ pub mod error;
 pub mod eval;
 pub mod loader;
 pub mod model;
+pub mod models;
 pub mod optim;
+pub mod reproduce;
 pub mod train;
 
 pub use depthfuse_core as core;

@@ -8,7 +8,7 @@ use depthfuse::core::data::sparsify::Sparsifier;
 use depthfuse::core::synth::{SceneKind, SynthConfig};
 use depthfuse::model::{Preset, Prior, Variant};
 use depthfuse::optim::OptimizerKind;
-use depthfuse::{app, bench, demo};
+use depthfuse::{app, bench, demo, reproduce};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -34,6 +34,10 @@ enum Command {
     Complete(CompleteArgs),
     /// The embedded default: synthesise, train, evaluate and write report.html (minutes, no download).
     Demo(DemoArgs),
+    /// The paper's tables on synthetic data: every method, one budget, results.md + plots.
+    Reproduce(ReproduceArgs),
+    /// Write a checkpoint as a shipped model: fp16 weights, config and recipe (how models/ is made).
+    Export(ExportArgs),
     /// Print speed tables: network forward/train step, loader, scene generator.
     Bench(BenchArgs),
     /// Print a network's parameter count and forward FLOPs at a size.
@@ -105,11 +109,11 @@ struct TrainArgs {
     /// small, tiny: Adam 1e-3 x0.3 halfway, 8 epochs); the config file and flags override it.
     #[arg(long, value_enum)]
     preset: Option<Preset>,
-    /// Epochs.
-    #[arg(long)]
     /// Dense classical prior the network corrects (default: the config's, else none).
     #[arg(long, value_enum)]
     prior: Option<Prior>,
+    /// Epochs.
+    #[arg(long)]
     epochs: Option<usize>,
     /// Batch size.
     #[arg(long)]
@@ -135,12 +139,12 @@ struct TrainArgs {
     /// Run (or checkpoint) whose depth network initialises --stage fusion.
     #[arg(long)]
     init_depth: Option<PathBuf>,
-    /// Torchvision ResNet weights (safetensors) for the encoder.
-    #[arg(long)]
     /// Let --init-context / --init-depth copy only the tensors that fit this network (names and
     /// shapes); without it any mismatch is an error naming the tensors.
     #[arg(long)]
     allow_partial_init: bool,
+    /// Torchvision ResNet weights (safetensors) for the encoder.
+    #[arg(long)]
     pretrained: Option<PathBuf>,
     /// Optimizer.
     #[arg(long, value_enum)]
@@ -164,7 +168,7 @@ struct TrainArgs {
 
 #[derive(Args)]
 struct EvalArgs {
-    /// Run folder or checkpoint folder of a trained network.
+    /// Run folder, checkpoint folder or shipped model (indoor, outdoor).
     #[arg(long, conflicts_with = "model", required_unless_present = "model")]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.
@@ -195,8 +199,9 @@ struct EvalArgs {
 
 #[derive(Args)]
 struct CompleteArgs {
-    /// Run folder or checkpoint folder of a trained network.
-    #[arg(long, conflicts_with = "model", required_unless_present = "model")]
+    /// Run folder, checkpoint folder or shipped model (indoor, outdoor); default: the shipped
+    /// model that suits the input (outdoor when the median sparse depth is over 12 m).
+    #[arg(long, conflicts_with = "model")]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.
     #[arg(long, value_parser = parse_baseline)]
@@ -229,6 +234,45 @@ struct DemoArgs {
     /// A much smaller run (a minute) that exercises every step.
     #[arg(long)]
     quick: bool,
+    /// Train the networks from scratch on the demo's scenes instead of using the shipped models.
+    #[arg(long)]
+    train: bool,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    /// Run folder or checkpoint folder.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Output folder, e.g. models/indoor.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum KindChoice {
+    Indoor,
+    Outdoor,
+    All,
+}
+
+#[derive(Args)]
+struct ReproduceArgs {
+    /// Which tables: indoor (Table I), outdoor (Table II) or both.
+    #[arg(long, value_enum, default_value_t = KindChoice::All)]
+    kind: KindChoice,
+    /// Output folder (KIND/data, KIND/runs, KIND/eval, KIND/results.md).
+    #[arg(long)]
+    out: PathBuf,
+    /// cpu: under 2 hours per kind on 2 cores; paper: the paper's schedule (GPU); smoke: a quick check.
+    #[arg(long, value_enum, default_value_t = reproduce::Budget::Cpu)]
+    budget: reproduce::Budget,
+    /// Continue a reproduction in --out (finished steps are kept, a started training resumes).
+    #[arg(long)]
+    resume: bool,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -360,7 +404,7 @@ fn run(cli: Cli) -> Result<()> {
             let source = match (&a.checkpoint, a.model) {
                 (Some(c), _) => app::PredictorSource::Checkpoint(c.clone()),
                 (None, Some(b)) => app::PredictorSource::Classical(b),
-                (None, None) => bail!("give --checkpoint RUN or --model nearest|ipbasic"),
+                (None, None) => app::PredictorSource::Shipped,
             };
             let stats = app::complete_command(
                 &source,
@@ -374,6 +418,36 @@ fn run(cli: Cli) -> Result<()> {
             println!("{stats}");
             Ok(())
         }
+        Command::Export(a) => {
+            let from = app::resolve_checkpoint(&a.checkpoint)?;
+            let bytes = depthfuse::models::export_half(&from, &a.out)?;
+            println!(
+                "{} -> {} (fp16 weights, {:.1} MB)",
+                from.display(),
+                a.out.display(),
+                bytes as f64 / 1e6
+            );
+            Ok(())
+        }
+        Command::Reproduce(a) => {
+            let device = app::parse_device(&a.device)?;
+            let kinds = match a.kind {
+                KindChoice::Indoor => vec![SceneKind::Indoor],
+                KindChoice::Outdoor => vec![SceneKind::Outdoor],
+                KindChoice::All => SceneKind::ALL.to_vec(),
+            };
+            let started = kinds.iter().any(|k| a.out.join(k.name()).exists());
+            if started && !a.resume {
+                bail!(
+                    "{} already holds a reproduction: pass --resume to continue it, or choose another --out",
+                    a.out.display()
+                );
+            }
+            for md in reproduce::run(&kinds, &a.out, a.budget, device)? {
+                println!("results: {}", md.display());
+            }
+            Ok(())
+        }
         Command::Demo(a) => {
             let device = app::parse_device(&a.device)?;
             let report = demo::run(
@@ -382,6 +456,11 @@ fn run(cli: Cli) -> Result<()> {
                     demo::Scale::Quick
                 } else {
                     demo::Scale::Full
+                },
+                if a.train {
+                    demo::Networks::Train
+                } else {
+                    demo::Networks::Shipped
                 },
                 device,
             )?;

@@ -409,7 +409,7 @@ fn bad_input_gives_clear_errors() {
 #[test]
 fn quick_demo_writes_the_report_and_summary() {
     let dir = tempfile::tempdir().unwrap();
-    let stdout = ok(dir.path(), &["demo", "--quick", "--out", "demo"]);
+    let stdout = ok(dir.path(), &["demo", "--quick", "--train", "--out", "demo"]);
     assert!(stdout.contains("report.html"));
     let html = std::fs::read_to_string(dir.path().join("demo/report.html")).unwrap();
     for needle in [
@@ -518,4 +518,144 @@ fn a_config_file_sets_the_run_and_flags_override_it() {
         ],
     );
     assert!(err.contains("bad.toml") && err.contains("bogus"), "{err}");
+}
+
+#[test]
+fn reproduce_writes_the_tables_refuses_to_overwrite_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let args = [
+        "reproduce",
+        "--kind",
+        "indoor",
+        "--budget",
+        "smoke",
+        "--out",
+        "rep",
+    ];
+    let out = ok(d, &args);
+    assert!(out.contains("results: rep/indoor/results.md"), "{out}");
+    let md = std::fs::read_to_string(d.join("rep/indoor/results.md")).unwrap();
+    // Table I has every method at 200 points and at the planar LIDAR, the ablation every
+    // density, the training table every learned method.
+    for method in [
+        "| rgb |",
+        "| nearest |",
+        "| ipbasic |",
+        "| early-ma |",
+        "| early-fu |",
+        "| late |",
+        "| inductive |",
+        "| inductive-noprior |",
+        "| early-ma-prior |",
+        "| sparse |",
+    ] {
+        assert!(md.contains(method), "{method} missing:\n{md}");
+    }
+    for column in ["planar", "uniform:50", "uniform:200", "uniform:500"] {
+        assert!(md.contains(column), "{column} missing");
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("rep/indoor/results.json")).unwrap()).unwrap();
+    assert_eq!(json["methods"].as_array().unwrap().len(), 10);
+    for f in [
+        "density.png",
+        "examples.png",
+        "runs/inductive/last/model.safetensors",
+    ] {
+        assert!(d.join("rep/indoor").join(f).is_file(), "{f}");
+    }
+    // Without --resume an existing reproduction is never overwritten.
+    let err = fails(d, &args);
+    assert!(err.contains("--resume"), "{err}");
+    // With it, every finished step is kept: same numbers, no new training.
+    let before = std::fs::read(d.join("rep/indoor/runs/late/summary.json")).unwrap();
+    let mut resume = args.to_vec();
+    resume.push("--resume");
+    ok(d, &resume);
+    assert_eq!(
+        std::fs::read(d.join("rep/indoor/runs/late/summary.json")).unwrap(),
+        before
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.join("rep/indoor/results.md")).unwrap(),
+        md
+    );
+}
+
+#[test]
+fn the_shipped_model_completes_by_default_and_evaluates_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Depths of 2-3.3 m: a room, so `complete` without --checkpoint takes the indoor model.
+    let (rgb, sparse) = odd_frame(d, 57, 43);
+    let out = ok(
+        d,
+        &[
+            "complete",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            "dense.png",
+        ],
+    );
+    assert!(out.contains("inductive") && out.contains("57x43"), "{out}");
+    let dense = image::open(d.join("dense.png")).unwrap().into_luma16();
+    assert_eq!(dense.dimensions(), (57, 43));
+    // Dense and within the room's range around the input's 2-3.3 m.
+    let metres: Vec<f32> = dense.pixels().map(|p| p.0[0] as f32 / 256.0).collect();
+    assert!(
+        metres.iter().all(|&m| m > 0.5 && m < 10.0),
+        "{:?}",
+        &metres[..8]
+    );
+    // A street's depths (median over 12 m) ask for the outdoor model, which is not shipped.
+    let far = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(57, 43, |x, y| {
+        image::Luma([if (x + y) % 9 == 0 { 256 * 30 } else { 0 }])
+    });
+    far.save(d.join("far.png")).unwrap();
+    let err = fails(
+        d,
+        &[
+            "complete", "--rgb", &rgb, "--sparse", "far.png", "--out", "x.png",
+        ],
+    );
+    assert!(err.contains("outdoor"), "{err}");
+    // The name works as --checkpoint for eval.
+    let data = dataset().to_string_lossy().into_owned();
+    ok(
+        d,
+        &[
+            "eval",
+            "--checkpoint",
+            "indoor",
+            "--data",
+            &data,
+            "--sparsifier",
+            "dataset",
+            "--out",
+            "eval",
+        ],
+    );
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("eval/metrics.json")).unwrap()).unwrap();
+    assert!(
+        m["rmse"].as_f64().unwrap() > 0.0 && m["rmse"].as_f64().unwrap() < 3.0,
+        "{m}"
+    );
+    assert!(!d.join("x.png").exists());
+    // The demo's default evaluates it (no training) next to the classical fills.
+    ok(d, &["demo", "--quick", "--out", "demo"]);
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("demo/summary.json")).unwrap()).unwrap();
+    for model in ["inductive", "nearest", "ipbasic"] {
+        assert!(summary[model]["rmse"].as_f64().unwrap() > 0.0, "{model}");
+    }
+    assert!(
+        summary.get("early-ma").is_none(),
+        "the shipped demo trains nothing"
+    );
+    assert!(!d.join("demo/runs").exists());
 }

@@ -10,6 +10,7 @@
 //! | `lidar[:SPEC]` | a planar LIDAR simulated against the ground truth ([`crate::lidar`], `docs/lidar.md`) |
 //! | `band:N[,ROWS]` | N random valid points of a horizontal band of ROWS rows (default height / 8) |
 //! | `lines:K` | every valid pixel of K evenly spaced rows |
+//! | `mix[:LO-HI]` | per frame, half the time the dataset's own sparse depth (when it has one), else `uniform:N` with N log-uniform in [LO, HI] (default 50-500): one model for a planar LIDAR and for scattered points |
 //!
 //! `band` and `lines` read the sample's sparse depth when it has one (the paper's
 //! "reduced-resolution KITTI" is a band of the LIDAR image), else the ground truth. The band is
@@ -43,11 +44,18 @@ pub enum Sparsifier {
     },
     /// Every valid pixel of K evenly spaced rows.
     Lines(usize),
+    /// Per frame: the dataset's sparse depth or `uniform:N`, N log-uniform in [lo, hi].
+    Mix {
+        /// Fewest uniform points.
+        lo: usize,
+        /// Most uniform points.
+        hi: usize,
+    },
 }
 
 impl Sparsifier {
     /// The spec forms, with a one-line description each (for CLI help).
-    pub const SPECS: [(&'static str, &'static str); 6] = [
+    pub const SPECS: [(&'static str, &'static str); 7] = [
         (
             "dataset",
             "the dataset's own sparse depth (e.g. KITTI velodyne_raw)",
@@ -66,6 +74,10 @@ impl Sparsifier {
             "N random points of a horizontal band (default height / 8 rows)",
         ),
         ("lines:K", "all valid pixels of K evenly spaced rows"),
+        (
+            "mix[:LO-HI]",
+            "per frame the dataset's sparse depth or uniform:N, N log-uniform in LO-HI (50-500)",
+        ),
     ];
 
     /// Parses a spec (see the module docs).
@@ -120,6 +132,25 @@ impl Sparsifier {
                 Sparsifier::Band { points, rows }
             }
             "lines" => Sparsifier::Lines(count(arg, "lines")?),
+            "mix" => {
+                let (lo, hi) = match arg {
+                    None => (50, 500),
+                    Some(a) => {
+                        let (l, h) = a.split_once('-').ok_or_else(|| {
+                            Error::spec(spec, "points", format!("expected LO-HI, got `{a}`"))
+                        })?;
+                        (count(Some(l), "points")?, count(Some(h), "points")?)
+                    }
+                };
+                if lo > hi {
+                    return Err(Error::spec(
+                        spec,
+                        "points",
+                        format!("LO {lo} is above HI {hi}"),
+                    ));
+                }
+                Sparsifier::Mix { lo, hi }
+            }
             other => {
                 let known: Vec<&str> = Self::SPECS.iter().map(|(s, _)| *s).collect();
                 return Err(Error::spec(
@@ -188,6 +219,19 @@ impl Sparsifier {
                 }
                 Ok(keep(src, &choose(valid, *points, rng)))
             }
+            Sparsifier::Mix { lo, hi } => {
+                // Both draws happen on every frame, so the stream does not depend on the branch.
+                let own = rng.chance(0.5);
+                let u = rng.uniform();
+                let n = ((*lo as f64).ln() + u * ((*hi as f64).ln() - (*lo as f64).ln()))
+                    .exp()
+                    .round() as usize;
+                if own && sample.sparse.is_some() {
+                    Sparsifier::Dataset.apply(sample, rng)
+                } else {
+                    Sparsifier::Uniform(n.clamp(*lo, *hi)).apply(sample, rng)
+                }
+            }
             Sparsifier::Lines(k) => {
                 let (src, what) = source(sample)?;
                 let (lo, hi) = row_extent(src).ok_or_else(|| no_valid_err(sample, what))?;
@@ -219,6 +263,8 @@ impl fmt::Display for Sparsifier {
                 rows: Some(r),
             } => write!(f, "band:{points},{r}"),
             Sparsifier::Lines(k) => write!(f, "lines:{k}"),
+            Sparsifier::Mix { lo: 50, hi: 500 } => write!(f, "mix"),
+            Sparsifier::Mix { lo, hi } => write!(f, "mix:{lo}-{hi}"),
         }
     }
 }
@@ -570,5 +616,62 @@ mod tests {
             e.starts_with("bad spec `foo:3`: kind:") && e.contains("uniform:N"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn mix_draws_the_dataset_channel_or_a_uniform_count_in_range() {
+        let mut gt = DepthMap::zeros(40, 30);
+        for v in &mut gt.data {
+            *v = 3.0;
+        }
+        let mut own = DepthMap::zeros(40, 30);
+        for x in 0..40 {
+            own.set(x, 15, 2.0);
+        }
+        let sample = Sample {
+            rgb: crate::image::Rgb::zeros(40, 30),
+            depth: gt,
+            sparse: Some(own.clone()),
+            intrinsics: crate::image::Intrinsics {
+                fx: 30.0,
+                fy: 30.0,
+                cx: 19.5,
+                cy: 14.5,
+            },
+            id: "mix".into(),
+        };
+        let mix = Sparsifier::parse("mix:20-100").unwrap();
+        assert_eq!(mix, Sparsifier::Mix { lo: 20, hi: 100 });
+        assert_eq!(mix.to_string(), "mix:20-100");
+        assert_eq!(Sparsifier::parse("mix").unwrap().to_string(), "mix");
+        let mut rng = Rng::new(4);
+        let (mut dataset, mut counts) = (0, Vec::new());
+        for _ in 0..200 {
+            let s = mix.apply(&sample, &mut rng).unwrap();
+            if s == own {
+                dataset += 1;
+            } else {
+                counts.push(s.count_valid());
+            }
+        }
+        assert!(
+            (70..=130).contains(&dataset),
+            "{dataset} of 200 from the dataset"
+        );
+        assert!(counts.iter().all(|n| (20..=100).contains(n)), "{counts:?}");
+        // Log-uniform: about half the counts below the geometric mean, sqrt(20 * 100) = 44.7.
+        let below = counts.iter().filter(|&&n| n < 45).count() as f64 / counts.len() as f64;
+        assert!((0.35..=0.65).contains(&below), "{below}");
+        // Without a sparse channel every frame is uniform.
+        let bare = Sample {
+            sparse: None,
+            ..sample
+        };
+        assert!(
+            (0..20)
+                .all(|_| (20..=100).contains(&mix.apply(&bare, &mut rng).unwrap().count_valid()))
+        );
+        assert!(Sparsifier::parse("mix:100-20").is_err());
+        assert!(Sparsifier::parse("mix:abc").is_err());
     }
 }

@@ -1,0 +1,188 @@
+//! The trained models shipped in the repository: `models/NAME/` holds `model.safetensors`
+//! (fp16), `config.json` and the recipe that made it (`train.json`, `summary.json`,
+//! `RECIPE.md`). `--checkpoint NAME` (train, eval, complete) accepts these names wherever it
+//! accepts a folder, and `complete` without `--checkpoint` picks the one that suits its input.
+//!
+//! The folder is found at run time, first match wins: `$DEPTHFUSE_MODELS`, `models/` beside the
+//! repository that holds the binary (`target/release/depthfuse` -> `models/`), then the
+//! `models/` of the source tree the binary was built from.
+
+use crate::checkpoint::{CONFIG_FILE, Completer, WEIGHTS_FILE};
+use crate::error::{Error, Result};
+use depthfuse_core::DepthMap;
+use depthfuse_core::image::write_atomic;
+use std::path::{Path, PathBuf};
+use tch::{Device, Kind, Tensor};
+
+/// The shipped models: name and what they were trained for.
+pub const SHIPPED: [(&str, &str); 2] = [
+    (
+        "indoor",
+        "rooms (NYU-like camera, 0.5-10 m), planar LIDAR or sparse points",
+    ),
+    (
+        "outdoor",
+        "streets (KITTI-like camera, up to 80 m), planar LIDAR or sparse points",
+    ),
+];
+
+/// Above this median observed depth (metres) an input is taken for a street, below for a room.
+pub const OUTDOOR_MEDIAN_DEPTH: f32 = 12.0;
+
+/// The folders searched for shipped models, in order.
+pub fn search_dirs() -> Vec<PathBuf> {
+    let mut dirs = Vec::new();
+    if let Some(d) = std::env::var_os("DEPTHFUSE_MODELS") {
+        dirs.push(PathBuf::from(d));
+    }
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(repo) = exe.parent().and_then(Path::parent).and_then(Path::parent)
+    {
+        dirs.push(repo.join("models"));
+    }
+    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("models"));
+    dirs
+}
+
+/// The folder of shipped model `name`, if it is a shipped name and present.
+pub fn find(name: &str) -> Option<PathBuf> {
+    if !SHIPPED.iter().any(|(n, _)| *n == name) {
+        return None;
+    }
+    search_dirs()
+        .into_iter()
+        .map(|d| d.join(name))
+        .find(|d| d.join(WEIGHTS_FILE).is_file())
+}
+
+/// The shipped model that suits a sparse input: `outdoor` when its median observed depth is
+/// above [`OUTDOOR_MEDIAN_DEPTH`], else `indoor`.
+///
+/// # Errors
+/// [`Error::Invalid`] when the input has no observed depth.
+pub fn name_for_input(sparse: &DepthMap) -> Result<&'static str> {
+    let mut d: Vec<f32> = sparse
+        .data
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    if d.is_empty() {
+        return Err(Error::Invalid("sparse input has no observed depth".into()));
+    }
+    let mid = d.len() / 2;
+    let median = *d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
+    Ok(if median > OUTDOOR_MEDIAN_DEPTH {
+        "outdoor"
+    } else {
+        "indoor"
+    })
+}
+
+/// The folder of shipped model `name`, or an error that lists the names and where they were
+/// looked for.
+///
+/// # Errors
+/// [`Error::Model`] when `name` is not shipped or its folder is missing.
+pub fn require(name: &str) -> Result<PathBuf> {
+    find(name).ok_or_else(|| {
+        let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+        let dirs: Vec<String> = search_dirs()
+            .iter()
+            .map(|d| d.display().to_string())
+            .collect();
+        Error::Model(format!(
+            "no shipped model `{name}` (shipped names: {}; looked in {})",
+            names.join(", "),
+            dirs.join(", ")
+        ))
+    })
+}
+
+/// Writes the checkpoint in `from` to `to` as a shipped model: weights in fp16 (half the size;
+/// they load back into fp32 networks), `config.json`, and the run's `train.json` and
+/// `summary.json` when the checkpoint sits in a run folder. Returns the weights' size in bytes.
+///
+/// # Errors
+/// An unreadable checkpoint or a failed write.
+pub fn export_half(from: &Path, to: &Path) -> Result<u64> {
+    let c = Completer::load(from, Device::Cpu)?;
+    std::fs::create_dir_all(to).map_err(|e| depthfuse_core::Error::io(to, e))?;
+    let mut named: Vec<(String, Tensor)> =
+        c.vs.variables()
+            .into_iter()
+            .map(|(k, v)| (k, v.to_kind(Kind::Half)))
+            .collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    // The temp name keeps the .safetensors suffix; rename makes the write atomic.
+    let tmp = to.join(format!(".tmp-{}-{WEIGHTS_FILE}", std::process::id()));
+    Tensor::write_safetensors(&named, &tmp)?;
+    let weights = to.join(WEIGHTS_FILE);
+    std::fs::rename(&tmp, &weights).map_err(|e| depthfuse_core::Error::io(&weights, e))?;
+    let config = std::fs::read(from.join(CONFIG_FILE))
+        .map_err(|e| depthfuse_core::Error::io(from.join(CONFIG_FILE), e))?;
+    write_atomic(&to.join(CONFIG_FILE), &config)?;
+    if let Some(run) = from.parent() {
+        for f in ["train.json", "summary.json"] {
+            if let Ok(bytes) = std::fs::read(run.join(f)) {
+                write_atomic(&to.join(f), &bytes)?;
+            }
+        }
+    }
+    Ok(std::fs::metadata(&weights)
+        .map_err(|e| depthfuse_core::Error::io(&weights, e))?
+        .len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{ModelConfig, Preset, Variant};
+
+    #[test]
+    fn input_depth_picks_the_model() {
+        let mut d = DepthMap::zeros(8, 2);
+        for (i, v) in [2.0, 3.0, 30.0].into_iter().enumerate() {
+            d.set(i, 0, v);
+        }
+        assert_eq!(name_for_input(&d).unwrap(), "indoor");
+        for (i, v) in [20.0, 25.0, 3.0].into_iter().enumerate() {
+            d.set(i, 1, v);
+        }
+        // 2, 3, 3, 20, 25, 30: median (upper) 20 m.
+        assert_eq!(name_for_input(&d).unwrap(), "outdoor");
+        assert!(name_for_input(&DepthMap::zeros(3, 3)).is_err());
+    }
+
+    #[test]
+    fn unknown_names_are_errors_that_list_the_shipped_ones() {
+        assert!(find("nyu-resnet152").is_none());
+        let e = require("nyu-resnet152").unwrap_err().to_string();
+        assert!(
+            e.contains("indoor, outdoor") && e.contains("nyu-resnet152"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn half_export_round_trips_within_fp16_precision() {
+        tch::manual_seed(3);
+        let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+        let c = Completer::new(&cfg, Device::Cpu).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let (full, half) = (dir.path().join("full"), dir.path().join("half"));
+        c.save(&full).unwrap();
+        let bytes = export_half(&full, &half).unwrap();
+        let full_bytes = std::fs::metadata(full.join(WEIGHTS_FILE)).unwrap().len();
+        assert!(bytes * 10 < full_bytes * 6, "{bytes} vs {full_bytes}");
+        let back = Completer::load(&half, Device::Cpu).unwrap();
+        let a = c.vs.variables();
+        for (k, v) in back.vs.variables() {
+            assert_eq!(v.kind(), Kind::Float, "{k} loads into fp32");
+            let want = &a[&k];
+            let err = (&v - want).abs().max().double_value(&[]);
+            let scale = want.abs().max().double_value(&[]).max(1e-3);
+            assert!(err <= 1e-3 * scale, "{k}: {err} of {scale}");
+        }
+    }
+}
