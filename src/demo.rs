@@ -63,12 +63,12 @@ impl Scale {
     fn plan(self) -> Plan {
         match self {
             Scale::Full => Plan {
-                frames: 360,
+                frames: 200,
                 height: 96,
                 width: 128,
                 epochs: 8,
                 preset: Preset::Small,
-                sweep: &[4.0, 2.0, 1.0, 0.5],
+                sweep: &[4.0, 1.0, 0.5],
                 picture_rows: 4,
             },
             Scale::Quick => Plan {

@@ -6,11 +6,14 @@
 //! 1. Synthesise (or reuse) a fixed dataset (seed 2020 indoor, 2021 outdoor; settings were
 //!    chosen on other seeds, never on these frames).
 //! 2. Train every method on the same sparse input, `mix` (half the frames the planar LIDAR, half
-//!    50-500 uniform points, so one model serves every density), following the paper's stages: the context network on RGB (`rgb`, also Table I's
-//!    RGB-only row), the depth network on sparse depth (`sparse`), then `inductive` and the plain
-//!    `late` fusion ablation initialised from both. The early-fusion baselines (`early-ma`,
-//!    `early-fu`) train from scratch for as many steps as the context and fusion stages together,
-//!    so no baseline gets less RGB training than the paper's network.
+//!    50-500 uniform points, so one model serves every density), following the paper's stages:
+//!    the context network on RGB (`rgb`, also Table I's RGB-only row), the depth network on
+//!    sparse depth (`sparse`), then `inductive` and the plain `late` fusion ablation initialised
+//!    from both, with the preset's dense prior, and `inductive-noprior` without it (the paper's
+//!    design). The early-fusion baselines train from scratch for as many steps as the context and
+//!    fusion stages together, so no baseline gets less RGB training than the paper's network:
+//!    `early-ma` as Ma et al. published it (no prior), `early-ma-prior` with the prior, and
+//!    `early-fu` with the preset's prior.
 //! 3. Evaluate the final (`last`) checkpoint of each, never the `best` one (that was picked on
 //!    the val split reported here), with nearest fill and IP-Basic, at the dataset's planar LIDAR,
 //!    `uniform:50`, `uniform:200`, `uniform:500`, and outdoors the paper's KITTI band.
@@ -177,7 +180,11 @@ fn methods() -> Vec<Method> {
             ..m("inductive-noprior", Variant::Inductive, Training::Fusion)
         },
         m("late", Variant::Late, Training::Fusion),
-        m("early-ma", Variant::EarlyMa, Training::Scratch(2)),
+        // Ma et al. as published: no prior, whatever the preset turns on.
+        Method {
+            prior: Some(Prior::None),
+            ..m("early-ma", Variant::EarlyMa, Training::Scratch(2))
+        },
         Method {
             prior: Some(Prior::Nearest),
             ..m("early-ma-prior", Variant::EarlyMa, Training::Scratch(2))
