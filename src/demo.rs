@@ -202,7 +202,14 @@ pub fn run(out: &Path, scale: Scale, networks: Networks, device: Device) -> Resu
         "LIDAR points per image",
         &series,
     )?;
-    pictures(out, &data_spec, &runs, plan.picture_rows, device)?;
+    examples_panel(
+        &out.join("examples.png"),
+        &data_spec,
+        &runs,
+        Baseline::IpBasic,
+        plan.picture_rows,
+        device,
+    )?;
     write_atomic(
         &out.join("summary.json"),
         &serde_json::to_vec_pretty(&summary).expect("json"),
@@ -344,17 +351,21 @@ fn reading(summary: &BTreeMap<String, Metrics>) -> String {
     )
 }
 
-/// `examples.png`: rows of RGB+LIDAR | ground truth | IP-Basic | early-ma | inductive | error.
-fn pictures(
-    out: &Path,
+/// An examples picture for `rows` val frames of `data_spec` at its own LIDAR: RGB + LIDAR |
+/// ground truth | the classical `baseline` | each network of `nets` (name, run or checkpoint) |
+/// |error| of the one named `inductive`. Written to `path` (the demo's and the reproduction's
+/// `examples.png`).
+pub fn examples_panel(
+    path: &Path,
     data_spec: &str,
-    runs: &[(String, PathBuf)],
+    nets: &[(String, PathBuf)],
+    baseline: Baseline,
     rows: usize,
     device: Device,
 ) -> Result<()> {
     let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
-    let nets: Vec<(&str, Completer)> = runs
+    let nets: Vec<(&str, Completer)> = nets
         .iter()
         .map(|(n, r)| {
             Ok((
@@ -376,23 +387,19 @@ fn pictures(
             rgb8,
             label: label.to_string(),
         };
+        let classical = Predictor::Classical(baseline).predict(&p.sample.rgb, &p.sparse)?;
         let mut row = vec![
             tile(
                 overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?,
                 "RGB + LIDAR",
             ),
             tile(colorize(gt, lo, hi, Colormap::Turbo), "ground truth"),
+            tile(
+                colorize(&classical, lo, hi, Colormap::Turbo),
+                baseline.name(),
+            ),
         ];
         let mut inductive = None;
-        row.push(tile(
-            colorize(
-                &Predictor::Classical(Baseline::IpBasic).predict(&p.sample.rgb, &p.sparse)?,
-                lo,
-                hi,
-                Colormap::Turbo,
-            ),
-            "IP-Basic",
-        ));
         for (name, c) in &nets {
             let pred = c.predict(&p.sample.rgb, &p.sparse)?;
             row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), name));
@@ -408,6 +415,11 @@ fn pictures(
         }
         grid.push(row);
     }
-    write_panel(&out.join("examples.png"), &grid, 4)?;
+    if grid.is_empty() {
+        return Err(crate::error::Error::Invalid(format!(
+            "{data_spec}: the val split is empty"
+        )));
+    }
+    write_panel(path, &grid, 4)?;
     Ok(())
 }

@@ -24,25 +24,18 @@
 //! `last` checkpoint, so running the same command again continues where it stopped.
 
 use crate::app::{self, PredictorSource, StageKind, TrainJob};
-use crate::checkpoint::Completer;
-use crate::error::{Error, Result};
-use crate::eval::{EvalResult, Predictor};
-use crate::loader::Pipeline;
+use crate::error::Result;
+use crate::eval::EvalResult;
 use crate::model::{Preset, Prior, Variant};
 use crate::train::{TrainConfig, TrainSummary};
 use depthfuse_core::baselines::Baseline;
-use depthfuse_core::data::Split;
 use depthfuse_core::data::folder::Manifest;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
 use depthfuse_core::synth::{SceneKind, SynthConfig};
-use depthfuse_core::viz::{
-    Colormap, Tile, colorize, depth_range, error_map, overlay_points, write_panel,
-};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 use tch::Device;
 
@@ -336,8 +329,18 @@ fn run_kind(
             scores,
         });
     }
-    let names: Vec<&str> = ["inductive", "early-ma", "late"].into();
-    examples(dir, &data_spec, &runs, &names, device)?;
+    let nets: Vec<(String, PathBuf)> = ["inductive", "early-ma", "late"]
+        .iter()
+        .map(|n| (n.to_string(), runs.join(n).join("last")))
+        .collect();
+    crate::demo::examples_panel(
+        &dir.join("examples.png"),
+        &data_spec,
+        &nets,
+        Baseline::Nearest,
+        4,
+        device,
+    )?;
     Ok(KindResults {
         kind,
         plan,
@@ -590,72 +593,4 @@ fn density_plot(dir: &Path, r: &KindResults) -> Result<()> {
         "depth points per image",
         &series,
     )
-}
-
-/// `examples.png`: RGB + LIDAR | ground truth | nearest | the learned `names` | |error| of the
-/// first learned one, for a few val frames at the planar LIDAR.
-fn examples(
-    dir: &Path,
-    data_spec: &str,
-    runs: &Path,
-    names: &[&str],
-    device: Device,
-) -> Result<()> {
-    let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
-    let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
-    let nets: Vec<(&str, Completer)> = names
-        .iter()
-        .map(|n| Ok((*n, Completer::load(&runs.join(n).join("last"), device)?)))
-        .collect::<Result<_>>()?;
-    let rows = 4.min(ds.len());
-    let step = (ds.len() / rows.max(1)).max(1);
-    let mut grid = Vec::new();
-    for k in 0..rows {
-        let p = pipeline.prepare(0, k * step)?;
-        let (w, h) = (p.sample.rgb.width, p.sample.rgb.height);
-        let gt = &p.sample.depth;
-        let (lo, hi) = depth_range(&[gt]);
-        let tile = |rgb8: Vec<u8>, label: &str| Tile {
-            width: w,
-            height: h,
-            rgb8,
-            label: label.to_string(),
-        };
-        let mut row = vec![
-            tile(
-                overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?,
-                "RGB + LIDAR",
-            ),
-            tile(colorize(gt, lo, hi, Colormap::Turbo), "ground truth"),
-            tile(
-                colorize(
-                    &Predictor::Classical(Baseline::Nearest).predict(&p.sample.rgb, &p.sparse)?,
-                    lo,
-                    hi,
-                    Colormap::Turbo,
-                ),
-                "nearest",
-            ),
-        ];
-        let mut first = None;
-        for (name, c) in &nets {
-            let pred = c.predict(&p.sample.rgb, &p.sparse)?;
-            row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), name));
-            first.get_or_insert(pred);
-        }
-        if let Some(pred) = &first {
-            row.push(tile(
-                error_map(pred, gt, (hi - lo) * 0.2)?,
-                &format!("|error| {}", names[0]),
-            ));
-        }
-        grid.push(row);
-    }
-    if grid.is_empty() {
-        return Err(Error::Invalid(format!(
-            "{data_spec}: the val split is empty"
-        )));
-    }
-    write_panel(&dir.join("examples.png"), &grid, 4)?;
-    Ok(())
 }
