@@ -1,6 +1,7 @@
-//! Embeds an rpath to libtorch so the binary and tests run without LD_LIBRARY_PATH, and links
-//! libtorch_cuda eagerly (`--no-as-needed`) so that `--device cuda` finds the CUDA backend: tch
-//! never references a CUDA symbol directly, so an as-needed linker would drop the library.
+//! Embeds an rpath to libtorch so the binary and tests run without LD_LIBRARY_PATH, links
+//! libtorch_cuda eagerly (`--no-as-needed`) so that `--device cuda` finds the CUDA backend (tch
+//! never references a CUDA symbol directly, so an as-needed linker would drop the library), and
+//! compiles the autocast shim (src/ffi/autocast.cpp) against libtorch's headers.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -30,12 +31,21 @@ fn libtorch_lib_dir() -> Option<PathBuf> {
 }
 
 fn main() {
+    println!("cargo:rerun-if-changed=src/ffi/autocast.cpp");
     let Some(lib) = libtorch_lib_dir() else {
-        println!(
-            "cargo:warning=libtorch not found: run `make setup` (the binary will need LD_LIBRARY_PATH)"
+        panic!(
+            "libtorch not found: run `make setup` (or set LIBTORCH, or VIRTUAL_ENV with torch installed)"
         );
-        return;
     };
+    // <root>/lib and <root>/include, in the wheel as in a libtorch archive.
+    let include = lib.parent().expect("lib has a parent").join("include");
+    cc::Build::new()
+        .cpp(true)
+        .file("src/ffi/autocast.cpp")
+        .include(&include)
+        .flag("-std=c++17")
+        .warnings(false)
+        .compile("depthfuse_autocast");
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
     if lib.join("libtorch_cuda.so").exists() {
         println!(

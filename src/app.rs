@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use crate::eval::{EvalResult, Predictor, evaluate, write_results};
 use crate::loader::Pipeline;
 use crate::model::{ModelConfig, Preset, Variant, parameter_count};
+use crate::precision::Precision;
 use crate::train::{RunDir, RunOptions, TrainConfig, TrainData, TrainSummary, train};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;
@@ -249,11 +250,16 @@ pub enum PredictorSource {
 impl PredictorSource {
     /// Loads the network, if any; `sparse` is the input a [`PredictorSource::Shipped`] model
     /// is chosen for.
-    fn load(&self, device: Device, sparse: Option<&DepthMap>) -> Result<Loaded> {
+    fn load(
+        &self,
+        device: Device,
+        precision: Precision,
+        sparse: Option<&DepthMap>,
+    ) -> Result<Loaded> {
         Ok(match self {
-            PredictorSource::Checkpoint(p) => {
-                Loaded::Network(Box::new(Completer::load(&resolve_checkpoint(p)?, device)?))
-            }
+            PredictorSource::Checkpoint(p) => Loaded::Network(Box::new(
+                Completer::load(&resolve_checkpoint(p)?, device)?.with_precision(precision),
+            )),
             PredictorSource::Classical(b) => Loaded::Classical(*b),
             PredictorSource::Shipped => {
                 let sparse = sparse.ok_or_else(|| {
@@ -262,7 +268,9 @@ impl PredictorSource {
                     )
                 })?;
                 let dir = crate::models::require(crate::models::name_for_input(sparse)?)?;
-                Loaded::Network(Box::new(Completer::load(&dir, device)?))
+                Loaded::Network(Box::new(
+                    Completer::load(&dir, device)?.with_precision(precision),
+                ))
             }
         })
     }
@@ -293,11 +301,12 @@ pub fn evaluate_command(
     size: Option<(usize, usize)>,
     seed: u64,
     device: Device,
+    precision: Precision,
     out: &Path,
     progress: bool,
 ) -> Result<Vec<EvalResult>> {
     let (ds, format, native) = open_dataset(data_spec, Split::Val)?;
-    let loaded = source.load(device, None)?;
+    let loaded = source.load(device, precision, None)?;
     let predictor = loaded.predictor();
     let (_, val_transform) = transforms(format, size, native);
     let n = limit.map_or(ds.len(), |l| l.min(ds.len()));
@@ -354,6 +363,7 @@ pub fn complete_command(
     out: &Path,
     color: Option<&Path>,
     device: Device,
+    precision: Precision,
 ) -> Result<String> {
     let rgb = Rgb::read_png(rgb_path)?;
     let sparse = DepthMap::read_png16(sparse_path)?;
@@ -378,7 +388,7 @@ pub fn complete_command(
     if let Some(k) = intrinsics {
         data::read_intrinsics_txt(k)?;
     }
-    let loaded = source.load(device, Some(&sparse))?;
+    let loaded = source.load(device, precision, Some(&sparse))?;
     let predictor = loaded.predictor();
     let dense = predictor.predict(&rgb, &sparse)?;
     dense.write_png16(out)?;

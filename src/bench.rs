@@ -6,6 +6,7 @@ use crate::error::Result;
 use crate::loader::Pipeline;
 use crate::model::{ModelConfig, Preset, Variant, parameter_count};
 use crate::optim::{Optimizer, OptimizerConfig};
+use crate::precision::Precision;
 use crate::train::masked_l1;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
@@ -30,18 +31,44 @@ pub enum Target {
     All,
 }
 
+/// Median seconds of `reps` calls of `f`, after `warmup` calls (the median shrugs off a stray
+/// slow call, which a mean of so few does not).
 fn time_it(warmup: usize, reps: usize, mut f: impl FnMut()) -> f64 {
     for _ in 0..warmup {
         f();
     }
-    let t = Instant::now();
-    for _ in 0..reps {
-        f();
-    }
-    t.elapsed().as_secs_f64() / reps as f64
+    let mut times: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
 }
 
-/// Seconds per training step of `variant` (`preset`) at batch `batch`, `h` x `w`.
+/// Which rows to run: every filter that is set must match.
+#[derive(Clone, Debug, Default)]
+pub struct Filter {
+    /// Only this variant.
+    pub variant: Option<Variant>,
+    /// Only this preset.
+    pub preset: Option<Preset>,
+    /// Only this input size (H, W).
+    pub size: Option<(i64, i64)>,
+}
+
+impl Filter {
+    fn keeps(&self, variant: Variant, preset: Preset, size: (i64, i64)) -> bool {
+        self.variant.is_none_or(|v| v == variant)
+            && self.preset.is_none_or(|p| p == preset)
+            && self.size.is_none_or(|s| s == size)
+    }
+}
+
+/// Seconds per training step of `variant` (`preset`) at batch `batch`, `h` x `w`, `precision`.
+#[allow(clippy::too_many_arguments)]
 pub fn train_step_seconds(
     variant: Variant,
     preset: Preset,
@@ -49,8 +76,11 @@ pub fn train_step_seconds(
     h: i64,
     w: i64,
     device: Device,
+    precision: Precision,
 ) -> Result<f64> {
-    let c = Completer::new(&ModelConfig::preset(preset, variant), device)?;
+    tch::manual_seed(0);
+    let c =
+        Completer::new(&ModelConfig::preset(preset, variant), device)?.with_precision(precision);
     let mut opt = Optimizer::new(&c.vs, OptimizerConfig::default());
     let rgb = Tensor::rand([batch, 3, h, w], (Kind::Float, device));
     let gt = Tensor::rand([batch, 1, h, w], (Kind::Float, device)) * 5.0 + 0.5;
@@ -58,41 +88,90 @@ pub fn train_step_seconds(
         * Tensor::rand([batch, 1, h, w], (Kind::Float, device))
             .lt(0.01)
             .to_kind(Kind::Float);
-    Ok(time_it(1, 3, || {
-        let loss = masked_l1(&c.model.forward_t(&rgb, &sparse, true), &gt);
+    Ok(time_it(2, 5, || {
+        let loss = masked_l1(&c.forward(&rgb, &sparse, true), &gt);
         opt.backward_step(&loss, 1e-4);
     }))
 }
 
-/// Prints the tables for `target`.
-pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
+/// Milliseconds per batch-1 forward pass in eval mode.
+fn forward_ms(c: &Completer, h: i64, w: i64, device: Device) -> f64 {
+    let rgb = Tensor::rand([1, 3, h, w], (Kind::Float, device));
+    let sparse = Tensor::rand([1, 1, h, w], (Kind::Float, device)) * 5.0;
+    1e3 * time_it(2, 7, || {
+        let _ = tch::no_grad(|| c.forward(&rgb, &sparse, false));
+    })
+}
+
+/// One timing per precision, `| a | b | b/a |` (the ratio only for two).
+fn columns(values: &[f64], digits: usize) -> String {
+    let mut s: String = values.iter().map(|v| format!(" {v:.digits$} |")).collect();
+    if let [a, b] = values {
+        s.push_str(&format!(" {:.2} |", b / a));
+    }
+    s
+}
+
+fn header(unit: &str, precisions: &[Precision]) -> (String, String) {
+    let mut h: String = precisions
+        .iter()
+        .map(|p| format!(" {p} {unit} |"))
+        .collect();
+    let mut rule = "---|".repeat(precisions.len());
+    if precisions.len() == 2 {
+        h.push_str(&format!(" {}/{} |", precisions[1], precisions[0]));
+        rule.push_str("---|");
+    }
+    (h, rule)
+}
+
+/// Prints the tables for `target`, each timing at every precision of `precisions` side by side,
+/// for the rows `filter` keeps.
+pub fn run(
+    target: Target,
+    device: Device,
+    precisions: &[Precision],
+    filter: &Filter,
+) -> anyhow::Result<()> {
     let all = target == Target::All;
     println!(
-        "device: {device:?}, libtorch threads: {}",
-        tch::get_num_threads()
+        "device: {device:?}, libtorch threads: {}, CPU bf16 units: {}",
+        tch::get_num_threads(),
+        if crate::precision::cpu_has_bf16() {
+            "yes"
+        } else {
+            "no"
+        }
     );
     if all || target == Target::Model {
+        let (h, rule) = header("ms", precisions);
         println!("\n## forward, batch 1, eval mode");
-        println!("| variant | preset | size | parameters (M) | GFLOPs | ms |");
-        println!("|---|---|---|---|---|---|");
+        println!("| variant | preset | size | parameters (M) | GFLOPs |{h}");
+        println!("|---|---|---|---|---|{rule}");
         for (preset, sizes) in [
             (Preset::Paper, &[(228i64, 304i64)][..]),
             (Preset::Small, &[(228, 304), (352, 1216)][..]),
         ] {
             for variant in Variant::ALL {
-                let c = Completer::new(&ModelConfig::preset(preset, variant), device)?;
+                if !sizes.iter().any(|&s| filter.keeps(variant, preset, s)) {
+                    continue;
+                }
+                let mut c = Completer::new(&ModelConfig::preset(preset, variant), device)?;
                 for &(h, w) in sizes {
-                    let rgb = Tensor::rand([1, 3, h, w], (Kind::Float, device));
-                    let sparse = Tensor::rand([1, 1, h, w], (Kind::Float, device)) * 5.0;
+                    if !filter.keeps(variant, preset, (h, w)) {
+                        continue;
+                    }
                     let macs = c.model.forward_macs(h, w, device);
-                    let s = time_it(1, 3, || {
-                        let _ = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
-                    });
+                    let mut times = Vec::new();
+                    for &p in precisions {
+                        c.precision = p;
+                        times.push(forward_ms(&c, h, w, device));
+                    }
                     println!(
-                        "| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} | {:.1} |",
+                        "| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} |{}",
                         parameter_count(&c.vs) as f64 / 1e6,
                         2.0 * macs as f64 / 1e9,
-                        s * 1e3
+                        columns(&times, 1)
                     );
                 }
             }
@@ -100,24 +179,33 @@ pub fn run(target: Target, device: Device) -> anyhow::Result<()> {
     }
     let mut step_rate = None;
     if all || target == Target::Train || target == Target::Loader {
-        println!("\n## training step (forward + backward + SGD), 228x304");
-        println!("| variant | preset | batch | s/step | samples/s |");
-        println!("|---|---|---|---|---|");
+        let (h, rule) = header("s/step", precisions);
+        let (th, tw) = filter.size.unwrap_or((228, 304));
+        println!("\n## training step (forward + backward + SGD), {th}x{tw}");
+        println!("| variant | preset | batch |{h} samples/s (last) |");
+        println!("|---|---|---|{rule}---|");
         for (variant, preset, batch) in [
             (Variant::Inductive, Preset::Small, 8),
             (Variant::EarlyMa, Preset::Small, 8),
             (Variant::Inductive, Preset::Paper, 4),
         ] {
-            if target == Target::Loader && preset == Preset::Paper {
+            if (target == Target::Loader && preset == Preset::Paper)
+                || !filter.keeps(variant, preset, (th, tw))
+            {
                 continue;
             }
-            let s = train_step_seconds(variant, preset, batch, 228, 304, device)?;
+            let times = precisions
+                .iter()
+                .map(|&p| train_step_seconds(variant, preset, batch, th, tw, device, p))
+                .collect::<Result<Vec<f64>>>()?;
+            let last = *times.last().expect("at least one precision");
             println!(
-                "| {variant} | {preset:?} | {batch} | {s:.3} | {:.1} |",
-                batch as f64 / s
+                "| {variant} | {preset:?} | {batch} |{} {:.1} |",
+                columns(&times, 3),
+                batch as f64 / last
             );
             if variant == Variant::Inductive && preset == Preset::Small {
-                step_rate = Some(batch as f64 / s);
+                step_rate = Some(batch as f64 / last);
             }
         }
     }

@@ -3,6 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::model::{DepthModel, ModelConfig};
+use crate::precision::Precision;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::{DepthMap, Rgb};
 use std::path::Path;
@@ -19,6 +20,9 @@ pub struct Completer {
     pub vs: nn::VarStore,
     /// The network.
     pub model: DepthModel,
+    /// The arithmetic of [`Completer::forward`] (not saved: a property of the run, not of the
+    /// weights). fp32 unless set.
+    pub precision: Precision,
 }
 
 impl Completer {
@@ -27,7 +31,25 @@ impl Completer {
     pub fn new(config: &ModelConfig, device: Device) -> Result<Self> {
         let vs = nn::VarStore::new(device);
         let model = DepthModel::new(&vs.root(), config)?;
-        Ok(Completer { vs, model })
+        Ok(Completer {
+            vs,
+            model,
+            precision: Precision::Fp32,
+        })
+    }
+
+    /// This network at `precision`.
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        self.precision = precision;
+        self
+    }
+
+    /// The network's forward pass ([`DepthModel::forward_t`]) at [`Completer::precision`]:
+    /// dense depth (N, 1, H, W) in fp32 metres whatever the precision.
+    pub fn forward(&self, rgb: &Tensor, sparse: &Tensor, train: bool) -> Tensor {
+        self.precision.run(self.vs.device(), || {
+            self.model.forward_t(rgb, sparse, train)
+        })
     }
 
     /// Writes `dir/model.safetensors` and `dir/config.json` (temp file + rename each).
@@ -159,7 +181,7 @@ impl Completer {
         let device = self.vs.device();
         let r = rgb_tensor(rgb).unsqueeze(0).to_device(device);
         let s = depth_tensor(sparse).unsqueeze(0).to_device(device);
-        let out = tch::no_grad(|| self.model.forward_t(&r, &s, false));
+        let out = tch::no_grad(|| self.forward(&r, &s, false));
         tensor_to_depth(&out.squeeze_dim(0))
     }
 }

@@ -12,6 +12,7 @@ use crate::error::Result;
 use crate::eval::{EvalResult, Predictor};
 use crate::loader::Pipeline;
 use crate::model::{Preset, Variant};
+use crate::precision::Precision;
 use crate::train::TrainConfig;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::Split;
@@ -89,7 +90,13 @@ impl Scale {
 pub const DEMO_SEED: u64 = 7;
 
 /// Runs the demo into `out`; returns the path of `report.html`.
-pub fn run(out: &Path, scale: Scale, networks: Networks, device: Device) -> Result<PathBuf> {
+pub fn run(
+    out: &Path,
+    scale: Scale,
+    networks: Networks,
+    device: Device,
+    precision: Precision,
+) -> Result<PathBuf> {
     let started = Instant::now();
     let plan = scale.plan();
     std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
@@ -128,7 +135,7 @@ pub fn run(out: &Path, scale: Scale, networks: Networks, device: Device) -> Resu
             eprintln!("[2/4] shipped model: {}", dir.display());
             vec![("inductive".to_string(), dir.clone())]
         }
-        None => train_networks(out, &plan, &data_spec, device)?,
+        None => train_networks(out, &plan, &data_spec, device, precision)?,
     };
 
     // 3. Evaluate everything on the val split: the dataset's LIDAR, then a density sweep.
@@ -168,6 +175,7 @@ pub fn run(out: &Path, scale: Scale, networks: Networks, device: Device) -> Resu
             None,
             0,
             device,
+            precision,
             &eval_dir,
             true,
         )?;
@@ -209,6 +217,7 @@ pub fn run(out: &Path, scale: Scale, networks: Networks, device: Device) -> Resu
         Baseline::IpBasic,
         plan.picture_rows,
         device,
+        precision,
     )?;
     write_atomic(
         &out.join("summary.json"),
@@ -280,6 +289,7 @@ fn train_networks(
     plan: &Plan,
     data_spec: &str,
     device: Device,
+    precision: Precision,
 ) -> Result<Vec<(String, PathBuf)>> {
     let job = app::TrainJob {
         data: data_spec.to_string(),
@@ -303,6 +313,7 @@ fn train_networks(
             batch: 8,
             seed: 1,
             checkpoint_every: 0,
+            precision,
             ..TrainConfig::preset(plan.preset, variant, Some(plan.epochs))
         };
         let run = out.join("runs").join(variant.name());
@@ -362,6 +373,7 @@ pub fn examples_panel(
     baseline: Baseline,
     rows: usize,
     device: Device,
+    precision: Precision,
 ) -> Result<()> {
     let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
@@ -370,7 +382,7 @@ pub fn examples_panel(
         .map(|(n, r)| {
             Ok((
                 n.as_str(),
-                Completer::load(&app::resolve_checkpoint(r)?, device)?,
+                Completer::load(&app::resolve_checkpoint(r)?, device)?.with_precision(precision),
             ))
         })
         .collect::<Result<_>>()?;

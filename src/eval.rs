@@ -56,7 +56,7 @@ impl Predictor<'_> {
                 let dev = c.vs.device();
                 let batch = collate(items)?;
                 let out = tch::no_grad(|| {
-                    c.model.forward_t(
+                    c.forward(
                         &batch.rgb.to_device(dev),
                         &batch.sparse.to_device(dev),
                         false,

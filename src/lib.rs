@@ -16,6 +16,7 @@ pub mod loader;
 pub mod model;
 pub mod models;
 pub mod optim;
+pub mod precision;
 pub mod reproduce;
 pub mod train;
 

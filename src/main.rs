@@ -8,8 +8,14 @@ use depthfuse::core::data::sparsify::Sparsifier;
 use depthfuse::core::synth::{SceneKind, SynthConfig};
 use depthfuse::model::{Preset, Prior, Variant};
 use depthfuse::optim::OptimizerKind;
+use depthfuse::precision::Precision;
 use depthfuse::{app, bench, demo, reproduce};
 use std::path::PathBuf;
+
+/// `--precision` when not given: bf16 where the hardware has it. A bf16-trained model scored
+/// within 2% of the fp32 one on the reproduction benchmark, and bf16 inference within 1% of fp32
+/// on the shipped model (docs/speed.md).
+const DEFAULT_PRECISION: &str = "auto";
 
 #[derive(Parser)]
 #[command(
@@ -121,6 +127,11 @@ struct TrainArgs {
     /// Training crop HxW (default: the dataset's convention).
     #[arg(long)]
     size: Option<String>,
+    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
+    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
+    /// BatchNorm, loss and optimizer state in fp32).
+    #[arg(long, default_value = DEFAULT_PRECISION)]
+    precision: String,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -189,6 +200,11 @@ struct EvalArgs {
     /// Evaluation crop HxW (default: the dataset's convention).
     #[arg(long)]
     size: Option<String>,
+    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
+    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
+    /// BatchNorm, loss and optimizer state in fp32).
+    #[arg(long, default_value = DEFAULT_PRECISION)]
+    precision: String,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -221,6 +237,11 @@ struct CompleteArgs {
     /// Also write a colourised picture here.
     #[arg(long)]
     color: Option<PathBuf>,
+    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
+    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
+    /// BatchNorm, loss and optimizer state in fp32).
+    #[arg(long, default_value = DEFAULT_PRECISION)]
+    precision: String,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -237,6 +258,11 @@ struct DemoArgs {
     /// Train the networks from scratch on the demo's scenes instead of using the shipped models.
     #[arg(long)]
     train: bool,
+    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
+    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
+    /// BatchNorm, loss and optimizer state in fp32).
+    #[arg(long, default_value = DEFAULT_PRECISION)]
+    precision: String,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -273,6 +299,11 @@ struct ReproduceArgs {
     /// Continue a reproduction in --out (finished steps are kept, a started training resumes).
     #[arg(long)]
     resume: bool,
+    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
+    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
+    /// BatchNorm, loss and optimizer state in fp32).
+    #[arg(long, default_value = DEFAULT_PRECISION)]
+    precision: String,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -283,6 +314,18 @@ struct BenchArgs {
     /// What to measure.
     #[arg(value_enum, default_value_t = bench::Target::All)]
     target: bench::Target,
+    /// Precisions to time side by side (comma-separated: fp32, bf16; auto = the device's own).
+    #[arg(long, default_value = "fp32,bf16")]
+    precision: String,
+    /// Only this network variant.
+    #[arg(long, value_enum)]
+    variant: Option<Variant>,
+    /// Only this preset.
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Only this input size HxW (network rows).
+    #[arg(long)]
+    size: Option<String>,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -392,6 +435,7 @@ fn run(cli: Cli) -> Result<()> {
                 size,
                 a.seed,
                 device,
+                parse_precision(&a.precision, device)?,
                 &a.out,
                 true,
             )?;
@@ -414,6 +458,7 @@ fn run(cli: Cli) -> Result<()> {
                 &a.out,
                 a.color.as_deref(),
                 device,
+                parse_precision(&a.precision, device)?,
             )?;
             println!("{stats}");
             Ok(())
@@ -443,7 +488,13 @@ fn run(cli: Cli) -> Result<()> {
                     a.out.display()
                 );
             }
-            for md in reproduce::run(&kinds, &a.out, a.budget, device)? {
+            for md in reproduce::run(
+                &kinds,
+                &a.out,
+                a.budget,
+                device,
+                parse_precision(&a.precision, device)?,
+            )? {
                 println!("results: {}", md.display());
             }
             Ok(())
@@ -463,17 +514,42 @@ fn run(cli: Cli) -> Result<()> {
                     demo::Networks::Shipped
                 },
                 device,
+                parse_precision(&a.precision, device)?,
             )?;
             println!("report: {}", report.display());
             Ok(())
         }
-        Command::Bench(a) => bench::run(a.target, app::parse_device(&a.device)?),
+        Command::Bench(a) => {
+            let device = app::parse_device(&a.device)?;
+            let precisions = a
+                .precision
+                .split(',')
+                .map(|p| parse_precision(p.trim(), device))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let size = match &a.size {
+                Some(s) => {
+                    let (h, w) = app::parse_size(s)?;
+                    Some((h as i64, w as i64))
+                }
+                None => None,
+            };
+            let filter = bench::Filter {
+                variant: a.variant,
+                preset: a.preset,
+                size,
+            };
+            bench::run(a.target, device, &precisions, &filter)
+        }
         Command::Info(a) => {
             let (h, w) = app::parse_size(&a.size)?;
             println!("{}", app::model_info(a.model, a.preset, h, w)?);
             Ok(())
         }
     }
+}
+
+fn parse_precision(text: &str, device: depthfuse::tch::Device) -> Result<Precision> {
+    Precision::parse(text, device).map_err(|e| anyhow::anyhow!("--precision: {e}"))
 }
 
 fn train(a: TrainArgs) -> Result<()> {
@@ -490,6 +566,7 @@ fn train(a: TrainArgs) -> Result<()> {
         lr: a.lr,
         train_limit: a.train_limit,
         val_limit: a.val_limit,
+        precision: Some(parse_precision(&a.precision, device)?),
     };
     let cfg = depthfuse::train::resolve_config(a.config.as_deref(), &overrides)?;
     let size = a.size.as_deref().map(app::parse_size).transpose()?;

@@ -165,6 +165,32 @@ mod tests {
     }
 
     #[test]
+    fn bf16_inference_of_the_shipped_model_scores_within_one_percent_of_fp32() {
+        use crate::precision::Precision;
+        use depthfuse_core::metrics::Metrics;
+        use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
+        let dir = require("indoor").unwrap();
+        let fp32 = Completer::load(&dir, Device::Cpu).unwrap();
+        let bf16 = Completer::load(&dir, Device::Cpu)
+            .unwrap()
+            .with_precision(Precision::Bf16);
+        // Fresh rooms (the model never saw seed 99) with their planar LIDAR.
+        let cfg = SynthConfig::new(SceneKind::Indoor, 128, 96, 99);
+        let (mut a, mut b) = (0.0, 0.0);
+        for i in 0..6 {
+            let s = try_render(&cfg, i).unwrap();
+            let sparse = s.sparse.as_ref().unwrap();
+            let rmse = |c: &Completer| {
+                let pred = c.predict(&s.rgb, sparse).unwrap();
+                Metrics::compute(&pred, &s.depth).unwrap().unwrap().rmse
+            };
+            a += rmse(&fp32);
+            b += rmse(&bf16);
+        }
+        assert!(a > 0.0 && ((b - a) / a).abs() < 0.01, "fp32 {a} bf16 {b}");
+    }
+
+    #[test]
     fn half_export_round_trips_within_fp16_precision() {
         tch::manual_seed(3);
         let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);

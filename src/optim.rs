@@ -91,10 +91,22 @@ impl Optimizer {
 
     /// Zeroes the gradients, back-propagates `loss` and applies one update at learning rate `lr`.
     pub fn backward_step(&mut self, loss: &Tensor, lr: f64) {
+        self.backward(loss);
+        self.step(lr);
+    }
+
+    /// Zeroes the gradients and back-propagates `loss` (the first half of
+    /// [`Optimizer::backward_step`]).
+    pub fn backward(&mut self, loss: &Tensor) {
         for (_, p) in &mut self.params {
             p.zero_grad();
         }
         loss.backward();
+    }
+
+    /// Applies one update at learning rate `lr` from the gradients in place (the second half of
+    /// [`Optimizer::backward_step`]).
+    pub fn step(&mut self, lr: f64) {
         self.steps += 1;
         let c = self.cfg.clone();
         tch::no_grad(|| {

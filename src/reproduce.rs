@@ -27,6 +27,7 @@ use crate::app::{self, PredictorSource, StageKind, TrainJob};
 use crate::error::Result;
 use crate::eval::EvalResult;
 use crate::model::{Preset, Prior, Variant};
+use crate::precision::Precision;
 use crate::train::{TrainConfig, TrainSummary};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;
@@ -70,6 +71,9 @@ pub struct Plan {
     pub monitor_frames: usize,
     /// Seed of the training runs.
     pub seed: u64,
+    /// Arithmetic of training and evaluation (fp32 in plans read from before it existed).
+    #[serde(default)]
+    pub precision: Precision,
 }
 
 impl Plan {
@@ -104,6 +108,7 @@ impl Budget {
                 batch: 8,
                 monitor_frames: 48,
                 seed: 1,
+                precision: Precision::Fp32,
             },
             Budget::Paper => Plan {
                 frames: 20000,
@@ -114,6 +119,7 @@ impl Budget {
                 batch: 8,
                 monitor_frames: 400,
                 seed: 1,
+                precision: Precision::Fp32,
             },
             Budget::Smoke => Plan {
                 frames: 24,
@@ -124,6 +130,7 @@ impl Budget {
                 batch: 4,
                 monitor_frames: 4,
                 seed: 1,
+                precision: Precision::Fp32,
             },
         }
     }
@@ -235,17 +242,18 @@ pub fn run(
     out: &Path,
     budget: Budget,
     device: Device,
+    precision: Precision,
 ) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     for &kind in kinds {
         let started = Instant::now();
         let dir = out.join(kind.name());
         let command = format!(
-            "depthfuse reproduce --kind {kind} --budget {} --out {}",
+            "depthfuse reproduce --kind {kind} --budget {} --precision {precision} --out {}",
             budget.name(),
             out.display()
         );
-        let results = run_kind(kind, &dir, budget, device, &command)?;
+        let results = run_kind(kind, &dir, budget, device, precision, &command)?;
         let md = dir.join("results.md");
         write_atomic(&md, results_markdown(&results).as_bytes())?;
         write_atomic(
@@ -268,9 +276,13 @@ fn run_kind(
     dir: &Path,
     budget: Budget,
     device: Device,
+    precision: Precision,
     command: &str,
 ) -> Result<KindResults> {
-    let plan = budget.plan();
+    let plan = Plan {
+        precision,
+        ..budget.plan()
+    };
     std::fs::create_dir_all(dir).map_err(|e| depthfuse_core::Error::io(dir, e))?;
     let data_dir = dir.join("data");
     let (height, width) = plan.size(kind);
@@ -308,6 +320,7 @@ fn run_kind(
             &data_spec,
             &dir.join("eval").join(m.name),
             device,
+            precision,
         )?;
         results.push(MethodResult {
             method: m.name.into(),
@@ -322,6 +335,7 @@ fn run_kind(
             &data_spec,
             &dir.join("eval").join(b.name()),
             device,
+            precision,
         )?;
         results.push(MethodResult {
             method: b.name().into(),
@@ -340,6 +354,7 @@ fn run_kind(
         Baseline::Nearest,
         4,
         device,
+        precision,
     )?;
     Ok(KindResults {
         kind,
@@ -373,6 +388,7 @@ fn train_method(
         batch: plan.batch,
         seed: plan.seed,
         val_limit: Some(plan.monitor_frames),
+        precision: plan.precision,
         ..TrainConfig::preset(plan.preset, m.variant, Some(epochs))
     };
     if let Some(p) = m.prior {
@@ -414,6 +430,7 @@ fn evaluate(
     data_spec: &str,
     out: &Path,
     device: Device,
+    precision: Precision,
 ) -> Result<Vec<(String, f64, Metrics)>> {
     let specs = sparsifiers(kind);
     let cached = out.join("reproduce.json");
@@ -424,8 +441,9 @@ fn evaluate(
         return Ok(scores);
     }
     let list: Vec<Sparsifier> = specs.iter().map(|(_, s)| s.clone()).collect();
-    let results: Vec<EvalResult> =
-        app::evaluate_command(source, data_spec, &list, None, None, 0, device, out, true)?;
+    let results: Vec<EvalResult> = app::evaluate_command(
+        source, data_spec, &list, None, None, 0, device, precision, out, true,
+    )?;
     let scores: Vec<(String, f64, Metrics)> = specs
         .iter()
         .zip(&results)
@@ -499,7 +517,7 @@ pub fn results_markdown(r: &KindResults) -> String {
     };
     let mut s = format!(
         "# depthfuse reproduce: {dataset}\n\nCommand: `{}`. Data: {} train / {} val frames at {}x{}, seed {}. \
-         Budget: preset `{}`, {} epochs per stage at batch {}, training seed {}. Rows are the final checkpoints \
+         Budget: preset `{}`, {} epochs per stage at batch {}, training seed {}, {}. Rows are the final checkpoints \
          (`last`), evaluated on the whole val split; nearest and IP-Basic need no training.\n\n",
         r.command,
         r.manifest.train,
@@ -510,7 +528,8 @@ pub fn results_markdown(r: &KindResults) -> String {
         format!("{:?}", r.plan.preset).to_lowercase(),
         r.plan.stage_epochs,
         r.plan.batch,
-        r.plan.seed
+        r.plan.seed,
+        r.plan.precision
     );
     let mut main_rows: Vec<(&str, &str, &str)> = vec![("RGB", "uniform:200", "rgb")];
     for sp in ["uniform:200", "planar"] {

@@ -13,6 +13,7 @@ use crate::eval::{Predictor, evaluate};
 use crate::loader::{Pipeline, batches_per_epoch, epoch_batches};
 use crate::model::{ModelConfig, Preset, Prior, Variant};
 use crate::optim::{Optimizer, OptimizerConfig, OptimizerKind};
+use crate::precision::Precision;
 use depthfuse_core::data::Dataset;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
@@ -47,6 +48,8 @@ pub struct TrainConfig {
     pub train_limit: Option<usize>,
     /// Validate on at most this many frames (None = all).
     pub val_limit: Option<usize>,
+    /// Arithmetic of the forward and backward passes (weights and optimizer state stay fp32).
+    pub precision: Precision,
 }
 
 impl Default for TrainConfig {
@@ -61,6 +64,7 @@ impl Default for TrainConfig {
             checkpoint_every: 200,
             train_limit: None,
             val_limit: None,
+            precision: Precision::Fp32,
         }
     }
 }
@@ -123,6 +127,8 @@ pub struct TrainOverrides {
     pub train_limit: Option<usize>,
     /// Validation frames.
     pub val_limit: Option<usize>,
+    /// Precision.
+    pub precision: Option<Precision>,
 }
 
 /// The config of a `train` invocation. Later sources override earlier ones, field by field:
@@ -184,6 +190,7 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
     set!(cfg.workers, o.workers);
     set!(cfg.optimizer.kind, o.optimizer);
     set!(cfg.optimizer.lr, o.lr);
+    set!(cfg.precision, o.precision);
     if o.train_limit.is_some() {
         cfg.train_limit = o.train_limit;
     }
@@ -379,7 +386,7 @@ pub fn train(
     let config_path = run.0.join("train.json");
     let mut state = TrainState::default();
     tch::manual_seed(cfg.seed as i64);
-    let mut completer = Completer::new(&cfg.model, opts.device)?;
+    let mut completer = Completer::new(&cfg.model, opts.device)?.with_precision(cfg.precision);
     let mut opt = Optimizer::new(&completer.vs, cfg.optimizer.clone());
     match (opts.resume, resumable(run)) {
         (true, Some(dir)) => {
@@ -475,7 +482,7 @@ pub fn train(
             n_train,
         ) {
             let b = batch?.to_device(opts.device);
-            let pred = completer.model.forward_t(&b.rgb, &b.sparse, true);
+            let pred = completer.forward(&b.rgb, &b.sparse, true);
             let loss = masked_l1(&pred, &b.depth);
             opt.backward_step(&loss, lr);
             let l = loss.double_value(&[]);

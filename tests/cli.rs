@@ -625,6 +625,21 @@ fn the_shipped_model_completes_by_default_and_evaluates_by_name() {
     assert!(err.contains("outdoor"), "{err}");
     // The name works as --checkpoint for eval.
     let data = dataset().to_string_lossy().into_owned();
+    let err = fails(
+        d,
+        &[
+            "eval",
+            "--checkpoint",
+            "indoor",
+            "--data",
+            &data,
+            "--out",
+            "e16",
+            "--precision",
+            "fp16",
+        ],
+    );
+    assert!(err.contains("--precision") && err.contains("fp16"), "{err}");
     ok(
         d,
         &[

@@ -269,23 +269,22 @@ impl SparseConv {
     /// the features (before any non-linearity) and the propagated mask.
     pub fn forward(&self, x: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
         let num = self.conv.forward(&(x * m));
-        let ones = Tensor::ones([1, 1, self.k, self.k], (m.kind(), m.device()));
-        let den = m.conv2d(
-            &ones,
-            None::<Tensor>,
-            [1, 1],
-            [self.k / 2, self.k / 2],
-            [1, 1],
-            1,
-        );
-        let out = num / (den + SPARSE_EPS) + &self.bias;
-        let mask = m.max_pool2d(
-            [self.k, self.k],
-            [1, 1],
-            [self.k / 2, self.k / 2],
-            [1, 1],
-            false,
-        );
+        // The observed count in each window as a mean pool times k^2 (padding counted as
+        // unobserved): one cheap pass instead of a ones-kernel convolution, and the propagated
+        // mask (a max-pool of the mask) is just "count > 0". The mask carries no gradient.
+        let den = tch::no_grad(|| {
+            m.avg_pool2d(
+                [self.k, self.k],
+                [1, 1],
+                [self.k / 2, self.k / 2],
+                false,
+                true,
+                None::<i64>,
+            ) * (self.k * self.k) as f64
+        });
+        let out = num / (&den + SPARSE_EPS) + &self.bias;
+        // Counts are whole numbers; 0.5 separates "none" from "one" whatever the rounding.
+        let mask = den.gt(0.5).to_kind(m.kind());
         (out, mask)
     }
 

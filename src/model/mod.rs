@@ -560,6 +560,9 @@ impl DepthModel {
                 })
             }
         };
+        // fp32 from here whatever the precision of the layers: the output and the log-ratio on the
+        // prior need more than bf16's 8 significant bits (0.4%, 2 cm at 5 m).
+        let raw = raw.to_kind(Kind::Float);
         match prior {
             // softplus keeps depth positive with a useful gradient everywhere.
             None => raw.softplus() * scale,

@@ -208,15 +208,9 @@ impl Sparsifier {
                 let (src, what) = source(sample)?;
                 let (lo, hi) = row_extent(src).ok_or_else(|| no_valid_err(sample, what))?;
                 let r = rows.unwrap_or(src.height / 8).clamp(1, src.height);
-                let y0 = ((lo + hi) / 2).saturating_sub(r / 2).min(src.height - r);
+                let centre = ((lo + hi) / 2).saturating_sub(r / 2).min(src.height - r);
+                let y0 = band_start(src, r, centre);
                 let valid = valid_indices(src, y0, y0 + r);
-                if valid.is_empty() {
-                    return Err(Error::Invalid(format!(
-                        "sample {}: no valid {what} depth in rows {y0}..{}",
-                        sample.id,
-                        y0 + r
-                    )));
-                }
                 Ok(keep(src, &choose(valid, *points, rng)))
             }
             Sparsifier::Mix { lo, hi } => {
@@ -310,6 +304,31 @@ fn no_valid(valid: &[usize], sample: &Sample, what: &str) -> Result<()> {
 fn valid_indices(map: &DepthMap, y0: usize, y1: usize) -> Vec<usize> {
     let (a, b) = (y0 * map.width, y1 * map.width);
     (a..b).filter(|&i| map.data[i] > 0.0).collect()
+}
+
+/// The first row of the `r`-row band: `centre` when that band holds valid depth, else the band
+/// with the most valid pixels, the one nearest `centre` among equals. (A planar LIDAR's curve can
+/// leave the middle of its row extent empty, e.g. a street seen through a gap; a frame with any
+/// valid depth always gets points.) `map` must hold a valid pixel.
+fn band_start(map: &DepthMap, r: usize, centre: usize) -> usize {
+    let per_row: Vec<usize> = map
+        .data
+        .chunks(map.width.max(1))
+        .map(|row| row.iter().filter(|&&d| d > 0.0).count())
+        .collect();
+    let count = |y: usize| per_row[y..y + r].iter().sum::<usize>();
+    if count(centre) > 0 {
+        return centre;
+    }
+    (0..=map.height - r)
+        .max_by_key(|&y| {
+            (
+                count(y),
+                std::cmp::Reverse(y.abs_diff(centre)),
+                std::cmp::Reverse(y),
+            )
+        })
+        .expect("at least one band")
 }
 
 /// First and last row holding a valid pixel.
@@ -469,21 +488,36 @@ mod tests {
                 .enumerate()
                 .all(|(i, &d)| d == 0.0 || i / 20 == 5)
         );
-        // With a sparse channel, points come from it: here 4 points in rows 0 and 9, so the band
-        // of 3 rows is centred on row 4 (rows 3..=5) and holds none of them.
+        // With a sparse channel, points come from it: here points in rows 0 (two), 8 and 9 (one
+        // each), so the band of 3 rows centred on row 4 (rows 3..=5) holds none of them. The band
+        // then moves to the fullest window nearest the centre: rows 0..3 and 7..10 hold two each,
+        // and 0..3 (start 3 rows from the centre's start, 3) wins over 7..10 (4 rows away).
         let mut sp = DepthMap::zeros(20, 10);
-        for (x, y) in [(1, 0), (3, 0), (5, 9), (7, 9)] {
+        for (x, y) in [(1, 0), (3, 0), (5, 8), (7, 9)] {
             sp.set(x, y, 9.0);
         }
-        let e = Sparsifier::parse("band:2,3")
+        let moved = Sparsifier::parse("band:2,3")
             .unwrap()
             .apply(&sample(Some(sp.clone())), &mut Rng::new(0))
+            .unwrap();
+        assert_eq!(moved.count_valid(), 2);
+        assert_eq!((moved.get(1, 0), moved.get(3, 0)), (9.0, 9.0));
+        // One more point in row 9 makes rows 7..10 the fullest band.
+        sp.set(9, 9, 9.0);
+        let moved = Sparsifier::parse("band:5,3")
+            .unwrap()
+            .apply(&sample(Some(sp.clone())), &mut Rng::new(0))
+            .unwrap();
+        assert_eq!(moved.count_valid(), 3);
+        assert_eq!(moved.get(1, 0), 0.0);
+        sp.set(9, 9, 0.0);
+        // Nothing valid at all is an error naming the frame.
+        let e = Sparsifier::parse("band:2,3")
+            .unwrap()
+            .apply(&sample(Some(DepthMap::zeros(20, 10))), &mut Rng::new(0))
             .unwrap_err()
             .to_string();
-        assert!(
-            e.contains("frame7") && e.contains("no valid sparse depth in rows 3..6"),
-            "{e}"
-        );
+        assert!(e.contains("frame7"), "{e}");
         let all = run("band:9,10", &sample(Some(sp.clone())), 0);
         assert_eq!(all, sp);
     }
