@@ -1,13 +1,14 @@
 //! What the command line does, as library functions (so tests and the demo call the same code):
 //! synthesising, staged training, evaluation, completing one frame, model info.
 
-use crate::checkpoint::Completer;
+use crate::checkpoint::{Completer, resolve_checkpoint};
 use crate::error::{Error, Result};
 use crate::eval::{EvalResult, Predictor, evaluate, write_results};
 use crate::loader::Pipeline;
-use crate::model::{ModelConfig, Preset, Variant, parameter_count};
+use crate::model::{ModelConfig, Preset, Variant, parameter_count, prefix};
 use crate::precision::Precision;
 use crate::train::{RunDir, RunOptions, TrainConfig, TrainData, TrainSummary, train};
+use crate::ui::progress_bar;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;
 use depthfuse_core::data::sparsify::Sparsifier;
@@ -16,7 +17,6 @@ use depthfuse_core::data::{self, Dataset, Format, Split};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use depthfuse_core::viz::{Colormap, Tile, colorize, depth_range, overlay_points, write_panel};
 use depthfuse_core::{DepthMap, Rgb};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tch::Device;
@@ -57,21 +57,6 @@ pub fn default_synth_size(kind: SceneKind) -> (usize, usize) {
         SceneKind::Indoor => (240, 320),
         SceneKind::Outdoor => (192, 640),
     }
-}
-
-/// A progress bar, or a hidden one.
-pub fn progress_bar(show: bool, len: u64, prefix: &str) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(prefix.to_string());
-    bar
 }
 
 /// Writes `count` synthetic frames to `out` with a progress bar.
@@ -210,33 +195,6 @@ fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
     Ok(())
 }
 
-/// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
-/// `RUN` itself when it holds `model.safetensors`.
-pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
-    // A shipped model's name (`indoor`, `outdoor`) when no such folder exists here.
-    if !path.exists()
-        && let Some(name) = path.to_str()
-        && crate::models::SHIPPED.iter().any(|(n, _)| *n == name)
-    {
-        return crate::models::require(name);
-    }
-    let candidates = [
-        path.join("best"),
-        path.join("last"),
-        path.join("fusion").join("best"),
-        path.to_path_buf(),
-    ];
-    candidates
-        .into_iter()
-        .find(|d| d.join(crate::checkpoint::WEIGHTS_FILE).is_file())
-        .ok_or_else(|| {
-            Error::Model(format!(
-                "{}: no checkpoint (expected best/, last/ or model.safetensors)",
-                path.display()
-            ))
-        })
-}
-
 /// A network checkpoint or a classical method.
 pub enum PredictorSource {
     /// A run or checkpoint folder, or a shipped model's name.
@@ -250,7 +208,7 @@ pub enum PredictorSource {
 impl PredictorSource {
     /// Loads the network, if any; `sparse` is the input a [`PredictorSource::Shipped`] model
     /// is chosen for.
-    fn load(
+    pub(crate) fn load(
         &self,
         device: Device,
         precision: Precision,
@@ -277,16 +235,23 @@ impl PredictorSource {
 }
 
 /// A loaded [`PredictorSource`].
-enum Loaded {
+pub(crate) enum Loaded {
     Network(Box<Completer>),
     Classical(Baseline),
 }
 
 impl Loaded {
-    fn predictor(&self) -> Predictor<'_> {
+    pub(crate) fn predictor(&self) -> Predictor<'_> {
         match self {
             Loaded::Network(c) => Predictor::Network(c),
             Loaded::Classical(b) => Predictor::Classical(*b),
+        }
+    }
+
+    pub(crate) fn network(&self) -> Option<&Completer> {
+        match self {
+            Loaded::Network(c) => Some(c),
+            Loaded::Classical(_) => None,
         }
     }
 }
@@ -508,8 +473,8 @@ pub fn train_command(
                 ));
             };
             let init = vec![
-                (resolve_checkpoint(c)?, vec!["context."]),
-                (resolve_checkpoint(d)?, vec!["depth."]),
+                (resolve_checkpoint(c)?, vec![prefix::CONTEXT_VARS]),
+                (resolve_checkpoint(d)?, vec![prefix::DEPTH_VARS]),
             ];
             run_one(fusion_variant(cfg.model.variant)?, out, init)
         }
@@ -522,8 +487,8 @@ pub fn train_command(
                 }
             }
             let init = vec![
-                (resolve_checkpoint(&ctx)?, vec!["context."]),
-                (resolve_checkpoint(&dep)?, vec!["depth."]),
+                (resolve_checkpoint(&ctx)?, vec![prefix::CONTEXT_VARS]),
+                (resolve_checkpoint(&dep)?, vec![prefix::DEPTH_VARS]),
             ];
             run_one(fusion_variant(cfg.model.variant)?, &fus, init)
         }

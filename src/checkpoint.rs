@@ -3,16 +3,21 @@
 
 use crate::error::{Error, Result};
 use crate::model::{DepthModel, ModelConfig};
+use crate::optim::Optimizer;
 use crate::precision::Precision;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::{DepthMap, Rgb};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use tch::{Device, Kind, Tensor, nn};
 
 /// Weights file inside a checkpoint folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// Config file inside a checkpoint folder.
 pub const CONFIG_FILE: &str = "config.json";
+/// Optimizer state inside a training checkpoint folder (`RUN/last`).
+pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
+/// Training state (epoch, step, best score) inside a training checkpoint folder.
+pub const STATE_FILE: &str = "state.json";
 
 /// A built network and the VarStore holding its variables.
 pub struct Completer {
@@ -170,6 +175,56 @@ impl Completer {
         })
     }
 
+    /// Opens a shipped model by name (`indoor`, `outdoor`) or a run or checkpoint folder
+    /// ([`resolve_checkpoint`]) on `device`, in fp32 ([`Completer::with_precision`] changes it).
+    ///
+    /// # Errors
+    /// Nothing to load there, or an unreadable checkpoint, naming the path.
+    pub fn open(spec: impl AsRef<Path>, device: Device) -> Result<Self> {
+        Completer::load(&resolve_checkpoint(spec.as_ref())?, device)
+    }
+
+    /// Completes frames of one size as one batch, in order.
+    ///
+    /// # Errors
+    /// Frames of different sizes, or an rgb and sparse pair of different sizes.
+    pub fn predict_batch(&self, frames: &[(&Rgb, &DepthMap)]) -> Result<Vec<DepthMap>> {
+        let Some((first, _)) = frames.first() else {
+            return Ok(Vec::new());
+        };
+        for (rgb, sparse) in frames {
+            if (rgb.width, rgb.height) != (first.width, first.height) {
+                return Err(Error::Invalid(format!(
+                    "a batch holds frames of one size: {}x{} and {}x{} (WxH)",
+                    first.width, first.height, rgb.width, rgb.height
+                )));
+            }
+            sparse
+                .check_size(rgb.width, rgb.height, "sparse depth")
+                .map_err(Error::Core)?;
+        }
+        let device = self.vs.device();
+        let rgb = Tensor::stack(
+            &frames
+                .iter()
+                .map(|(r, _)| rgb_tensor(r))
+                .collect::<Vec<_>>(),
+            0,
+        );
+        let sparse = Tensor::stack(
+            &frames
+                .iter()
+                .map(|(_, s)| depth_tensor(s))
+                .collect::<Vec<_>>(),
+            0,
+        );
+        let out =
+            tch::no_grad(|| self.forward(&rgb.to_device(device), &sparse.to_device(device), false));
+        (0..frames.len() as i64)
+            .map(|i| tensor_to_depth(&out.get(i)))
+            .collect()
+    }
+
     /// Completes one frame: dense depth of the input's size. Runs in eval mode without gradients.
     ///
     /// # Errors
@@ -184,6 +239,33 @@ impl Completer {
         let out = tch::no_grad(|| self.forward(&r, &s, false));
         tensor_to_depth(&out.squeeze_dim(0))
     }
+}
+
+/// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
+/// `RUN` itself when it holds `model.safetensors`.
+pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
+    // A shipped model's name (`indoor`, `outdoor`) when no such folder exists here.
+    if !path.exists()
+        && let Some(name) = path.to_str()
+        && crate::models::SHIPPED.iter().any(|(n, _)| *n == name)
+    {
+        return crate::models::require(name);
+    }
+    let candidates = [
+        path.join("best"),
+        path.join("last"),
+        path.join("fusion").join("best"),
+        path.to_path_buf(),
+    ];
+    candidates
+        .into_iter()
+        .find(|d| d.join(WEIGHTS_FILE).is_file())
+        .ok_or_else(|| {
+            Error::Model(format!(
+                "{}: no checkpoint (expected best/, last/ or model.safetensors)",
+                path.display()
+            ))
+        })
 }
 
 /// What [`Completer::load_parts`] copied.
@@ -206,6 +288,46 @@ fn list_mismatches(items: &[String]) -> String {
         s.push_str(&format!("; and {} more", items.len() - SHOWN));
     }
     s
+}
+
+/// Writes a training checkpoint folder (the network, the optimizer state when given, and the
+/// training `state` as `state.json`) atomically as a whole: everything goes to `DIR.tmp`, then the
+/// old folder is moved aside and the new one renamed into place, so a kill at any moment leaves
+/// `DIR` or `DIR.old` complete (see [`resumable`]).
+pub fn save_training(
+    dir: &Path,
+    completer: &Completer,
+    opt: Option<&Optimizer>,
+    state: &impl serde::Serialize,
+) -> Result<()> {
+    let tmp = dir.with_extension("tmp");
+    let old = dir.with_extension("old");
+    let _ = std::fs::remove_dir_all(&tmp);
+    completer.save(&tmp)?;
+    if let Some(o) = opt {
+        o.save(&tmp.join(OPTIMIZER_FILE))?;
+    }
+    write_atomic(
+        &tmp.join(STATE_FILE),
+        &serde_json::to_vec_pretty(state).expect("state serialises"),
+    )?;
+    let io = |p: &Path, e| Error::Core(depthfuse_core::Error::io(p, e));
+    let _ = std::fs::remove_dir_all(&old);
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The training checkpoint to resume from: `last`, or `last.old` when a kill hit between the
+/// two renames of [`save_training`]. A folder counts only once its `state.json` (written last)
+/// is there.
+pub fn resumable(last: &Path) -> Option<PathBuf> {
+    [last.to_path_buf(), last.with_extension("old")]
+        .into_iter()
+        .find(|d| d.join(STATE_FILE).exists())
 }
 
 /// (3, H, W) float tensor of an image.

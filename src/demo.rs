@@ -382,7 +382,7 @@ pub fn examples_panel(
         .map(|(n, r)| {
             Ok((
                 n.as_str(),
-                Completer::load(&app::resolve_checkpoint(r)?, device)?.with_precision(precision),
+                Completer::open(r, device)?.with_precision(precision),
             ))
         })
         .collect::<Result<_>>()?;

@@ -39,7 +39,7 @@ impl Predictor<'_> {
             Predictor::Network(c) => c.predict(rgb, sparse),
             Predictor::Classical(b) => {
                 sparse.check_size(rgb.width, rgb.height, "sparse depth")?;
-                Ok(b.complete(sparse, inversion_depth(sparse))?)
+                Ok(b.complete_frame(sparse)?)
             }
         }
     }
@@ -72,11 +72,6 @@ impl Predictor<'_> {
                 .collect(),
         }
     }
-}
-
-/// IP-Basic inverts depth around a value above every observation; take it from the frame.
-fn inversion_depth(sparse: &DepthMap) -> f32 {
-    sparse.data.iter().cloned().fold(0.0f32, f32::max) * 1.05 + 0.1
 }
 
 /// Metrics of one frame.

@@ -2,13 +2,37 @@
 //! "Depth Completion via Inductive Fusion of Planar LIDAR and Monocular Camera" (IROS 2020).
 //!
 //! This crate holds what runs on libtorch (through tch): the networks ([`model`]), checkpoints
-//! ([`checkpoint`]), training ([`train`]), evaluation ([`eval`]), the commands ([`app`], [`demo`], [`bench`]). Everything else (datasets, sparsifiers,
-//! the planar LIDAR, the scene generator, metrics, classical baselines, pictures) is in
-//! [`depthfuse_core`], re-exported as [`core`].
+//! and the [`Completer`] ([`checkpoint`]), training ([`train`]), evaluation ([`eval`]), batch
+//! completion ([`complete`]), numeric precision ([`precision`]) and the commands ([`app`],
+//! [`demo`], [`reproduce`], [`bench`]). Everything else (datasets, sparsifiers, the planar LIDAR,
+//! the scene generator, metrics, classical baselines, pictures) is in [`depthfuse_core`],
+//! re-exported as [`core`].
+//!
+//! Completing one frame with the shipped indoor model (`examples/complete.rs` does the same
+//! with files):
+//!
+//! ```
+//! use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
+//! use depthfuse::{Completer, tch::Device};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! // A synthetic room with its planar LIDAR: an RGB image and a sparse depth map in metres.
+//! let frame = try_render(&SynthConfig::new(SceneKind::Indoor, 128, 96, 1), 0)?;
+//! let lidar = frame.sparse.as_ref().expect("synthetic frames carry their LIDAR");
+//!
+//! // A shipped model by name (or a run / checkpoint folder), on the CPU or a GPU.
+//! let completer = Completer::open("indoor", Device::cuda_if_available())?;
+//! let dense = completer.predict(&frame.rgb, lidar)?;
+//! assert_eq!((dense.width, dense.height), (128, 96));
+//! assert!(dense.data.iter().all(|&d| d > 0.0));
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod app;
 pub mod bench;
 pub mod checkpoint;
+pub mod complete;
 pub mod demo;
 pub mod error;
 pub mod eval;
@@ -19,7 +43,9 @@ pub mod optim;
 pub mod precision;
 pub mod reproduce;
 pub mod train;
+pub mod ui;
 
+pub use checkpoint::Completer;
 pub use depthfuse_core as core;
 pub use error::{Error, Result};
 pub use tch;

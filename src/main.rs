@@ -222,21 +222,40 @@ struct CompleteArgs {
     /// A classical baseline instead of a network.
     #[arg(long, value_parser = parse_baseline)]
     model: Option<Baseline>,
-    /// Camera image (PNG).
+    /// Camera image (PNG) of the one frame to complete.
+    #[arg(long, required_unless_present_any = ["input", "list"], conflicts_with_all = ["input", "list"], requires = "sparse")]
+    rgb: Option<PathBuf>,
+    /// Sparse depth of that frame, 16-bit PNG at value/256 m, 0 = none.
+    #[arg(long, requires = "rgb")]
+    sparse: Option<PathBuf>,
+    /// Batch mode: every frame of a dataset (DIR or DIR:nyu|kitti|folder; see --split,
+    /// --sparsifier) into the folder --out.
+    #[arg(long, conflicts_with = "list")]
+    input: Option<String>,
+    /// Batch mode: every pair of a text file of `RGB.png SPARSE.png` lines (paths relative to
+    /// the file) into the folder --out, named after the RGB files.
     #[arg(long)]
-    rgb: PathBuf,
-    /// Sparse depth, 16-bit PNG at value/256 m, 0 = none.
-    #[arg(long)]
-    sparse: PathBuf,
+    list: Option<PathBuf>,
+    /// With --input: the split.
+    #[arg(long, value_enum, default_value_t = SplitChoice::Val)]
+    split: SplitChoice,
+    /// With --input: the sparse input (default: the frames' own LIDAR channel).
+    #[arg(long, default_value = "dataset")]
+    sparsifier: String,
+    /// Batch mode: frames of one size per network call.
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
     /// Intrinsics file (9 floats, K row-major); recorded, not needed by the networks.
     #[arg(long)]
     intrinsics: Option<PathBuf>,
-    /// Output dense depth, 16-bit PNG at value/256 m.
+    /// Output: the dense depth PNG (16-bit, value/256 m) of one frame, or the folder of a batch
+    /// (ID.png each, and complete.json: what was completed and what was skipped, and why).
     #[arg(long)]
     out: PathBuf,
-    /// Also write a colourised picture here.
-    #[arg(long)]
-    color: Option<PathBuf>,
+    /// Also write a colourised picture: at this path for one frame; in batch mode, as
+    /// ID_color.png beside each output (no value).
+    #[arg(long, num_args = 0..=1)]
+    color: Option<Option<PathBuf>>,
     /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
     /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
     /// BatchNorm, loss and optimizer state in fp32).
@@ -245,6 +264,12 @@ struct CompleteArgs {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum SplitChoice {
+    Train,
+    Val,
 }
 
 #[derive(Args)]
@@ -445,26 +470,82 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Complete(a) => {
             let device = app::parse_device(&a.device)?;
+            let precision = parse_precision(&a.precision, device)?;
             let source = match (&a.checkpoint, a.model) {
                 (Some(c), _) => app::PredictorSource::Checkpoint(c.clone()),
                 (None, Some(b)) => app::PredictorSource::Classical(b),
                 (None, None) => app::PredictorSource::Shipped,
             };
+            let frames = match (&a.input, &a.list) {
+                (Some(spec), _) => Some(depthfuse::complete::Frames::Dataset {
+                    spec: spec.clone(),
+                    split: match a.split {
+                        SplitChoice::Train => depthfuse::core::data::Split::Train,
+                        SplitChoice::Val => depthfuse::core::data::Split::Val,
+                    },
+                    sparsifier: Sparsifier::parse(&a.sparsifier).context("--sparsifier")?,
+                }),
+                (None, Some(list)) => Some(depthfuse::complete::Frames::List(list.clone())),
+                (None, None) => None,
+            };
+            if let Some(frames) = frames {
+                if matches!(a.color, Some(Some(_))) {
+                    bail!("in batch mode --color takes no value (pictures go beside each output)");
+                }
+                let s = depthfuse::complete::complete_many(
+                    &source,
+                    &frames,
+                    &a.out,
+                    a.color.is_some(),
+                    a.batch,
+                    device,
+                    precision,
+                    true,
+                )?;
+                println!(
+                    "{}: {} frames completed in {:.1} s ({:.1} frames/s) -> {}",
+                    s.model,
+                    s.completed,
+                    s.seconds,
+                    s.frames_per_s,
+                    a.out.display()
+                );
+                for (id, why) in &s.skipped {
+                    eprintln!("skipped {id}: {why}");
+                }
+                if !s.skipped.is_empty() {
+                    bail!(
+                        "{} of {} frames skipped (listed in {})",
+                        s.skipped.len(),
+                        s.skipped.len() + s.completed,
+                        a.out.join("complete.json").display()
+                    );
+                }
+                return Ok(());
+            }
+            let (Some(rgb), Some(sparse)) = (&a.rgb, &a.sparse) else {
+                bail!("give --rgb and --sparse for one frame, or --input / --list for a batch");
+            };
+            let color = match &a.color {
+                Some(Some(p)) => Some(p.as_path()),
+                Some(None) => bail!("--color needs a path for one frame"),
+                None => None,
+            };
             let stats = app::complete_command(
                 &source,
-                &a.rgb,
-                &a.sparse,
+                rgb,
+                sparse,
                 a.intrinsics.as_deref(),
                 &a.out,
-                a.color.as_deref(),
+                color,
                 device,
-                parse_precision(&a.precision, device)?,
+                precision,
             )?;
             println!("{stats}");
             Ok(())
         }
         Command::Export(a) => {
-            let from = app::resolve_checkpoint(&a.checkpoint)?;
+            let from = depthfuse::checkpoint::resolve_checkpoint(&a.checkpoint)?;
             let bytes = depthfuse::models::export_half(&from, &a.out)?;
             println!(
                 "{} -> {} (fp16 weights, {:.1} MB)",

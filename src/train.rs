@@ -6,14 +6,14 @@
 //! `depth` the depth network alone (`sparse`), `fusion` the whole inductive network initialised
 //! from the two; `all` runs the three in order.
 
-use crate::app::progress_bar;
-use crate::checkpoint::Completer;
+use crate::checkpoint::{self, Completer};
 use crate::error::{Error, Result};
 use crate::eval::{Predictor, evaluate};
 use crate::loader::{Pipeline, batches_per_epoch, epoch_batches};
 use crate::model::{ModelConfig, Preset, Prior, Variant};
 use crate::optim::{Optimizer, OptimizerConfig, OptimizerKind};
 use crate::precision::Precision;
+use crate::ui::progress_bar;
 use depthfuse_core::data::Dataset;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
@@ -310,40 +310,9 @@ impl RunDir {
     }
 }
 
-/// Writes a checkpoint folder atomically as a whole: everything goes to `DIR.tmp`, then the
-/// old folder is moved aside and the new one renamed into place.
-fn save_checkpoint(
-    dir: &Path,
-    completer: &Completer,
-    opt: Option<&Optimizer>,
-    state: &TrainState,
-) -> Result<()> {
-    let tmp = dir.with_extension("tmp");
-    let old = dir.with_extension("old");
-    let _ = std::fs::remove_dir_all(&tmp);
-    completer.save(&tmp)?;
-    if let Some(o) = opt {
-        o.save(&tmp.join("optimizer.safetensors"))?;
-    }
-    write_atomic(
-        &tmp.join("state.json"),
-        &serde_json::to_vec_pretty(state).expect("json"),
-    )?;
-    let io = |p: &Path, e| Error::Core(depthfuse_core::Error::io(p, e));
-    let _ = std::fs::remove_dir_all(&old);
-    if dir.exists() {
-        std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))?;
-    let _ = std::fs::remove_dir_all(&old);
-    Ok(())
-}
-
-/// The checkpoint folder to resume from: `last`, or `last.old` if a kill hit between renames.
+/// The checkpoint folder to resume from (see [`checkpoint::resumable`]).
 fn resumable(run: &RunDir) -> Option<PathBuf> {
-    [run.last(), run.last().with_extension("old")]
-        .into_iter()
-        .find(|d| d.join("state.json").exists())
+    checkpoint::resumable(&run.last())
 }
 
 fn append_log(path: &Path, value: serde_json::Value) -> Result<()> {
@@ -401,8 +370,8 @@ pub fn train(
                 .vs
                 .load(dir.join(crate::checkpoint::WEIGHTS_FILE))
                 .map_err(|e| Error::Model(format!("{}: {e}", dir.display())))?;
-            opt.load(&dir.join("optimizer.safetensors"))?;
-            state = read_json(&dir.join("state.json"))?;
+            opt.load(&dir.join(checkpoint::OPTIMIZER_FILE))?;
+            state = read_json(&dir.join(checkpoint::STATE_FILE))?;
             eprintln!(
                 "resuming {} at epoch {} batch {} (step {})",
                 run.0.display(),
@@ -420,17 +389,12 @@ pub fn train(
                 )));
             }
             if let Some(path) = &opts.pretrained {
-                let prefix = if cfg.model.variant == crate::model::Variant::EarlyMa {
-                    "ma.encoder"
-                } else {
-                    "context.encoder"
-                };
-                if cfg.model.variant == crate::model::Variant::Sparse {
+                let Some(prefix) = crate::model::prefix::encoder(cfg.model.variant) else {
                     return Err(Error::Invalid(
                         "--pretrained: the sparse variant has no ResNet encoder".into(),
                     ));
-                }
-                let n = crate::model::load_torchvision_encoder(&completer.vs, path, prefix)?;
+                };
+                let n = crate::model::load_torchvision_encoder(&completer.vs, path, &prefix)?;
                 eprintln!("loaded {n} encoder tensors from {}", path.display());
             }
             for (dir, prefixes) in &opts.init {
@@ -501,14 +465,14 @@ pub fn train(
             bar.set_message(format!("loss {l:.4} lr {lr:.2e} {rate:.1} samples/s"));
             bar.inc(1);
             if cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
-                save_checkpoint(&run.last(), &completer, Some(&opt), &state)?;
+                checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
             }
             append_log(
                 &run.log(),
                 serde_json::json!({"event": "step", "epoch": epoch, "step": state.step, "loss": l, "lr": lr, "samples_per_s": rate}),
             )?;
             if opts.max_steps.is_some_and(|m| steps_here >= m) {
-                save_checkpoint(&run.last(), &completer, Some(&opt), &state)?;
+                checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
                 bar.abandon();
                 return Err(Error::Invalid(format!(
                     "stopped after {steps_here} steps as asked (resume with --resume)"
@@ -539,9 +503,9 @@ pub fn train(
         // `best` first: a kill between the two saves leaves `last` one epoch behind, never `best`
         // missing the epoch that `last` claims.
         if improved {
-            save_checkpoint(&run.best(), &completer, None, &state)?;
+            checkpoint::save_training(&run.best(), &completer, None, &state)?;
         }
-        save_checkpoint(&run.last(), &completer, Some(&opt), &state)?;
+        checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
         append_log(
             &run.log(),
             serde_json::json!({"event": "epoch", "epoch": epoch, "train_loss": epoch_loss, "lr": lr, "val": val.metrics, "seconds": t0.elapsed().as_secs_f64(), "best": improved}),

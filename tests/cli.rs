@@ -674,3 +674,101 @@ fn the_shipped_model_completes_by_default_and_evaluates_by_name() {
     );
     assert!(!d.join("demo/runs").exists());
 }
+
+#[test]
+fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (rgb, sparse) = odd_frame(d, 40, 30);
+    std::fs::create_dir_all(d.join("frames")).unwrap();
+    for name in ["a", "b", "c"] {
+        std::fs::copy(&rgb, d.join("frames").join(format!("{name}.png"))).unwrap();
+    }
+    std::fs::copy(&sparse, d.join("frames/lidar.png")).unwrap();
+    // `b` has a truncated sparse file, `d` a missing image; `a` and `c` are good, `e` is a
+    // frame of another size (a batch holds one size: it goes alone).
+    std::fs::write(d.join("frames/broken.png"), b"\x89PNG\r\n\x1a\n trunc").unwrap();
+    let (rgb2, sparse2) = odd_frame(&d.join("frames"), 24, 20);
+    std::fs::rename(&rgb2, d.join("frames/e.png")).unwrap();
+    std::fs::write(
+        d.join("frames/pairs.txt"),
+        format!(
+            "# rgb sparse\na.png lidar.png\nb.png broken.png\n\nd.png lidar.png\nc.png lidar.png\ne.png {}\n",
+            Path::new(&sparse2).file_name().unwrap().to_string_lossy()
+        ),
+    )
+    .unwrap();
+    let err = fails(
+        d,
+        &[
+            "complete",
+            "--model",
+            "nearest",
+            "--list",
+            "frames/pairs.txt",
+            "--out",
+            "dense",
+            "--color",
+        ],
+    );
+    assert!(err.contains("2 of 5 frames skipped"), "{err}");
+    assert!(
+        err.contains("skipped b:") && err.contains("broken.png"),
+        "{err}"
+    );
+    assert!(err.contains("skipped d:") && err.contains("d.png"), "{err}");
+    for (name, w, h) in [("a", 40, 30), ("c", 40, 30), ("e", 24, 20)] {
+        let img = image::open(d.join("dense").join(format!("{name}.png"))).unwrap();
+        assert_eq!((img.width(), img.height()), (w, h), "{name}");
+        assert!(d.join("dense").join(format!("{name}_color.png")).is_file());
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("dense/complete.json")).unwrap()).unwrap();
+    assert_eq!(summary["completed"], 3);
+    assert_eq!(summary["skipped"].as_array().unwrap().len(), 2);
+    // The nearest fill of one frame equals what single-frame `complete` writes.
+    ok(
+        d,
+        &[
+            "complete", "--model", "nearest", "--rgb", &rgb, "--sparse", &sparse, "--out",
+            "one.png",
+        ],
+    );
+    assert_eq!(
+        image::open(d.join("one.png")).unwrap().into_luma16(),
+        image::open(d.join("dense/a.png")).unwrap().into_luma16()
+    );
+
+    // A dataset, through the shipped network in batches: every val frame, all good.
+    let data = dataset().to_string_lossy().into_owned();
+    let out = ok(
+        d,
+        &["complete", "--input", &data, "--out", "net", "--batch", "3"],
+    );
+    assert!(
+        out.contains("inductive") && out.contains("frames/s"),
+        "{out}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("net/complete.json")).unwrap()).unwrap();
+    let n = summary["completed"].as_u64().unwrap();
+    let pngs = std::fs::read_dir(d.join("net"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert!(n > 0 && pngs as u64 == n, "{n} frames, {pngs} pictures");
+    // Batch mode names its pictures itself: a --color path is an error.
+    let err = fails(
+        d,
+        &[
+            "complete", "--input", &data, "--out", "x", "--color", "c.png",
+        ],
+    );
+    assert!(err.contains("--color"), "{err}");
+}

@@ -3,6 +3,8 @@
 //! safetensors loads by name. Returns the feature maps of every stage for skip connections.
 
 use super::layers::{Conv, KAIMING_FAN_OUT, batch_norm};
+use crate::error::{Error, Result};
+use std::path::Path;
 use tch::Tensor;
 use tch::nn::{self, ModuleT};
 
@@ -132,4 +134,60 @@ impl ResNet {
         });
         EncoderFeatures { stem, stages }
     }
+}
+
+/// Loads a torchvision ResNet state_dict (converted to safetensors, names like `conv1.weight`,
+/// `layer1.0.bn1.running_mean`) into the encoder under `prefix` (e.g. `context.encoder`).
+/// `fc.*` and `num_batches_tracked` are skipped; a 3-channel `conv1` fills the RGB part of a
+/// conv1 with more input channels (RGB-D, or RGB + depth + mask + prior), leaving the others as
+/// initialised. Returns the number of tensors set.
+///
+/// # Errors
+/// An unreadable file, a shape mismatch, or a file that sets nothing (wrong names).
+pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) -> Result<usize> {
+    let tensors = Tensor::read_safetensors(path)
+        .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+    let vars = vs.variables();
+    let mut set = 0;
+    for (name, src) in tensors {
+        if name.starts_with("fc.") || name.ends_with("num_batches_tracked") {
+            continue;
+        }
+        let key = format!("{prefix}.{name}");
+        let Some(dst) = vars.get(&key) else {
+            return Err(Error::Model(format!(
+                "{}: `{name}` has no counterpart `{key}` in the model",
+                path.display()
+            )));
+        };
+        let (ds, ss) = (dst.size(), src.size());
+        let mut dst = dst.shallow_clone();
+        tch::no_grad(|| -> Result<()> {
+            if ds == ss {
+                dst.copy_(&src.to_kind(dst.kind()));
+            } else if name == "conv1.weight"
+                && ds.len() == 4
+                && ss.len() == 4
+                && ds[1] > 3
+                && ss[1] == 3
+                && ds[0] == ss[0]
+            {
+                dst.narrow(1, 0, 3).copy_(&src.to_kind(dst.kind()));
+            } else {
+                return Err(Error::Model(format!(
+                    "{}: `{name}` has shape {ss:?}, the model's `{key}` {ds:?}",
+                    path.display()
+                )));
+            }
+            Ok(())
+        })?;
+        set += 1;
+    }
+    if set == 0 {
+        return Err(Error::Model(format!(
+            "{}: no ResNet tensors found",
+            path.display()
+        )));
+    }
+    Ok(set)
 }

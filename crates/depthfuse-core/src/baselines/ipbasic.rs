@@ -48,6 +48,20 @@ impl Default for IpBasicConfig {
     }
 }
 
+/// The inversion depth IP-Basic needs for one frame when the data set's largest depth is not
+/// known: a little above the frame's deepest observation (it inverts depth around a value above
+/// every observation).
+pub fn inversion_depth(sparse: &DepthMap) -> f32 {
+    sparse
+        .data
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite())
+        .fold(0.0f32, f32::max)
+        * 1.05
+        + 0.1
+}
+
 impl IpBasicConfig {
     /// Settings for a data set whose depths reach `max_depth` metres (e.g. 10 for NYU, 80-100 for
     /// KITTI); other fields as [`Default`].

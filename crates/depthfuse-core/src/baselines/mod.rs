@@ -49,6 +49,17 @@ impl Baseline {
     }
 }
 
+impl Baseline {
+    /// [`Baseline::complete`] with the largest depth taken from the frame itself
+    /// ([`ipbasic::inversion_depth`]): what `eval` and `complete` use.
+    ///
+    /// # Errors
+    /// As [`Baseline::complete`].
+    pub fn complete_frame(&self, sparse: &DepthMap) -> Result<DepthMap> {
+        self.complete(sparse, ipbasic::inversion_depth(sparse))
+    }
+}
+
 impl std::fmt::Display for Baseline {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
