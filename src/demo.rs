@@ -228,6 +228,12 @@ pub fn run(
         &serde_json::to_vec_pretty(&summary_uniform).expect("json"),
     )?;
 
+    // 5. Streets with the shipped outdoor model, when it is there.
+    let outdoor = match (&shipped, crate::models::find("outdoor")) {
+        (Some(_), Some(dir)) => Some(outdoor_part(out, &plan, &dir, device, precision)?),
+        _ => None,
+    };
+
     let mut sweep_rows = Vec::new();
     for (name, rs) in &all_results {
         for r in &rs[2..] {
@@ -278,9 +284,87 @@ pub fn run(
             Section::Table { heading: "Density sweep".into(), header: ["model", "sparsifier", "points", "RMSE", "MAE", "delta1"].map(String::from).to_vec(), rows: sweep_rows },
         ],
     };
+    let mut report = report;
+    if let Some((frames, planar, uniform)) = outdoor {
+        report.sections.extend([
+            Section::Text { heading: "Streets".into(), body: format!("{frames} synthetic street scenes at {OUTDOOR_HEIGHT}x{OUTDOOR_WIDTH} (seed {DEMO_SEED}, new to every shipped model) with the shipped outdoor model: {}", reading(&planar)) },
+            Section::MetricsTable { heading: "Streets: metrics at the planar LIDAR (metres)".into(), rows: planar.iter().map(|(k, v)| (k.clone(), *v)).collect() },
+            Section::MetricsTable { heading: "Streets: metrics at 200 uniform points (metres)".into(), rows: uniform.iter().map(|(k, v)| (k.clone(), *v)).collect() },
+            Section::Image { heading: "Streets: examples".into(), path: "examples_outdoor.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | the outdoor model | |error|".into() },
+        ]);
+    }
     let path = out.join("report.html");
     report.write(&path)?;
     Ok(path)
+}
+
+/// The street frames' size: the outdoor reproduction's (KITTI-like aspect).
+const OUTDOOR_HEIGHT: usize = 80;
+const OUTDOOR_WIDTH: usize = 256;
+
+/// The demo's street part: fresh outdoor frames, the shipped outdoor model `model` and the
+/// classical baselines at the planar LIDAR and at 200 uniform points. Writes `data_outdoor/`,
+/// `eval_outdoor/`, `summary_outdoor.json` and `examples_outdoor.png`; returns the frame count
+/// and the two summaries.
+#[allow(clippy::type_complexity)]
+fn outdoor_part(
+    out: &Path,
+    plan: &Plan,
+    model: &Path,
+    device: Device,
+    precision: Precision,
+) -> Result<(usize, BTreeMap<String, Metrics>, BTreeMap<String, Metrics>)> {
+    let frames = plan.frames / 2;
+    let data_dir = out.join("data_outdoor");
+    let mut synth = SynthConfig::new(SceneKind::Outdoor, OUTDOOR_WIDTH, OUTDOOR_HEIGHT, DEMO_SEED);
+    synth.val_fraction = 1.0;
+    eprintln!(
+        "[streets] {frames} outdoor frames, shipped model {}",
+        model.display()
+    );
+    let _ = std::fs::remove_dir_all(&data_dir);
+    let manifest = app::synthesise(&synth, frames, &data_dir, true)?;
+    let data_spec = format!("{}:folder", data_dir.display());
+    let mut planar = BTreeMap::new();
+    let mut uniform = BTreeMap::new();
+    for (name, src) in [
+        ("nearest", PredictorSource::Classical(Baseline::Nearest)),
+        ("ipbasic", PredictorSource::Classical(Baseline::IpBasic)),
+        (
+            "inductive",
+            PredictorSource::Checkpoint(model.to_path_buf()),
+        ),
+    ] {
+        let results = app::evaluate_command(
+            &src,
+            &data_spec,
+            &[Sparsifier::Dataset, Sparsifier::Uniform(200)],
+            None,
+            None,
+            0,
+            device,
+            precision,
+            &out.join("eval_outdoor").join(name),
+            true,
+        )?;
+        planar.insert(name.to_string(), results[0].metrics);
+        uniform.insert(name.to_string(), results[1].metrics);
+    }
+    examples_panel(
+        &out.join("examples_outdoor.png"),
+        &data_spec,
+        &[("inductive".to_string(), model.to_path_buf())],
+        Baseline::IpBasic,
+        plan.picture_rows,
+        device,
+        precision,
+    )?;
+    write_atomic(
+        &out.join("summary_outdoor.json"),
+        &serde_json::to_vec_pretty(&serde_json::json!({"planar": planar, "uniform:200": uniform}))
+            .expect("json"),
+    )?;
+    Ok((manifest.val, planar, uniform))
 }
 
 /// Trains the small inductive network and early-ma from scratch on the demo's train split.

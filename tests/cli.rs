@@ -772,3 +772,106 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
     );
     assert!(err.contains("--color"), "{err}");
 }
+
+/// The project's venv python (torch), as `make setup` installs it.
+fn venv_python() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")
+}
+
+#[test]
+fn a_torchvision_state_dict_converts_and_initialises_the_encoder() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A torchvision ResNet-18 state_dict with random weights and the real names, as torch.save
+    // writes it (wrapped the way training scripts often save it).
+    let make = r#"
+import sys, torch
+torch.manual_seed(0)
+sd = {}
+def conv(n, o, i, k): sd[n + ".weight"] = torch.randn(o, i, k, k) * 0.05
+def bn(n, c):
+    sd[n + ".weight"] = torch.rand(c) + 0.5; sd[n + ".bias"] = torch.randn(c) * 0.1
+    sd[n + ".running_mean"] = torch.randn(c) * 0.1; sd[n + ".running_var"] = torch.rand(c) + 0.5
+    sd[n + ".num_batches_tracked"] = torch.tensor(100)
+conv("conv1", 64, 3, 7); bn("bn1", 64)
+cin = 64
+for li, (w, s) in enumerate([(64, 1), (128, 2), (256, 2), (512, 2)], 1):
+    for b in range(2):
+        p = f"layer{li}.{b}"
+        conv(p + ".conv1", w, cin, 3); bn(p + ".bn1", w); conv(p + ".conv2", w, w, 3); bn(p + ".bn2", w)
+        if b == 0 and (s != 1 or cin != w):
+            conv(p + ".downsample.0", w, cin, 1); bn(p + ".downsample.1", w)
+        cin = w
+sd["fc.weight"] = torch.randn(1000, 512); sd["fc.bias"] = torch.randn(1000)
+torch.save({"state_dict": {"module." + k: v for k, v in sd.items()}}, sys.argv[1])
+torch.save([1, 2, 3], sys.argv[2])
+"#;
+    std::fs::write(d.join("make.py"), make).unwrap();
+    let status = Command::new(venv_python())
+        .args(["make.py", "resnet18.pth", "not_a_state_dict.pth"])
+        .current_dir(d)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let script =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/torchvision_to_safetensors.py");
+    let convert = |from: &str, to: &str| {
+        Command::new(venv_python())
+            .arg(&script)
+            .args([from, to])
+            .current_dir(d)
+            .output()
+            .unwrap()
+    };
+    let out = convert("resnet18.pth", "resnet18.safetensors");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("122 tensors"));
+    // Bad inputs are one-line errors naming the file, and write nothing.
+    for bad in ["not_a_state_dict.pth", "missing.pth", "make.py"] {
+        let out = convert(bad, "bad.safetensors");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(bad), "{bad}: {err}");
+        assert!(!err.contains("Traceback"), "{bad}: {err}");
+        assert!(!d.join("bad.safetensors").exists());
+    }
+    // Every encoder tensor loads by name (fc and num_batches_tracked are skipped) ...
+    let out = tiny_train(
+        d,
+        "run",
+        &[
+            "--model",
+            "rgb",
+            "--pretrained",
+            "resnet18.safetensors",
+            "--max-steps",
+            "1",
+        ],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("loaded 100 encoder tensors"), "{err}");
+    // ... and holds the file's values: one Adam step at lr 2e-3 moves each weight by about
+    // 2e-3, while a fresh init differs from these by about 0.05.
+    let saved =
+        depthfuse::tch::Tensor::read_safetensors(d.join("run/last/model.safetensors")).unwrap();
+    let src = depthfuse::tch::Tensor::read_safetensors(d.join("resnet18.safetensors")).unwrap();
+    let get = |v: &[(String, depthfuse::tch::Tensor)], n: &str| {
+        v.iter().find(|(k, _)| k == n).unwrap().1.shallow_clone()
+    };
+    for (ours, theirs) in [
+        ("context.encoder.conv1.weight", "conv1.weight"),
+        (
+            "context.encoder.layer3.0.downsample.0.weight",
+            "layer3.0.downsample.0.weight",
+        ),
+    ] {
+        let diff = (get(&saved, ours) - get(&src, theirs))
+            .abs()
+            .max()
+            .double_value(&[]);
+        assert!(diff < 5e-3, "{ours}: {diff}");
+    }
+}
