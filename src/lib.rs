@@ -4,7 +4,7 @@
 //! This crate holds what runs on libtorch (through tch): the networks ([`model`]), checkpoints
 //! and the [`Completer`] ([`checkpoint`]), training ([`train`]), evaluation ([`eval`]), batch
 //! completion ([`complete`]), numeric precision ([`precision`]) and the commands ([`app`],
-//! [`demo`], [`reproduce`], [`bench`]). Everything else (datasets, sparsifiers, the planar LIDAR,
+//! [`demo`], [`reproduce`], [`bench`](mod@bench)). Everything else (datasets, sparsifiers, the planar LIDAR,
 //! the scene generator, metrics, classical baselines, pictures) is in [`depthfuse_core`],
 //! re-exported as [`core`].
 //!

@@ -82,7 +82,7 @@ pub enum DepthNorm {
 pub enum Prior {
     /// None: the network predicts depth itself (the paper).
     None,
-    /// The nearest-neighbour fill ([`prior::nearest_fill`], the `nearest` baseline) joins the
+    /// The nearest-neighbour fill ([`super::prior::nearest_fill`], the `nearest` baseline) joins the
     /// network's dense inputs, normalised like the sparse depth, beside the raw points and their
     /// mask; the network predicts a log-ratio on it, and starts at exactly the fill.
     Nearest,
