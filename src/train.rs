@@ -310,6 +310,84 @@ impl RunDir {
     }
 }
 
+/// `RUN/lock`, held while a process trains into RUN: a second `train` on the same folder fails
+/// at once instead of interleaving checkpoints. The file holds the owner's pid; a lock left by a
+/// process that died (a kill -9) is taken over. Removed when dropped.
+pub struct RunLock {
+    path: PathBuf,
+}
+
+impl RunLock {
+    /// Takes the lock of run folder `run` (which must exist).
+    ///
+    /// # Errors
+    /// The folder is in use by a live process (named with its pid and the lock file), or the
+    /// lock file cannot be written.
+    pub fn acquire(run: &Path) -> Result<RunLock> {
+        let path = run.join("lock");
+        let io = |e| Error::Core(depthfuse_core::Error::io(&path, e));
+        // Twice: once more after removing a stale lock (another process may win that race).
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    writeln!(f, "{}", std::process::id()).map_err(io)?;
+                    return Ok(RunLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let owner = std::fs::read_to_string(&path).unwrap_or_default();
+                    match owner.trim().parse::<u32>() {
+                        Ok(pid) if process_alive(pid) => {
+                            return Err(Error::Invalid(format!(
+                                "{} is in use by process {pid} (lock file {}): wait for it to                                  finish or stop it; remove the file only if no such training runs",
+                                run.display(),
+                                path.display()
+                            )));
+                        }
+                        _ => {
+                            eprintln!(
+                                "{}: taking over the lock of a process that is gone ({})",
+                                run.display(),
+                                owner.trim()
+                            );
+                            let _ = std::fs::remove_file(&path);
+                        }
+                    }
+                }
+                Err(e) => return Err(io(e)),
+            }
+        }
+        Err(Error::Invalid(format!(
+            "{}: another process keeps taking the lock {}",
+            run.display(),
+            path.display()
+        )))
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Whether a process with this pid exists (signal 0 probes without sending anything; EPERM
+/// means it exists under another user).
+fn process_alive(pid: u32) -> bool {
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    if pid <= 0 {
+        return false;
+    }
+    // SAFETY: kill with signal 0 performs only the existence and permission check.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
 /// The checkpoint folder to resume from (see [`checkpoint::resumable`]).
 fn resumable(run: &RunDir) -> Option<PathBuf> {
     checkpoint::resumable(&run.last())
@@ -352,6 +430,7 @@ pub fn train(
 ) -> Result<TrainSummary> {
     let started = Instant::now();
     std::fs::create_dir_all(&run.0).map_err(|e| depthfuse_core::Error::io(&run.0, e))?;
+    let _lock = RunLock::acquire(&run.0)?;
     let config_path = run.0.join("train.json");
     let mut state = TrainState::default();
     tch::manual_seed(cfg.seed as i64);

@@ -875,3 +875,33 @@ torch.save([1, 2, 3], sys.argv[2])
         assert!(diff < 5e-3, "{ours}: {diff}");
     }
 }
+
+#[test]
+fn a_run_folder_in_use_is_refused_and_a_dead_owners_lock_is_taken_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let lock = d.join("run/lock");
+    std::fs::create_dir_all(d.join("run")).unwrap();
+    // A live owner: this test process.
+    std::fs::write(&lock, format!("{}\n", std::process::id())).unwrap();
+    let out = tiny_train(d, "run", &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("in use by process {}", std::process::id())) && err.contains("lock"),
+        "{err}"
+    );
+    assert!(!d.join("run/train.json").exists(), "nothing written");
+    assert!(lock.exists(), "the owner's lock stays");
+    // An owner that is gone (a child that has exited): its lock is taken over, and released.
+    let mut child = Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    child.wait().unwrap();
+    std::fs::write(&lock, format!("{dead}\n")).unwrap();
+    let out = tiny_train(d, "run", &["--max-steps", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("taking over the lock"), "{err}");
+    assert!(err.contains("stopped after 1 steps"), "{err}");
+    assert!(d.join("run/last/state.json").is_file());
+    assert!(!lock.exists(), "released at exit");
+}
