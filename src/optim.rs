@@ -104,6 +104,17 @@ impl Optimizer {
         loss.backward();
     }
 
+    /// Whether every gradient is finite (no NaN or Inf): checked before [`Optimizer::step`], so
+    /// that one bad batch never reaches the weights.
+    pub fn gradients_finite(&self) -> bool {
+        tch::no_grad(|| {
+            self.params.iter().all(|(_, p)| {
+                let g = p.grad();
+                !g.defined() || g.isfinite().all().int64_value(&[]) == 1
+            })
+        })
+    }
+
     /// Applies one update at learning rate `lr` from the gradients in place (the second half of
     /// [`Optimizer::backward_step`]).
     pub fn step(&mut self, lr: f64) {

@@ -342,7 +342,8 @@ impl RunLock {
                     match owner.trim().parse::<u32>() {
                         Ok(pid) if process_alive(pid) => {
                             return Err(Error::Invalid(format!(
-                                "{} is in use by process {pid} (lock file {}): wait for it to                                  finish or stop it; remove the file only if no such training runs",
+                                "{} is in use by process {pid} (lock file {}): wait for it to finish or stop it; \
+                                 remove the file only if no such training runs",
                                 run.display(),
                                 path.display()
                             )));
@@ -527,14 +528,25 @@ pub fn train(
             let b = batch?.to_device(opts.device);
             let pred = completer.forward(&b.rgb, &b.sparse, true);
             let loss = masked_l1(&pred, &b.depth);
-            opt.backward_step(&loss, lr);
+            // A non-finite loss or gradient stops the run before it reaches the weights: the
+            // checkpoints on disk stay the last good ones.
             let l = loss.double_value(&[]);
+            let diverged = |what: &str| {
+                Error::Invalid(format!(
+                    "training diverged at step {} (epoch {}): {what}; the last good checkpoint is kept \
+                     (lower the learning rate, then --resume or start afresh)",
+                    state.step + 1,
+                    epoch + 1
+                ))
+            };
             if !l.is_finite() {
-                return Err(Error::Invalid(format!(
-                    "training diverged at step {}: loss {l} (lower the learning rate)",
-                    state.step
-                )));
+                return Err(diverged(&format!("loss {l}")));
             }
+            opt.backward(&loss);
+            if !opt.gradients_finite() {
+                return Err(diverged("a gradient is NaN or infinite"));
+            }
+            opt.step(lr);
             loss_sum += l;
             loss_n += 1;
             state.step += 1;

@@ -905,3 +905,47 @@ fn a_run_folder_in_use_is_refused_and_a_dead_owners_lock_is_taken_over() {
     assert!(d.join("run/last/state.json").is_file());
     assert!(!lock.exists(), "released at exit");
 }
+
+#[test]
+fn a_diverging_run_stops_naming_the_step_and_keeps_the_last_good_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Two good steps, saved as `last`.
+    let out = tiny_train(d, "run", &["--max-steps", "2"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("stopped after 2 steps"));
+    let good = std::fs::read(d.join("run/last/model.safetensors")).unwrap();
+    // Resumed with an absurd learning rate: the weights overflow within a few steps.
+    let data = dataset().to_string_lossy().into_owned();
+    let out = run(
+        d,
+        &[
+            "train",
+            "--data",
+            &data,
+            "--preset",
+            "tiny",
+            "--epochs",
+            "2",
+            "--batch",
+            "4",
+            "--optimizer",
+            "adam",
+            "--lr",
+            "1e30",
+            "--out",
+            "run",
+            "--resume",
+        ],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("training diverged at step"), "{err}");
+    assert!(err.contains("last good checkpoint is kept"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(
+        std::fs::read(d.join("run/last/model.safetensors")).unwrap(),
+        good,
+        "the checkpoint on disk is the good one"
+    );
+    assert!(!d.join("run/lock").exists());
+}
