@@ -244,28 +244,29 @@ impl Completer {
 /// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
 /// `RUN` itself when it holds `model.safetensors`.
 pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
-    // A shipped model's name (`indoor`, `outdoor`) when no such folder exists here.
-    if !path.exists()
-        && let Some(name) = path.to_str()
-        && crate::models::SHIPPED.iter().any(|(n, _)| *n == name)
-    {
-        return crate::models::require(name);
-    }
     let candidates = [
         path.join("best"),
         path.join("last"),
         path.join("fusion").join("best"),
         path.to_path_buf(),
     ];
-    candidates
+    if let Some(dir) = candidates
         .into_iter()
         .find(|d| d.join(WEIGHTS_FILE).is_file())
-        .ok_or_else(|| {
-            Error::Model(format!(
-                "{}: no checkpoint (expected best/, last/ or model.safetensors)",
-                path.display()
-            ))
-        })
+    {
+        return Ok(dir);
+    }
+    // A shipped model's name (`indoor`, `outdoor`), unless a checkpoint folder of that name is
+    // here (a data folder called `indoor` does not hide the model).
+    if let Some(name) = path.to_str()
+        && crate::models::SHIPPED.iter().any(|(n, _)| *n == name)
+    {
+        return crate::models::require(name);
+    }
+    Err(Error::Model(format!(
+        "{}: no checkpoint (expected best/, last/ or model.safetensors)",
+        path.display()
+    )))
 }
 
 /// What [`Completer::load_parts`] copied.

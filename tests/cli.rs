@@ -611,18 +611,45 @@ fn the_shipped_model_completes_by_default_and_evaluates_by_name() {
         "{:?}",
         &metres[..8]
     );
-    // A street's depths (median over 12 m) ask for the outdoor model, which is not shipped.
+    // A street's depths (median over 12 m) take the outdoor model: 30 m points give depths
+    // around 30 m, not a room's.
     let far = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(57, 43, |x, y| {
         image::Luma([if (x + y) % 9 == 0 { 256 * 30 } else { 0 }])
     });
     far.save(d.join("far.png")).unwrap();
-    let err = fails(
+    let out = ok(
         d,
         &[
-            "complete", "--rgb", &rgb, "--sparse", "far.png", "--out", "x.png",
+            "complete",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            "far.png",
+            "--out",
+            "far_dense.png",
         ],
     );
-    assert!(err.contains("outdoor"), "{err}");
+    assert!(out.contains("inductive"), "{out}");
+    let dense = image::open(d.join("far_dense.png")).unwrap().into_luma16();
+    let metres: Vec<f32> = dense.pixels().map(|p| p.0[0] as f32 / 256.0).collect();
+    let mean = metres.iter().sum::<f32>() / metres.len() as f32;
+    assert!(mean > 15.0 && mean < 60.0, "mean {mean} m");
+    // A folder named like a shipped model but holding no checkpoint does not hide the model.
+    std::fs::create_dir_all(d.join("outdoor/not_a_checkpoint")).unwrap();
+    ok(
+        d,
+        &[
+            "complete",
+            "--checkpoint",
+            "outdoor",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            "far.png",
+            "--out",
+            "far2.png",
+        ],
+    );
     // The name works as --checkpoint for eval.
     let data = dataset().to_string_lossy().into_owned();
     let err = fails(
