@@ -24,16 +24,18 @@ use layers::Conv;
 use ma::MaNet;
 use tch::{Device, Kind, Tensor, nn};
 
+/// The late-fusion block of a two-branch network: the paper's, or the plain ablation.
+enum Fusion {
+    Inductive(InductiveFusion),
+    Late(LateFusion),
+}
+
 enum Net {
-    Inductive {
+    /// Context and depth branches joined by a fusion block (`inductive`, `late`).
+    TwoBranch {
         context: ContextNet,
         depth: DepthNet,
-        fusion: InductiveFusion,
-    },
-    Late {
-        context: ContextNet,
-        depth: DepthNet,
-        fusion: LateFusion,
+        fusion: Fusion,
     },
     EarlyMa {
         net: MaNet,
@@ -120,31 +122,22 @@ impl DepthModel {
         // softplus saturated at 0 or at tens of metres.)
         let head = |name: &str, c_in, k| Conv::zeros(p / name, c_in, 1, k);
         let net = match config.variant {
-            Variant::Inductive => {
+            Variant::Inductive | Variant::Late => {
                 let (context, depth) = (context(3), depth());
-                let fusion = InductiveFusion::new(
-                    &(p / prefix::FUSION),
-                    &config.fusion,
-                    context.out_channels,
-                    depth.out_channels,
-                    c_prior,
-                );
-                Net::Inductive {
-                    context,
-                    depth,
-                    fusion,
-                }
-            }
-            Variant::Late => {
-                let (context, depth) = (context(3), depth());
-                let fusion = LateFusion::new(
-                    &(p / prefix::FUSION),
-                    &config.fusion,
-                    context.out_channels,
-                    depth.out_channels,
-                    c_prior,
-                );
-                Net::Late {
+                let (p, c_ctx, c_depth) =
+                    (p / prefix::FUSION, context.out_channels, depth.out_channels);
+                let fusion = if config.variant == Variant::Inductive {
+                    Fusion::Inductive(InductiveFusion::new(
+                        &p,
+                        &config.fusion,
+                        c_ctx,
+                        c_depth,
+                        c_prior,
+                    ))
+                } else {
+                    Fusion::Late(LateFusion::new(&p, &config.fusion, c_ctx, c_depth, c_prior))
+                };
+                Net::TwoBranch {
                     context,
                     depth,
                     fusion,
@@ -222,23 +215,17 @@ impl DepthModel {
             None => Tensor::cat(&[image.shallow_clone(), d.shallow_clone()], 1),
         };
         let raw = match &self.net {
-            Net::Inductive {
+            Net::TwoBranch {
                 context,
                 depth,
                 fusion,
             } => {
                 let ctx = context.forward_t(&image, train);
                 let (feat, _) = depth.forward(&d, &mask);
-                fusion.forward(&ctx, &feat, &mask, dense.as_ref())
-            }
-            Net::Late {
-                context,
-                depth,
-                fusion,
-            } => {
-                let ctx = context.forward_t(&image, train);
-                let (feat, _) = depth.forward(&d, &mask);
-                fusion.forward(&ctx, &feat, dense.as_ref())
+                match fusion {
+                    Fusion::Inductive(f) => f.forward(&ctx, &feat, &mask, dense.as_ref()),
+                    Fusion::Late(f) => f.forward(&ctx, &feat, dense.as_ref()),
+                }
             }
             Net::EarlyMa { net } => net.forward_t(&rgbd(), train),
             Net::EarlyFu { context, head } => {
