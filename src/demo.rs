@@ -2,7 +2,8 @@
 //! (from a seed no shipped model was trained on), evaluate the shipped `indoor` model
 //! (`models/indoor`, see [`crate::models`]) with the classical baselines (nearest fill,
 //! IP-Basic) at the LIDAR, at 200 uniform points and across LIDAR densities, and write
-//! `report.html`, `summary.json` and pictures. With `--train` it instead trains a small
+//! `report.html`, `summary.json` and pictures; then the same for fresh streets with the shipped
+//! `outdoor` model when it is there. With `--train` it instead trains a small
 //! inductive model and Ma et al.'s early fusion from scratch on the synthesised frames first.
 //! No download; minutes on a 2-core CPU.
 

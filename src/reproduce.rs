@@ -531,13 +531,18 @@ pub fn results_markdown(r: &KindResults) -> String {
         r.plan.seed,
         r.plan.precision
     );
+    // The input column: what a method reads (the classical fills and `sparse` only depth).
+    let input = |m: &str| {
+        if ["nearest", "ipbasic", "sparse"].contains(&m) {
+            "D"
+        } else {
+            "RGB+D"
+        }
+    };
     let mut main_rows: Vec<(&str, &str, &str)> = vec![("RGB", "uniform:200", "rgb")];
     for sp in ["uniform:200", "planar"] {
-        for m in ["nearest", "ipbasic"] {
-            main_rows.push(("D", sp, m));
-        }
-        for m in LEARNED_ROWS {
-            main_rows.push((if m == "sparse" { "D" } else { "RGB+D" }, sp, m));
+        for m in ["nearest", "ipbasic"].into_iter().chain(LEARNED_ROWS) {
+            main_rows.push((input(m), sp, m));
         }
     }
     let title = match r.kind {
@@ -553,7 +558,7 @@ pub fn results_markdown(r: &KindResults) -> String {
         let mut rows: Vec<(&str, &str, &str)> = Vec::new();
         for sp in ["uniform:500", "band:200"] {
             for m in ["nearest", "ipbasic"].into_iter().chain(LEARNED_ROWS) {
-                rows.push(("RGB+D", sp, m));
+                rows.push((input(m), sp, m));
             }
         }
         s.push_str(&format!("## Table II, continued: 500 uniform points, and the reduced-resolution band (200 points)\n\n{}\n", table(r, &rows)));
