@@ -1,6 +1,7 @@
 //! A network with its variables, saved as `model.safetensors` + `config.json` in a folder, both
 //! written atomically, and conversions between depthfuse-core images and tensors.
 
+use crate::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
 use crate::error::{Error, Result};
 use crate::model::{DepthModel, ModelConfig};
 use crate::optim::Optimizer;
@@ -8,7 +9,7 @@ use crate::precision::Precision;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::{DepthMap, Rgb};
 use std::path::{Path, PathBuf};
-use tch::{Device, Kind, Tensor, nn};
+use tch::{Device, Tensor, nn};
 
 /// Weights file inside a checkpoint folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
@@ -329,30 +330,4 @@ pub fn resumable(last: &Path) -> Option<PathBuf> {
     [last.to_path_buf(), last.with_extension("old")]
         .into_iter()
         .find(|d| d.join(STATE_FILE).exists())
-}
-
-/// (3, H, W) float tensor of an image.
-pub fn rgb_tensor(rgb: &Rgb) -> Tensor {
-    Tensor::from_slice(&rgb.data).view([3, rgb.height as i64, rgb.width as i64])
-}
-
-/// (1, H, W) float tensor of a depth map.
-pub fn depth_tensor(d: &DepthMap) -> Tensor {
-    Tensor::from_slice(&d.data).view([1, d.height as i64, d.width as i64])
-}
-
-/// A depth map from a (1, H, W) or (H, W) tensor.
-pub fn tensor_to_depth(t: &Tensor) -> Result<DepthMap> {
-    let t = t.to_device(Device::Cpu).to_kind(Kind::Float).contiguous();
-    let size = t.size();
-    let (h, w) = match size.as_slice() {
-        [1, h, w] | [h, w] => (*h as usize, *w as usize),
-        other => {
-            return Err(Error::Invalid(format!(
-                "expected a (1, H, W) depth tensor, got {other:?}"
-            )));
-        }
-    };
-    let data = Vec::<f32>::try_from(t.view([-1]))?;
-    Ok(DepthMap::new(w, h, data)?)
 }

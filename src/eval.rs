@@ -3,7 +3,8 @@
 //! `metrics.json`, `per_image.csv` and, for several sparsifiers, the density sweep
 //! (`density.csv`, `density.json`, `density.png`).
 
-use crate::checkpoint::{Completer, tensor_to_depth};
+use crate::checkpoint::Completer;
+use crate::convert::tensor_to_depth;
 use crate::error::Result;
 use crate::loader::{Pipeline, Prepared, collate};
 use depthfuse_core::baselines::Baseline;

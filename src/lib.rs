@@ -33,6 +33,7 @@ pub mod app;
 pub mod bench;
 pub mod checkpoint;
 pub mod complete;
+pub mod convert;
 pub mod demo;
 pub mod error;
 pub mod eval;

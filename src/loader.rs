@@ -3,7 +3,7 @@
 //! whatever the thread count and a resumed run sees the data it would have seen. The next batch
 //! is prepared in the background while the current one trains (at most two batches in memory).
 
-use crate::checkpoint::{depth_tensor, rgb_tensor};
+use crate::convert::{depth_tensor, rgb_tensor};
 use crate::error::{Error, Result};
 use depthfuse_core::data::Dataset;
 use depthfuse_core::data::sparsify::Sparsifier;

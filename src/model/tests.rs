@@ -636,7 +636,7 @@ fn the_nearest_prior_is_the_nearest_baseline_fill() {
     map.set(2, 3, 4.0);
     let t = Tensor::stack(
         &[
-            crate::checkpoint::depth_tensor(&map),
+            crate::convert::depth_tensor(&map),
             Tensor::zeros([1, 4, 6], (Kind::Float, Device::Cpu)),
         ],
         0,
