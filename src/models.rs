@@ -191,6 +191,40 @@ mod tests {
     }
 
     #[test]
+    fn a_batch_completes_as_its_frames_do_one_by_one_and_refuses_mixed_sizes() {
+        use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
+        let c = Completer::open("indoor", Device::Cpu).unwrap();
+        let cfg = SynthConfig::new(SceneKind::Indoor, 64, 48, 5);
+        let frames: Vec<_> = (0..3).map(|i| try_render(&cfg, i).unwrap()).collect();
+        let pairs: Vec<_> = frames
+            .iter()
+            .map(|f| (&f.rgb, f.sparse.as_ref().unwrap()))
+            .collect();
+        let batch = c.predict_batch(&pairs).unwrap();
+        assert_eq!(batch.len(), 3);
+        for ((rgb, sparse), b) in pairs.iter().zip(&batch) {
+            let one = c.predict(rgb, sparse).unwrap();
+            let diff = one
+                .data
+                .iter()
+                .zip(&b.data)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(diff < 1e-3, "{diff}");
+        }
+        assert!(c.predict_batch(&[]).unwrap().is_empty());
+        let other = try_render(&SynthConfig::new(SceneKind::Indoor, 32, 24, 5), 0).unwrap();
+        let e = c
+            .predict_batch(&[pairs[0], (&other.rgb, other.sparse.as_ref().unwrap())])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("one size") && e.contains("64x48") && e.contains("32x24"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn half_export_round_trips_within_fp16_precision() {
         tch::manual_seed(3);
         let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);

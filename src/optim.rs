@@ -108,10 +108,15 @@ impl Optimizer {
     /// that one bad batch never reaches the weights.
     pub fn gradients_finite(&self) -> bool {
         tch::no_grad(|| {
-            self.params.iter().all(|(_, p)| {
-                let g = p.grad();
-                !g.defined() || g.isfinite().all().int64_value(&[]) == 1
-            })
+            // One flag per gradient, then one read: a single synchronisation per step.
+            let flags: Vec<Tensor> = self
+                .params
+                .iter()
+                .map(|(_, p)| p.grad())
+                .filter(|g| g.defined())
+                .map(|g| g.isfinite().all())
+                .collect();
+            flags.is_empty() || Tensor::stack(&flags, 0).all().int64_value(&[]) == 1
         })
     }
 

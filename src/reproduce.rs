@@ -96,8 +96,8 @@ impl Budget {
         }
     }
 
-    /// The plan of this budget.
-    pub fn plan(self) -> Plan {
+    /// The plan of this budget, training and evaluating at `precision`.
+    pub fn plan(self, precision: Precision) -> Plan {
         match self {
             Budget::Cpu => Plan {
                 frames: 1200,
@@ -108,7 +108,7 @@ impl Budget {
                 batch: 8,
                 monitor_frames: 48,
                 seed: 1,
-                precision: Precision::Fp32,
+                precision,
             },
             Budget::Paper => Plan {
                 frames: 20000,
@@ -119,7 +119,7 @@ impl Budget {
                 batch: 8,
                 monitor_frames: 400,
                 seed: 1,
-                precision: Precision::Fp32,
+                precision,
             },
             Budget::Smoke => Plan {
                 frames: 24,
@@ -130,7 +130,7 @@ impl Budget {
                 batch: 4,
                 monitor_frames: 4,
                 seed: 1,
-                precision: Precision::Fp32,
+                precision,
             },
         }
     }
@@ -279,10 +279,7 @@ fn run_kind(
     precision: Precision,
     command: &str,
 ) -> Result<KindResults> {
-    let plan = Plan {
-        precision,
-        ..budget.plan()
-    };
+    let plan = budget.plan(precision);
     std::fs::create_dir_all(dir).map_err(|e| depthfuse_core::Error::io(dir, e))?;
     let data_dir = dir.join("data");
     let (height, width) = plan.size(kind);

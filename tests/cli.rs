@@ -790,6 +790,43 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
         })
         .count();
     assert!(n > 0 && pngs as u64 == n, "{n} frames, {pngs} pictures");
+    // A malformed list is an error naming the file and line, before any work.
+    std::fs::write(d.join("bad_list.txt"), "a.png\n").unwrap();
+    let err = fails(
+        d,
+        &[
+            "complete",
+            "--model",
+            "nearest",
+            "--list",
+            "bad_list.txt",
+            "--out",
+            "y",
+        ],
+    );
+    assert!(
+        err.contains("bad_list.txt line 1") && err.contains("RGB.png SPARSE.png"),
+        "{err}"
+    );
+    // Two frames that would write one output name.
+    std::fs::write(
+        d.join("frames/dup.txt"),
+        "a.png lidar.png\na.png lidar.png\n",
+    )
+    .unwrap();
+    let err = fails(
+        d,
+        &[
+            "complete",
+            "--model",
+            "nearest",
+            "--list",
+            "frames/dup.txt",
+            "--out",
+            "z",
+        ],
+    );
+    assert!(err.contains("two RGB files named `a`"), "{err}");
     // Batch mode names its pictures itself: a --color path is an error.
     let err = fails(
         d,
