@@ -104,8 +104,9 @@ impl Optimizer {
         loss.backward();
     }
 
-    /// Whether every gradient is finite (no NaN or Inf): checked before [`Optimizer::step`], so
-    /// that one bad batch never reaches the weights.
+    /// Whether every gradient is finite (no NaN or Inf). A full pass over the gradients (about
+    /// 13% of a `small` training step here), so training checks it only before a step whose
+    /// weights are saved next.
     pub fn gradients_finite(&self) -> bool {
         tch::no_grad(|| {
             // One flag per gradient, then one read: a single synchronisation per step.

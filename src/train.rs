@@ -528,8 +528,10 @@ pub fn train(
             let b = batch?.to_device(opts.device);
             let pred = completer.forward(&b.rgb, &b.sparse, true);
             let loss = masked_l1(&pred, &b.depth);
-            // A non-finite loss or gradient stops the run before it reaches the weights: the
-            // checkpoints on disk stay the last good ones.
+            // A non-finite loss or gradient stops the run before it reaches a checkpoint: the
+            // ones on disk stay the last good ones. The loss is checked every step; a NaN
+            // gradient that slips into the weights makes the next loss NaN, so the gradients
+            // (a full pass over them) are checked only before a step that is saved right after.
             let l = loss.double_value(&[]);
             let diverged = |what: &str| {
                 Error::Invalid(format!(
@@ -543,7 +545,11 @@ pub fn train(
                 return Err(diverged(&format!("loss {l}")));
             }
             opt.backward(&loss);
-            if !opt.gradients_finite() {
+            let saved_next = (cfg.checkpoint_every > 0
+                && (state.step + 1) % cfg.checkpoint_every == 0)
+                || state.batch_in_epoch + 1 == per_epoch
+                || opts.max_steps.is_some_and(|m| steps_here + 1 >= m);
+            if saved_next && !opt.gradients_finite() {
                 return Err(diverged("a gradient is NaN or infinite"));
             }
             opt.step(lr);
