@@ -95,12 +95,49 @@ impl Completer {
                 weights.display()
             )));
         }
-        c.vs.load(&weights)
-            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
-        // Loading takes the file's dtype; shipped models hold fp16 weights (crate::models), and
-        // the network computes in fp32.
-        c.vs.float();
+        c.load_weights(&weights)?;
         Ok(c)
+    }
+
+    /// Copies every variable of this network from the safetensors file `path`, converted to the
+    /// variable's kind (shipped models hold fp16 weights, crate::models; the network computes in
+    /// fp32). Each must be there with its exact shape, as floats, and finite; otherwise the error
+    /// names the first that is not and the network is left unchanged.
+    ///
+    /// # Errors
+    /// An unreadable file, or a variable that is missing, of another shape or kind, or not finite.
+    pub fn load_weights(&mut self, path: &Path) -> Result<()> {
+        let bad = |why: String| Error::Model(format!("{}: {why}", path.display()));
+        let src: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path)
+            .map_err(|e| bad(e.to_string()))?
+            .into_iter()
+            .collect();
+        let mut vars: Vec<(String, Tensor)> = self.vs.variables().into_iter().collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        for (name, dst) in &vars {
+            let Some(t) = src.get(name) else {
+                return Err(bad(format!("no variable `{name}` (a checkpoint of another network?)")));
+            };
+            if t.size() != dst.size() {
+                return Err(bad(format!(
+                    "`{name}` has shape {:?}, the network {:?}",
+                    t.size(),
+                    dst.size()
+                )));
+            }
+            if !t.is_floating_point() {
+                return Err(bad(format!("`{name}` holds {:?}, not floats", t.kind())));
+            }
+            if !bool::try_from(t.isfinite().all()).unwrap_or(false) {
+                return Err(bad(format!("`{name}` holds NaN or infinite values")));
+            }
+        }
+        tch::no_grad(|| {
+            for (name, dst) in &vars {
+                dst.shallow_clone().copy_(&src[name].to_kind(dst.kind()));
+            }
+        });
+        Ok(())
     }
 
     /// Copies from the checkpoint in `dir` every variable whose name starts with one of
@@ -130,6 +167,9 @@ impl Completer {
         let mut skipped = Vec::new();
         for (name, t) in src.iter().filter(|(n, _)| wanted(n)) {
             match vars.get(name) {
+                Some(_) if !t.is_floating_point() || !bool::try_from(t.isfinite().all()).unwrap_or(false) => {
+                    skipped.push(format!("`{name}`: not finite floats in the file"))
+                }
                 Some(dst) if dst.size() == t.size() => fits.push((dst.shallow_clone(), t)),
                 Some(dst) => skipped.push(format!(
                     "`{name}`: shape {:?} in the file, {:?} in the network",
@@ -167,7 +207,7 @@ impl Completer {
         }
         tch::no_grad(|| {
             for (dst, t) in &fits {
-                dst.shallow_clone().copy_(t);
+                dst.shallow_clone().copy_(&t.to_kind(dst.kind()));
             }
         });
         Ok(PartsLoaded {
@@ -305,17 +345,28 @@ pub fn save_training(
     let tmp = dir.with_extension("tmp");
     let old = dir.with_extension("old");
     let _ = std::fs::remove_dir_all(&tmp);
-    completer.save(&tmp)?;
-    if let Some(o) = opt {
-        o.save(&tmp.join(OPTIMIZER_FILE))?;
+    let written = (|| {
+        completer.save(&tmp)?;
+        if let Some(o) = opt {
+            o.save(&tmp.join(OPTIMIZER_FILE))?;
+        }
+        write_atomic(
+            &tmp.join(STATE_FILE),
+            &serde_json::to_vec_pretty(state).expect("state serialises"),
+        )
+        .map_err(Error::Core)
+    })();
+    if let Err(e) = written {
+        // A failed write (disk full, read-only) leaves the previous checkpoint as it was and
+        // frees what it wrote.
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
     }
-    write_atomic(
-        &tmp.join(STATE_FILE),
-        &serde_json::to_vec_pretty(state).expect("state serialises"),
-    )?;
     let io = |p: &Path, e| Error::Core(depthfuse_core::Error::io(p, e));
-    let _ = std::fs::remove_dir_all(&old);
+    // `DIR.old` is removed only while `DIR` is complete: after a kill between the two renames
+    // below, `DIR.old` is the one complete checkpoint until `DIR.tmp` takes its place.
     if dir.exists() {
+        let _ = std::fs::remove_dir_all(&old);
         std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
     }
     std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))?;
@@ -325,7 +376,7 @@ pub fn save_training(
 
 /// The training checkpoint to resume from: `last`, or `last.old` when a kill hit between the
 /// two renames of [`save_training`]. A folder counts only once its `state.json` (written last)
-/// is there.
+/// is there; `last.tmp`, the one being written, never counts.
 pub fn resumable(last: &Path) -> Option<PathBuf> {
     [last.to_path_buf(), last.with_extension("old")]
         .into_iter()

@@ -179,23 +179,63 @@ impl Optimizer {
             .map_err(|e| Error::Model(format!("{}: {e}", path.display())))
     }
 
-    /// Restores the state written by [`Optimizer::save`].
+    /// Restores the state written by [`Optimizer::save`]. Every buffer must belong to a trainable
+    /// variable (`NAME.momentum` for SGD, `NAME.m` / `NAME.v` for Adam), have its shape and hold
+    /// finite floats, and the step count must be a non-negative scalar; otherwise nothing changes.
+    ///
+    /// # Errors
+    /// An unreadable file or a state that does not fit this optimizer, naming the file.
     pub fn load(&mut self, path: &Path) -> Result<()> {
-        let named = Tensor::read_safetensors(path)
-            .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+        let bad = |why: String| Error::Model(format!("{}: {why}", path.display()));
+        let named = Tensor::read_safetensors(path).map_err(|e| bad(e.to_string()))?;
         let device = self
             .params
             .first()
             .map(|(_, p)| p.device())
             .unwrap_or(tch::Device::Cpu);
-        self.state.clear();
+        let suffixes: &[&str] = match self.cfg.kind {
+            OptimizerKind::Sgd => &["momentum"],
+            OptimizerKind::Adam => &["m", "v"],
+        };
+        let mut steps = None;
+        let mut state = BTreeMap::new();
         for (k, v) in named {
             if k == "__steps" {
-                self.steps = v.int64_value(&[]);
-            } else {
-                self.state.insert(k, v.to_device(device));
+                let n = (v.numel() == 1 && !v.is_floating_point())
+                    .then(|| v.reshape([1]).int64_value(&[0]))
+                    .filter(|&n| n >= 0)
+                    .ok_or_else(|| bad(format!("`__steps` must be one non-negative integer, found {:?} {:?}", v.kind(), v.size())))?;
+                steps = Some(n);
+                continue;
             }
+            let param = k.rsplit_once('.').and_then(|(name, suffix)| {
+                suffixes
+                    .contains(&suffix)
+                    .then(|| self.params.iter().find(|(n, _)| n == name))
+                    .flatten()
+            });
+            let Some((_, p)) = param else {
+                return Err(bad(format!(
+                    "`{k}` is not a {:?} buffer of this network's variables",
+                    self.cfg.kind
+                )));
+            };
+            if v.size() != p.size() || v.kind() != p.kind() {
+                return Err(bad(format!(
+                    "`{k}` is {:?} {:?}, its variable {:?} {:?}",
+                    v.kind(),
+                    v.size(),
+                    p.kind(),
+                    p.size()
+                )));
+            }
+            if !bool::try_from(v.isfinite().all()).unwrap_or(false) {
+                return Err(bad(format!("`{k}` holds NaN or infinite values")));
+            }
+            state.insert(k, v.to_device(device));
         }
+        self.steps = steps.ok_or_else(|| bad("no `__steps` entry".into()))?;
+        self.state = state;
         Ok(())
     }
 }

@@ -102,6 +102,43 @@ impl TrainConfig {
     }
 }
 
+impl TrainConfig {
+    /// Checks every field a run depends on: the network ([`ModelConfig::validate`]), batch and
+    /// workers within 1..=1024, a finite positive learning rate and decay, betas and momentum in
+    /// [0, 1).
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the field.
+    pub fn validate(&self) -> Result<()> {
+        self.model.validate()?;
+        let bad = |field: &str, why: String| Err(Error::Config(format!("{field}: {why}")));
+        let o = &self.optimizer;
+        for (field, v) in [("batch", self.batch), ("workers", self.workers)] {
+            if !(1..=1024).contains(&v) {
+                return bad(field, format!("{v} is outside 1..=1024"));
+            }
+        }
+        for (field, v) in [("optimizer.lr", o.lr), ("optimizer.lr_gamma", o.lr_gamma)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, format!("{v} must be a finite number > 0"));
+            }
+        }
+        if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
+            return bad("optimizer.weight_decay", format!("{} must be finite and >= 0", o.weight_decay));
+        }
+        for (field, v) in [
+            ("optimizer.momentum", o.momentum),
+            ("optimizer.betas[0]", o.betas.0),
+            ("optimizer.betas[1]", o.betas.1),
+        ] {
+            if !(0.0..1.0).contains(&v) {
+                return bad(field, format!("{v} must be in [0, 1)"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Command-line values that override a config (None: not given).
 #[derive(Clone, Debug, Default)]
 pub struct TrainOverrides {
@@ -197,6 +234,7 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
     if o.val_limit.is_some() {
         cfg.val_limit = o.val_limit;
     }
+    cfg.validate()?;
     Ok(cfg)
 }
 
@@ -266,6 +304,18 @@ pub struct TrainState {
     pub best_rmse: Option<f64>,
     /// The epoch (0-based) that gave `best`.
     pub best_epoch: Option<usize>,
+    /// Sum of this epoch's training losses so far (a resumed epoch reports the whole epoch's mean).
+    #[serde(default)]
+    pub epoch_loss_sum: f64,
+    /// Number of losses in `epoch_loss_sum`.
+    #[serde(default)]
+    pub epoch_loss_count: usize,
+    /// Mean training loss of the last finished epoch.
+    #[serde(default)]
+    pub last_train_loss: Option<f64>,
+    /// Validation metrics of the last finished epoch.
+    #[serde(default)]
+    pub last_val: Option<Metrics>,
 }
 
 /// What a finished run reports (also `RUN/summary.json`).
@@ -394,6 +444,33 @@ fn resumable(run: &RunDir) -> Option<PathBuf> {
     checkpoint::resumable(&run.last())
 }
 
+/// Cuts `RUN/log.jsonl` back to what the checkpoint being resumed had done (steps up to
+/// `state.step`, epochs before `state.epoch`), so the steps a kill made the run repeat are logged
+/// once. A line torn by the kill is dropped.
+fn truncate_log(path: &Path, state: &TrainState) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let kept: String = text
+        .lines()
+        .filter(|line| {
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                return false;
+            };
+            match v["event"].as_str() {
+                Some("step") => v["step"].as_u64().is_some_and(|s| s <= state.step as u64),
+                Some("epoch") => v["epoch"].as_u64().is_some_and(|e| e < state.epoch as u64),
+                _ => true,
+            }
+        })
+        .flat_map(|line| [line, "\n"])
+        .collect();
+    if kept.len() != text.len() {
+        write_atomic(path, kept.as_bytes())?;
+    }
+    Ok(())
+}
+
 fn append_log(path: &Path, value: serde_json::Value) -> Result<()> {
     let mut f = std::fs::OpenOptions::new()
         .create(true)
@@ -446,12 +523,10 @@ pub fn train(
                     config_path.display()
                 )));
             }
-            completer
-                .vs
-                .load(dir.join(crate::checkpoint::WEIGHTS_FILE))
-                .map_err(|e| Error::Model(format!("{}: {e}", dir.display())))?;
+            completer.load_weights(&dir.join(checkpoint::WEIGHTS_FILE))?;
             opt.load(&dir.join(checkpoint::OPTIMIZER_FILE))?;
             state = read_json(&dir.join(checkpoint::STATE_FILE))?;
+            truncate_log(&run.log(), &state)?;
             eprintln!(
                 "resuming {} at epoch {} batch {} (step {})",
                 run.0.display(),
@@ -503,8 +578,6 @@ pub fn train(
             n_train, cfg.batch
         )));
     }
-    let mut last_val = Metrics::default();
-    let mut epoch_loss = f64::NAN;
     let mut steps_here = 0;
     while state.epoch < cfg.epochs {
         let epoch = state.epoch;
@@ -515,8 +588,8 @@ pub fn train(
             &format!("epoch {}/{}", epoch + 1, cfg.epochs),
         );
         bar.set_position(state.batch_in_epoch as u64);
-        let (mut loss_sum, mut loss_n) = (0.0, 0usize);
         let t0 = Instant::now();
+        let resumed_losses = state.epoch_loss_count;
         for batch in epoch_batches(
             data.train.clone(),
             epoch,
@@ -553,21 +626,24 @@ pub fn train(
                 return Err(diverged("a gradient is NaN or infinite"));
             }
             opt.step(lr);
-            loss_sum += l;
-            loss_n += 1;
+            state.epoch_loss_sum += l;
+            state.epoch_loss_count += 1;
             state.step += 1;
             state.batch_in_epoch += 1;
             steps_here += 1;
-            let rate = (loss_n * cfg.batch) as f64 / t0.elapsed().as_secs_f64();
+            let rate = ((state.epoch_loss_count - resumed_losses) * cfg.batch) as f64
+                / t0.elapsed().as_secs_f64();
             bar.set_message(format!("loss {l:.4} lr {lr:.2e} {rate:.1} samples/s"));
             bar.inc(1);
-            if cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
-                checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
-            }
+            // Logged before the checkpoint: a kill between the two replays the step from the
+            // previous checkpoint, and resuming cuts the log back to that checkpoint.
             append_log(
                 &run.log(),
                 serde_json::json!({"event": "step", "epoch": epoch, "step": state.step, "loss": l, "lr": lr, "samples_per_s": rate}),
             )?;
+            if cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
+                checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+            }
             if opts.max_steps.is_some_and(|m| steps_here >= m) {
                 checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
                 bar.abandon();
@@ -577,8 +653,8 @@ pub fn train(
             }
         }
         bar.finish_and_clear();
-        epoch_loss = if loss_n > 0 {
-            loss_sum / loss_n as f64
+        let epoch_loss = if state.epoch_loss_count > 0 {
+            state.epoch_loss_sum / state.epoch_loss_count as f64
         } else {
             f64::NAN
         };
@@ -589,24 +665,28 @@ pub fn train(
             cfg.batch,
             &|_| {},
         )?;
-        last_val = val.metrics;
+        state.last_val = Some(val.metrics);
+        state.last_train_loss = Some(epoch_loss);
         let improved = state.best_rmse.is_none_or(|b| val.metrics.rmse < b);
         state.epoch += 1;
         state.batch_in_epoch = 0;
+        state.epoch_loss_sum = 0.0;
+        state.epoch_loss_count = 0;
         if improved {
             state.best_rmse = Some(val.metrics.rmse);
             state.best_epoch = Some(epoch);
         }
-        // `best` first: a kill between the two saves leaves `last` one epoch behind, never `best`
-        // missing the epoch that `last` claims.
-        if improved {
-            checkpoint::save_training(&run.best(), &completer, None, &state)?;
-        }
-        checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+        // The log first, then `best`, then `last`: a kill anywhere in between resumes from the
+        // previous `last`, which drops the epoch's log line again and replays the epoch
+        // (`best` is only ever ahead of `last`, never missing the epoch that `last` claims).
         append_log(
             &run.log(),
             serde_json::json!({"event": "epoch", "epoch": epoch, "train_loss": epoch_loss, "lr": lr, "val": val.metrics, "seconds": t0.elapsed().as_secs_f64(), "best": improved}),
         )?;
+        if improved {
+            checkpoint::save_training(&run.best(), &completer, None, &state)?;
+        }
+        checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
         if opts.progress {
             eprintln!(
                 "epoch {}/{}: train L1 {:.4}  val RMSE {:.4} MAE {:.4} delta1 {:.3}{}",
@@ -622,10 +702,10 @@ pub fn train(
     }
     let summary = TrainSummary {
         steps: state.step,
-        final_train_loss: epoch_loss,
+        final_train_loss: state.last_train_loss.unwrap_or(f64::NAN),
         best_rmse: state.best_rmse.unwrap_or(f64::NAN),
         best_epoch: state.best_epoch.unwrap_or(0),
-        last_val,
+        last_val: state.last_val.unwrap_or_default(),
         seconds: started.elapsed().as_secs_f64(),
     };
     write_atomic(
