@@ -71,17 +71,21 @@ impl Completer {
         Ok(())
     }
 
-    /// Reads the config of a checkpoint folder.
+    /// Reads and validates the config of a checkpoint folder.
     pub fn read_config(dir: &Path) -> Result<ModelConfig> {
         let path = dir.join(CONFIG_FILE);
         let text =
             std::fs::read_to_string(&path).map_err(|e| depthfuse_core::Error::io(&path, e))?;
-        serde_json::from_str(&text).map_err(|e| {
+        let config: ModelConfig = serde_json::from_str(&text).map_err(|e| {
             Error::Model(format!(
                 "{}: not a depthfuse model config: {e}",
                 path.display()
             ))
-        })
+        })?;
+        config
+            .validate()
+            .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+        Ok(config)
     }
 
     /// Loads a checkpoint folder written by [`Completer::save`].
@@ -116,7 +120,9 @@ impl Completer {
         vars.sort_by(|a, b| a.0.cmp(&b.0));
         for (name, dst) in &vars {
             let Some(t) = src.get(name) else {
-                return Err(bad(format!("no variable `{name}` (a checkpoint of another network?)")));
+                return Err(bad(format!(
+                    "no variable `{name}` (a checkpoint of another network?)"
+                )));
             };
             if t.size() != dst.size() {
                 return Err(bad(format!(
@@ -167,7 +173,10 @@ impl Completer {
         let mut skipped = Vec::new();
         for (name, t) in src.iter().filter(|(n, _)| wanted(n)) {
             match vars.get(name) {
-                Some(_) if !t.is_floating_point() || !bool::try_from(t.isfinite().all()).unwrap_or(false) => {
+                Some(_)
+                    if !t.is_floating_point()
+                        || !bool::try_from(t.isfinite().all()).unwrap_or(false) =>
+                {
                     skipped.push(format!("`{name}`: not finite floats in the file"))
                 }
                 Some(dst) if dst.size() == t.size() => fits.push((dst.shallow_clone(), t)),

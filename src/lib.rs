@@ -37,6 +37,7 @@ pub mod convert;
 pub mod demo;
 pub mod error;
 pub mod eval;
+pub mod fuzz;
 pub mod loader;
 pub mod model;
 pub mod models;

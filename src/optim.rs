@@ -204,7 +204,13 @@ impl Optimizer {
                 let n = (v.numel() == 1 && !v.is_floating_point())
                     .then(|| v.reshape([1]).int64_value(&[0]))
                     .filter(|&n| n >= 0)
-                    .ok_or_else(|| bad(format!("`__steps` must be one non-negative integer, found {:?} {:?}", v.kind(), v.size())))?;
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "`__steps` must be one non-negative integer, found {:?} {:?}",
+                            v.kind(),
+                            v.size()
+                        ))
+                    })?;
                 steps = Some(n);
                 continue;
             }

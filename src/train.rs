@@ -124,7 +124,10 @@ impl TrainConfig {
             }
         }
         if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
-            return bad("optimizer.weight_decay", format!("{} must be finite and >= 0", o.weight_decay));
+            return bad(
+                "optimizer.weight_decay",
+                format!("{} must be finite and >= 0", o.weight_decay),
+            );
         }
         for (field, v) in [
             ("optimizer.momentum", o.momentum),
@@ -184,6 +187,10 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
             // Parsed as a whole config first for toml's messages (line, unknown field).
             toml::from_str::<TrainConfig>(&text).map_err(|e| bad(&e))?;
             let table: toml::Table = toml::from_str(&text).map_err(|e| bad(&e))?;
+            // JSON, which the merge goes through, has no NaN or infinity: name them here.
+            if let Some(key) = non_finite_key(&toml::Value::Table(table.clone()), "") {
+                return Err(bad(&format!("{key}: not a finite number")));
+            }
             Some((path, serde_json::to_value(table).map_err(|e| bad(&e))?))
         }
         None => None,
@@ -234,11 +241,33 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
     if o.val_limit.is_some() {
         cfg.val_limit = o.val_limit;
     }
-    cfg.validate()?;
-    Ok(cfg)
+    match (cfg.validate(), file) {
+        (Err(e), Some(path)) => Err(Error::Config(format!("{}: {e}", path.display()))),
+        (result, _) => result.map(|()| cfg),
+    }
 }
 
 /// Writes `over` into `base`: objects key by key (recursively), anything else replaced.
+/// The dotted key of the first NaN or infinite float in a TOML value, if any.
+fn non_finite_key(v: &toml::Value, key: &str) -> Option<String> {
+    let join = |k: &str| {
+        if key.is_empty() {
+            k.to_string()
+        } else {
+            format!("{key}.{k}")
+        }
+    };
+    match v {
+        toml::Value::Float(f) if !f.is_finite() => Some(key.to_string()),
+        toml::Value::Table(t) => t.iter().find_map(|(k, v)| non_finite_key(v, &join(k))),
+        toml::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| non_finite_key(v, &format!("{key}[{i}]"))),
+        _ => None,
+    }
+}
+
 fn merge_json(base: &mut serde_json::Value, over: serde_json::Value) {
     match (base, over) {
         (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {

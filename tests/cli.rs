@@ -1027,16 +1027,39 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
     let data = dataset().to_string_lossy().into_owned();
     let args = |out: &'static str| -> Vec<String> {
         [
-            "train", "--data", &data, "--preset", "tiny", "--epochs", "10", "--batch", "4",
-            "--optimizer", "adam", "--lr", "0.002", "--config", "every.toml", "--out", out,
+            "train",
+            "--data",
+            &data,
+            "--preset",
+            "tiny",
+            "--epochs",
+            "10",
+            "--batch",
+            "4",
+            "--optimizer",
+            "adam",
+            "--lr",
+            "0.002",
+            "--config",
+            "every.toml",
+            "--out",
+            out,
             "--resume",
         ]
         .iter()
         .map(|s| s.to_string())
         .collect()
     };
-    let reference = Command::new(bin()).args(args("full")).current_dir(d).output().unwrap();
-    assert!(reference.status.success(), "{}", String::from_utf8_lossy(&reference.stderr));
+    let reference = Command::new(bin())
+        .args(args("full"))
+        .current_dir(d)
+        .output()
+        .unwrap();
+    assert!(
+        reference.status.success(),
+        "{}",
+        String::from_utf8_lossy(&reference.stderr)
+    );
 
     let killed = d.join("killed");
     let mut rng = Rng::new(2026);
@@ -1057,17 +1080,18 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
             }
         } else {
             // Anywhere: start-up (libtorch, data) takes about a second here, the run ~15 s.
-            std::thread::sleep(std::time::Duration::from_millis(500 + rng.below(2000) as u64));
+            std::thread::sleep(std::time::Duration::from_millis(
+                500 + rng.below(2000) as u64,
+            ));
         }
         let _ = child.kill(); // SIGKILL
         let out = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!err.contains("panicked") && !err.contains("Error"), "kill {kill}: {err}");
-        if let Some(step) = err
-            .split("(step ")
-            .nth(1)
-            .and_then(|s| s.split(')').next())
-        {
+        assert!(
+            !err.contains("panicked") && !err.contains("Error"),
+            "kill {kill}: {err}"
+        );
+        if let Some(step) = err.split("(step ").nth(1).and_then(|s| s.split(')').next()) {
             resumed_steps.push(step.parse::<usize>().unwrap());
         }
         if killed.join("last.tmp").exists() || killed.join("last.old").exists() {
@@ -1075,13 +1099,16 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
         }
         // What a resume would take is a whole checkpoint: never the folder being written.
         if let Some(ck) = depthfuse::checkpoint::resumable(&killed.join("last")) {
-            assert!(!ck.ends_with("last.tmp"), "kill {kill}: took {}", ck.display());
+            assert!(
+                !ck.ends_with("last.tmp"),
+                "kill {kill}: took {}",
+                ck.display()
+            );
             let c = depthfuse::Completer::load(&ck, depthfuse::tch::Device::Cpu)
                 .unwrap_or_else(|e| panic!("kill {kill}: {} does not load: {e}", ck.display()));
-            let cfg: depthfuse::train::TrainConfig = serde_json::from_str(
-                &std::fs::read_to_string(killed.join("train.json")).unwrap(),
-            )
-            .unwrap();
+            let cfg: depthfuse::train::TrainConfig =
+                serde_json::from_str(&std::fs::read_to_string(killed.join("train.json")).unwrap())
+                    .unwrap();
             depthfuse::optim::Optimizer::new(&c.vs, cfg.optimizer)
                 .load(&ck.join("optimizer.safetensors"))
                 .unwrap();
@@ -1090,16 +1117,25 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
                     .unwrap();
         }
     }
-    let last = Command::new(bin()).args(args("killed")).current_dir(d).output().unwrap();
-    assert!(last.status.success(), "{}", String::from_utf8_lossy(&last.stderr));
-    eprintln!(
-        "20 kills, {in_write} inside a checkpoint write; resumed at steps {resumed_steps:?}"
+    let last = Command::new(bin())
+        .args(args("killed"))
+        .current_dir(d)
+        .output()
+        .unwrap();
+    assert!(
+        last.status.success(),
+        "{}",
+        String::from_utf8_lossy(&last.stderr)
     );
+    eprintln!("20 kills, {in_write} inside a checkpoint write; resumed at steps {resumed_steps:?}");
     assert!(
         resumed_steps.windows(2).all(|w| w[0] <= w[1]),
         "a resume went back: {resumed_steps:?}"
     );
-    assert!(resumed_steps.len() >= 5, "too few kills after the first checkpoint: {resumed_steps:?}");
+    assert!(
+        resumed_steps.len() >= 5,
+        "too few kills after the first checkpoint: {resumed_steps:?}"
+    );
     for sub in ["last", "best"] {
         for file in CHECKPOINT_FILES {
             let a = d.join("full").join(sub).join(file);
@@ -1115,9 +1151,10 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
     // The log holds every step once, with the same losses.
     assert_eq!(log_steps(&d.join("full")), log_steps(&killed));
     let summary = |run: &str| -> serde_json::Value {
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.join(run).join("summary.json")).unwrap())
-                .unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join(run).join("summary.json")).unwrap(),
+        )
+        .unwrap();
         v.as_object_mut().unwrap().remove("seconds");
         v
     };

@@ -5,6 +5,15 @@
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
+/// The most channels of any layer a config may ask for.
+pub const MAX_CHANNELS: i64 = 4096;
+/// The largest convolution kernel a config may ask for.
+pub const MAX_KERNEL: i64 = 31;
+/// The most layers in one kernel list.
+pub const MAX_LAYERS: usize = 32;
+/// The largest aggregation patch, pixels.
+pub const MAX_PATCH: i64 = 1024;
+
 /// The networks this crate can build, named as on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -297,35 +306,49 @@ impl ModelConfig {
                 ),
             );
         }
-        if self.context.out_channels < 1 || self.depth.channels < 1 || self.fusion.channels < 1 {
-            return bad("channels", "every channel count must be >= 1".into());
-        }
-        if self.depth.kernels.is_empty() || self.depth.kernels.iter().any(|&k| k < 1 || k % 2 == 0)
-        {
-            return bad(
-                "depth.kernels",
-                format!("{:?} must be odd sizes, at least one", self.depth.kernels),
-            );
+        // Upper bounds far above any sensible network keep a corrupt config from allocating
+        // without bound.
+        for (field, c) in [
+            ("context.decoder_channels", self.context.decoder_channels),
+            ("context.out_channels", self.context.out_channels),
+            ("depth.channels", self.depth.channels),
+            ("fusion.channels", self.fusion.channels),
+        ] {
+            if !(0..=MAX_CHANNELS).contains(&c) || (c == 0 && field != "context.decoder_channels") {
+                return bad(field, format!("{c} channels: need 1..={MAX_CHANNELS}"));
+            }
         }
         for (field, ks) in [
+            ("depth.kernels", &self.depth.kernels),
             (
                 "fusion.demonstration_kernels",
                 &self.fusion.demonstration_kernels,
             ),
             ("fusion.prediction_kernels", &self.fusion.prediction_kernels),
         ] {
-            if ks.is_empty() || ks.iter().any(|&k| k < 1 || k % 2 == 0) {
-                return bad(field, format!("{ks:?} must be odd sizes, at least one"));
+            if ks.is_empty()
+                || ks.len() > MAX_LAYERS
+                || ks
+                    .iter()
+                    .any(|&k| !(1..=MAX_KERNEL).contains(&k) || k % 2 == 0)
+            {
+                return bad(
+                    field,
+                    format!("{ks:?} must be 1..={MAX_LAYERS} odd sizes of at most {MAX_KERNEL}"),
+                );
             }
         }
-        if self.fusion.patch < 1 {
+        if !(1..=MAX_PATCH).contains(&self.fusion.patch) {
             return bad(
                 "fusion.patch",
-                format!("{} must be >= 1", self.fusion.patch),
+                format!("{} must be in 1..={MAX_PATCH}", self.fusion.patch),
             );
         }
-        if !(self.depth_scale > 0.0 && self.depth_scale.is_finite()) {
-            return bad("depth_scale", format!("{} must be > 0", self.depth_scale));
+        if !(self.depth_scale > 0.0 && self.depth_scale <= 1e4) {
+            return bad(
+                "depth_scale",
+                format!("{} must be in (0, 10000] metres", self.depth_scale),
+            );
         }
         if self.prior != Prior::None && self.variant == Variant::Rgb {
             return bad(

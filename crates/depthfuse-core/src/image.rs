@@ -294,7 +294,8 @@ impl Intrinsics {
 
     /// From the 9 floats of a row-major 3x3 K matrix.
     pub fn from_matrix(k: &[f32]) -> Option<Self> {
-        (k.len() == 9 && k[0] > 0.0 && k[4] > 0.0).then(|| Intrinsics {
+        let finite = k.len() == 9 && [k[0], k[2], k[4], k[5]].iter().all(|v| v.is_finite());
+        (finite && k[0] > 0.0 && k[4] > 0.0).then(|| Intrinsics {
             fx: k[0],
             fy: k[4],
             cx: k[2],
@@ -303,10 +304,47 @@ impl Intrinsics {
     }
 }
 
+/// The largest image any reader accepts, in pixels (8192 x 4096; KITTI frames are 1242 x 375):
+/// a corrupt or hostile header that declares more is refused before anything is allocated.
+pub const MAX_PIXELS: usize = 1 << 25;
+/// The longest side any reader accepts, in pixels.
+pub const MAX_SIDE: usize = 1 << 15;
+
+/// Fails unless `width` x `height` has pixels and is within [`MAX_SIDE`] and [`MAX_PIXELS`];
+/// `what` names the input in the message.
+pub fn check_declared_size(width: usize, height: usize, what: &Path) -> Result<()> {
+    if width == 0 || height == 0 {
+        return Err(Error::format(
+            what,
+            format!("declares {width}x{height}: no pixels"),
+        ));
+    }
+    if width > MAX_SIDE || height > MAX_SIDE || width.saturating_mul(height) > MAX_PIXELS {
+        return Err(Error::format(
+            what,
+            format!(
+                "declares {width}x{height} pixels, more than the {MAX_PIXELS} (sides up to {MAX_SIDE}) \
+                 this reader accepts"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn open_image(path: &Path) -> Result<::image::DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    ::image::load_from_memory_with_format(&bytes, ::image::ImageFormat::Png)
-        .map_err(|e| Error::format(path, format!("not a readable PNG: {e}")))
+    let bad = |e: ::image::ImageError| Error::format(path, format!("not a readable PNG: {e}"));
+    let mut reader =
+        ::image::ImageReader::with_format(std::io::Cursor::new(&bytes), ::image::ImageFormat::Png);
+    let mut limits = ::image::Limits::default();
+    limits.max_image_width = Some(MAX_SIDE as u32);
+    limits.max_image_height = Some(MAX_SIDE as u32);
+    // RGBA at 16 bits is the widest PNG pixel.
+    limits.max_alloc = Some(8 * MAX_PIXELS as u64);
+    reader.limits(limits);
+    let img = reader.decode().map_err(bad)?;
+    check_declared_size(img.width() as usize, img.height() as usize, path)?;
+    Ok(img)
 }
 
 /// Writes interleaved 8-bit RGB as PNG atomically.

@@ -66,10 +66,16 @@ pub fn read_calib_cam_to_cam(path: &Path, camera: &str) -> Result<Intrinsics> {
                 .map_err(|_| Error::format(path, format!("`{key}`: `{t}` is not a number")))
         })
         .collect::<Result<_>>()?;
-    if p.len() != 12 || p[0] <= 0.0 || p[5] <= 0.0 {
+    let usable = p.len() == 12
+        && [p[0], p[2], p[5], p[6]].iter().all(|v| v.is_finite())
+        && p[0] > 0.0
+        && p[5] > 0.0;
+    if !usable {
         return Err(Error::format(
             path,
-            format!("`{key}` must be a 3x4 matrix (12 numbers) with fx, fy > 0, found {p:?}"),
+            format!(
+                "`{key}` must be a 3x4 matrix (12 numbers) with finite fx, fy > 0 and cx, cy, found {p:?}"
+            ),
         ));
     }
     Ok(Intrinsics {

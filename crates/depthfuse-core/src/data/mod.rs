@@ -232,7 +232,10 @@ pub fn read_intrinsics_txt(path: &Path) -> Result<Intrinsics> {
     Intrinsics::from_matrix(&k).ok_or_else(|| {
         Error::format(
             path,
-            format!("fx and fy must be > 0, found {} and {}", k[0], k[4]),
+            format!(
+                "fx and fy must be > 0 and fx, fy, cx, cy finite, found fx {} fy {} cx {} cy {}",
+                k[0], k[4], k[2], k[5]
+            ),
         )
     })
 }

@@ -80,6 +80,7 @@ pub fn read_h5(path: &Path) -> Result<(Rgb, DepthMap)> {
             ));
         }
     };
+    crate::image::check_declared_size(w, h, path)?;
     let depth_ds = dataset("depth")?;
     let dshape = depth_ds.shape();
     if dshape.len() != 2 {

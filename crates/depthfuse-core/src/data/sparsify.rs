@@ -345,6 +345,8 @@ fn row_extent(map: &DepthMap) -> Option<(usize, usize)> {
 
 /// `k` rows spread evenly over `lo..=hi` (both ends included; one row sits in the middle).
 fn line_rows(lo: usize, hi: usize, k: usize) -> Vec<usize> {
+    // More lines than rows take every row (and a huge count allocates nothing).
+    let k = k.min(hi - lo + 1);
     if k == 1 {
         return vec![(lo + hi) / 2];
     }
