@@ -1,7 +1,7 @@
 //! Embeds an rpath to libtorch so the binary and tests run without LD_LIBRARY_PATH, links
 //! libtorch_cuda eagerly (`--no-as-needed`) so that `--device cuda` finds the CUDA backend (tch
 //! never references a CUDA symbol directly, so an as-needed linker would drop the library), and
-//! compiles the autocast shim (src/ffi/autocast.cpp) against libtorch's headers.
+//! compiles the autocast and distributed shims (src/ffi/) against libtorch's headers.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -46,6 +46,39 @@ fn main() {
         .flag("-std=c++17")
         .warnings(false)
         .compile("depthfuse_autocast");
+    // c10d (the distributed engine) is inside libtorch_cpu. Its Gloo header includes gloo's,
+    // which the wheel lacks; scripts/setup.sh puts them in .venv/gloo-include. Without them the
+    // shim is built with no backend (training then runs on one process only).
+    println!("cargo:rerun-if-changed=src/ffi/distributed.cpp");
+    println!("cargo:rerun-if-env-changed=DEPTHFUSE_GLOO_INCLUDE");
+    let gloo = std::env::var_os("DEPTHFUSE_GLOO_INCLUDE")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("VIRTUAL_ENV").map(|v| PathBuf::from(v).join("gloo-include")))
+        .unwrap_or_else(|| PathBuf::from(".venv/gloo-include"));
+    let mut dist = cc::Build::new();
+    dist.cpp(true)
+        .file("src/ffi/distributed.cpp")
+        .include(&include)
+        .include(include.join("torch/csrc/api/include"))
+        .define("USE_DISTRIBUTED", None)
+        // ATen's headers need C++20.
+        .flag("-std=c++20")
+        .warnings(false);
+    if gloo.join("gloo/config.h").is_file() {
+        println!(
+            "cargo:rerun-if-changed={}",
+            gloo.join("gloo/config.h").display()
+        );
+        dist.include(&gloo)
+            .define("USE_C10D_GLOO", None)
+            .define("DEPTHFUSE_GLOO", None);
+    } else {
+        println!(
+            "cargo:warning=no gloo headers at {}: distributed training is not built (run make setup)",
+            gloo.display()
+        );
+    }
+    dist.compile("depthfuse_distributed");
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
     if lib.join("libtorch_cuda.so").exists() {
         println!(

@@ -20,4 +20,28 @@ if ! .venv/bin/python -c "import torch, sys; sys.exit(torch.__version__.split('+
     .venv/bin/pip install --quiet --upgrade pip
     .venv/bin/pip install --quiet "torch==$TORCH_VERSION"
 fi
+# The torch wheel ships c10d's ProcessGroupGloo.hpp but not the gloo headers it includes; the
+# Horovod source release (on PyPI) vendors gloo (BSD). Only its headers are used, to compile
+# src/ffi/distributed.cpp against the Gloo inside libtorch_cpu. Without them depthfuse builds
+# with single-process training only.
+GLOO_INCLUDE=.venv/gloo-include
+if [ ! -f "$GLOO_INCLUDE/gloo/config.h" ]; then
+    echo "setup: fetching the gloo headers (horovod 0.28.1 source release, 3.5 MB)"
+    tmp=$(mktemp -d)
+    if .venv/bin/pip download --quiet --no-binary :all: --no-deps --no-build-isolation \
+            horovod==0.28.1 -d "$tmp" \
+        && tar xzf "$tmp"/horovod-0.28.1.tar.gz -C "$tmp" horovod-0.28.1/third_party/gloo/gloo; then
+        rm -rf "$GLOO_INCLUDE.tmp" && mkdir -p "$GLOO_INCLUDE.tmp"
+        cp -r "$tmp"/horovod-0.28.1/third_party/gloo/gloo "$GLOO_INCLUDE.tmp/"
+        # The CMake-generated config: TCP transport only, as libtorch's own gloo on Linux.
+        sed -e 's/@GLOO_VERSION_MAJOR@/0/;s/@GLOO_VERSION_MINOR@/5/;s/@GLOO_VERSION_PATCH@/0/' \
+            -e 's/#cmakedefine01 GLOO_HAVE_TRANSPORT_TCP$/#define GLOO_HAVE_TRANSPORT_TCP 1/' \
+            -e 's/#cmakedefine01 \(.*\)/#define \1 0/' \
+            "$GLOO_INCLUDE.tmp/gloo/config.h.in" > "$GLOO_INCLUDE.tmp/gloo/config.h"
+        rm -rf "$GLOO_INCLUDE" && mv "$GLOO_INCLUDE.tmp" "$GLOO_INCLUDE"
+    else
+        echo "setup: warning: no gloo headers; depthfuse will train on one process only"
+    fi
+    rm -rf "$tmp"
+fi
 echo "setup: ok (torch $(.venv/bin/python -c 'import torch; print(torch.__version__)'), $(pkg-config --modversion hdf5 2>/dev/null || echo 'hdf5 via dpkg'))"

@@ -408,6 +408,8 @@ pub struct TrainJob {
     pub max_steps: Option<usize>,
     /// Show progress.
     pub progress: bool,
+    /// The data-parallel group, when launched as one of several processes.
+    pub group: Option<std::sync::Arc<crate::distributed::ProcessGroup>>,
 }
 
 /// `depthfuse train`, with or without `--stage`.
@@ -459,6 +461,7 @@ pub fn train_command(
                 pretrained,
                 progress: job.progress,
                 max_steps: job.max_steps,
+                group: job.group.as_deref(),
             };
             train(&c, &data, &RunDir(run.to_path_buf()), &opts)
         };

@@ -386,6 +386,7 @@ fn train_networks(
         allow_partial_init: false,
         max_steps: None,
         progress: true,
+        group: None,
     };
     let mut runs = Vec::new();
     for (i, variant) in [Variant::Inductive, Variant::EarlyMa]

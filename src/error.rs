@@ -15,10 +15,16 @@ pub enum Error {
     /// A checkpoint or weight file problem; the message names the file.
     #[error("{0}")]
     Model(String),
-    /// libtorch refused an operation.
+    /// libtorch refused an operation. (Not a `source`: its message is already in this one.)
     #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
+    Torch(tch::TchError),
     /// Inputs that do not fit together.
     #[error("{0}")]
     Invalid(String),
+}
+
+impl From<tch::TchError> for Error {
+    fn from(e: tch::TchError) -> Self {
+        Error::Torch(e)
+    }
 }

@@ -35,6 +35,7 @@ pub mod checkpoint;
 pub mod complete;
 pub mod convert;
 pub mod demo;
+pub mod distributed;
 pub mod error;
 pub mod eval;
 pub mod fuzz;

@@ -149,9 +149,26 @@ pub fn collate(items: &[Prepared]) -> Result<Batch> {
     })
 }
 
+/// Which part of every batch this process reads: rank `rank` of `world` data-parallel
+/// processes takes the `rank`-th slice of each global batch of `world` x the batch size, so the
+/// ranks' batches of one step are disjoint and together are the batch a single process with
+/// `world` times the batch size would read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// This process's rank.
+    pub rank: usize,
+    /// Number of processes.
+    pub world: usize,
+}
+
+impl Shard {
+    /// One process reads everything.
+    pub const WHOLE: Shard = Shard { rank: 0, world: 1 };
+}
+
 /// Iterates the batches of one epoch, preparing batch k+1 on a background thread while the
 /// caller uses batch k. Starts at batch `skip` (to resume inside an epoch) and uses the first
-/// `limit` frames.
+/// `limit` frames; reads only `shard`'s slice of each batch.
 pub fn epoch_batches(
     pipeline: Arc<Pipeline>,
     epoch: usize,
@@ -159,13 +176,19 @@ pub fn epoch_batches(
     shuffle: bool,
     skip: usize,
     limit: usize,
+    shard: Shard,
 ) -> impl Iterator<Item = Result<Batch>> {
     let order = pipeline.order(epoch, shuffle, limit);
+    let global = batch_size * shard.world;
     // Drop the ragged last batch in training, as PyTorch's drop_last: BatchNorm dislikes size 1.
     let chunks: Vec<Vec<usize>> = order
-        .chunks(batch_size)
-        .filter(|c| !shuffle || c.len() == batch_size)
-        .map(|c| c.to_vec())
+        .chunks(global)
+        .filter(|c| !shuffle || c.len() == global)
+        .map(|c| {
+            let lo = (shard.rank * batch_size).min(c.len());
+            c[lo..(lo + batch_size).min(c.len())].to_vec()
+        })
+        .filter(|c| !c.is_empty())
         .skip(skip)
         .collect();
     let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Batch>>(1);

@@ -175,6 +175,11 @@ struct TrainArgs {
     /// Stop after N steps, leaving a resumable checkpoint (for testing --resume).
     #[arg(long, hide = true)]
     max_steps: Option<usize>,
+    /// Data-parallel training in N local processes (Gloo on the CPU; NCCL, one GPU each, with
+    /// --device cuda). --batch is per process. Under torchrun or srun (RANK, WORLD_SIZE,
+    /// MASTER_ADDR, MASTER_PORT set) leave it out: see docs/distributed.md.
+    #[arg(long)]
+    nproc: Option<usize>,
 }
 
 #[derive(Args)]
@@ -629,12 +634,108 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// `train --nproc N`: runs this same command as N worker processes on this machine (ranks 0..N,
+/// a free local port for the rendezvous), as torchrun would, and waits for them. When one fails,
+/// the others are stopped, and the error names the rank.
+fn launch_local(n: usize) -> Result<()> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let exe = std::env::current_exe()?;
+    // The same arguments without --nproc N / --nproc=N.
+    let mut args: Vec<std::ffi::OsString> = Vec::new();
+    let mut skip = false;
+    for arg in std::env::args_os().skip(1) {
+        if skip {
+            skip = false;
+            continue;
+        }
+        match arg.to_str() {
+            Some("--nproc") => skip = true,
+            Some(a) if a.starts_with("--nproc=") => {}
+            _ => args.push(arg),
+        }
+    }
+    eprintln!("starting {n} ranks (gloo rendezvous at 127.0.0.1:{port})");
+    let mut children = Vec::new();
+    for rank in 0..n {
+        let child = std::process::Command::new(&exe)
+            .args(&args)
+            .env("RANK", rank.to_string())
+            .env("LOCAL_RANK", rank.to_string())
+            .env("WORLD_SIZE", n.to_string())
+            .env("MASTER_ADDR", "127.0.0.1")
+            .env("MASTER_PORT", port.to_string())
+            .spawn()
+            .with_context(|| format!("starting rank {rank}"))?;
+        children.push(Some(child));
+    }
+    let mut failed: Option<String> = None;
+    let mut stop_at: Option<std::time::Instant> = None;
+    while children.iter().any(Option::is_some) {
+        for (rank, slot) in children.iter_mut().enumerate() {
+            let Some(child) = slot else { continue };
+            if let Some(status) = child.try_wait()? {
+                *slot = None;
+                if !status.success() && failed.is_none() {
+                    use std::os::unix::process::ExitStatusExt;
+                    let how = match status.signal() {
+                        Some(sig) => format!("was killed by signal {sig}"),
+                        None => format!("exited with {status}"),
+                    };
+                    failed = Some(format!("rank {rank} of {n} {how}"));
+                    // The others see the broken group at their next collective; give them
+                    // that long to stop cleanly before they are killed.
+                    stop_at = Some(std::time::Instant::now() + std::time::Duration::from_secs(30));
+                }
+            }
+        }
+        if let Some(t) = stop_at
+            && std::time::Instant::now() > t
+        {
+            for child in children.iter_mut().flatten() {
+                let _ = child.kill();
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    match failed {
+        Some(why) => bail!("{why}; the group stopped (resume with --resume --nproc {n})"),
+        None => Ok(()),
+    }
+}
+
 fn parse_precision(text: &str, device: depthfuse::tch::Device) -> Result<Precision> {
     Precision::parse(text, device).map_err(|e| anyhow::anyhow!("--precision: {e}"))
 }
 
 fn train(a: TrainArgs) -> Result<()> {
-    let device = app::parse_device(&a.device)?;
+    if let Some(n) = a.nproc {
+        if std::env::var_os("WORLD_SIZE").is_some() {
+            bail!(
+                "--nproc starts its own group: leave it out under torchrun or srun (WORLD_SIZE is set)"
+            );
+        }
+        if n == 0 {
+            bail!("--nproc must be at least 1");
+        }
+        if n > 1 {
+            return launch_local(n);
+        }
+    }
+    let launch = depthfuse::distributed::Launch::from_env()?.filter(|l| l.world_size > 1);
+    let mut device = app::parse_device(&a.device)?;
+    if let (Some(l), true) = (&launch, device.is_cuda()) {
+        // One GPU per local rank, as torchrun's LOCAL_RANK means.
+        device = app::parse_device(&format!("cuda:{}", l.local_rank))?;
+    }
+    let lead = launch.as_ref().is_none_or(|l| l.rank == 0);
+    let group = launch
+        .map(|l| {
+            depthfuse::distributed::ProcessGroup::join(l, device, depthfuse::distributed::timeout())
+                .map(std::sync::Arc::new)
+        })
+        .transpose()?;
     let overrides = depthfuse::train::TrainOverrides {
         preset: a.preset,
         variant: a.model,
@@ -661,7 +762,8 @@ fn train(a: TrainArgs) -> Result<()> {
         pretrained: a.pretrained.clone(),
         allow_partial_init: a.allow_partial_init,
         max_steps: a.max_steps,
-        progress: true,
+        progress: lead,
+        group,
     };
     let stage = a.stage.map(|s| match s {
         Stage::Context => app::StageKind::Context,
@@ -680,6 +782,9 @@ fn train(a: TrainArgs) -> Result<()> {
         a.init_depth.as_deref(),
         &a.out,
     )?;
+    if !lead {
+        return Ok(());
+    }
     println!(
         "done: {} steps, best val RMSE {:.4} m (epoch {}), checkpoints in {}",
         summary.steps,

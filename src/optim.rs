@@ -104,6 +104,16 @@ impl Optimizer {
         loss.backward();
     }
 
+    /// The gradients of the trainable variables that have one, in name order (what a
+    /// data-parallel step all-reduces).
+    pub fn gradients(&self) -> Vec<Tensor> {
+        self.params
+            .iter()
+            .map(|(_, p)| p.grad())
+            .filter(|g| g.defined())
+            .collect()
+    }
+
     /// Whether every gradient is finite (no NaN or Inf). A full pass over the gradients (about
     /// 13% of a `small` training step here), so training checks it only before a step whose
     /// weights are saved next.

@@ -406,6 +406,7 @@ fn train_method(
         allow_partial_init: false,
         max_steps: None,
         progress: true,
+        group: None,
     };
     match m.training {
         Training::Scratch(_) => app::train_command(&cfg, &job, None, None, None, run),

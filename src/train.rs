@@ -7,9 +7,10 @@
 //! from the two; `all` runs the three in order.
 
 use crate::checkpoint::{self, Completer};
+use crate::distributed::{BUCKET_BYTES, ProcessGroup};
 use crate::error::{Error, Result};
 use crate::eval::{Predictor, evaluate};
-use crate::loader::{Pipeline, batches_per_epoch, epoch_batches};
+use crate::loader::{Pipeline, Shard, batches_per_epoch, epoch_batches};
 use crate::model::{ModelConfig, Preset, Prior, Variant};
 use crate::optim::{Optimizer, OptimizerConfig, OptimizerKind};
 use crate::precision::Precision;
@@ -362,6 +363,17 @@ pub struct TrainSummary {
     pub last_val: Metrics,
     /// Wall time of this invocation, seconds.
     pub seconds: f64,
+    /// Data-parallel processes that trained it (1: a single process).
+    #[serde(default = "one")]
+    pub world_size: usize,
+    /// How many times the replicas were checked bit-identical to rank 0's (at every checkpoint
+    /// and epoch end of a data-parallel run; 0 for a single process).
+    #[serde(default)]
+    pub replica_checks: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// Masked L1: mean |pred - gt| over pixels with gt > 0.
@@ -525,6 +537,8 @@ pub struct RunOptions<'a> {
     pub progress: bool,
     /// Stop after this many optimizer steps in this invocation (tests of resume; None = run).
     pub max_steps: Option<usize>,
+    /// The data-parallel group this process trains in (None: a single process).
+    pub group: Option<&'a ProcessGroup>,
 }
 
 /// Trains `cfg.model` on `data` into `run`. Returns the summary; writes `RUN/train.json`,
@@ -536,8 +550,19 @@ pub fn train(
     opts: &RunOptions,
 ) -> Result<TrainSummary> {
     let started = Instant::now();
+    let group = opts.group;
+    // Rank 0 (the lead) alone writes the run folder; every rank computes.
+    let shard = group.map_or(Shard::WHOLE, |g| Shard {
+        rank: g.launch.rank,
+        world: g.launch.world_size,
+    });
+    let lead = shard.rank == 0;
     std::fs::create_dir_all(&run.0).map_err(|e| depthfuse_core::Error::io(&run.0, e))?;
-    let _lock = RunLock::acquire(&run.0)?;
+    let _lock = if lead {
+        Some(RunLock::acquire(&run.0)?)
+    } else {
+        None
+    };
     let config_path = run.0.join("train.json");
     let mut state = TrainState::default();
     tch::manual_seed(cfg.seed as i64);
@@ -555,7 +580,9 @@ pub fn train(
             completer.load_weights(&dir.join(checkpoint::WEIGHTS_FILE))?;
             opt.load(&dir.join(checkpoint::OPTIMIZER_FILE))?;
             state = read_json(&dir.join(checkpoint::STATE_FILE))?;
-            truncate_log(&run.log(), &state)?;
+            if lead {
+                truncate_log(&run.log(), &state)?;
+            }
             eprintln!(
                 "resuming {} at epoch {} batch {} (step {})",
                 run.0.display(),
@@ -565,6 +592,8 @@ pub fn train(
             );
         }
         (true, None) => eprintln!("nothing to resume in {}: starting afresh", run.0.display()),
+        // The other ranks take rank 0's weights below.
+        (false, _) if !lead => {}
         (false, _) => {
             if resumable(run).is_some() {
                 return Err(Error::Invalid(format!(
@@ -595,16 +624,33 @@ pub fn train(
             let _ = std::fs::remove_file(run.log());
         }
     }
-    write_atomic(&config_path, &serde_json::to_vec_pretty(cfg).expect("json"))?;
+    if lead {
+        write_atomic(&config_path, &serde_json::to_vec_pretty(cfg).expect("json"))?;
+    }
+    // As DDP: every replica starts from rank 0's variables (trainable and BatchNorm statistics).
+    let mut variables: Vec<(String, Tensor)> = completer.vs.variables().into_iter().collect();
+    variables.sort_by(|a, b| a.0.cmp(&b.0));
+    let (params, buffers): (Vec<Tensor>, Vec<Tensor>) = {
+        let (p, b): (Vec<_>, Vec<_>) = variables.iter().partition(|(_, t)| t.requires_grad());
+        (
+            p.into_iter().map(|(_, t)| t.shallow_clone()).collect(),
+            b.into_iter().map(|(_, t)| t.shallow_clone()).collect(),
+        )
+    };
+    let mut replica_checks = 0;
+    if let Some(g) = group {
+        g.broadcast_from_lead(&params)?;
+        g.broadcast_from_lead(&buffers)?;
+    }
 
     let n_train = cfg.train_limit.map_or(data.train.dataset.len(), |l| {
         l.min(data.train.dataset.len())
     });
-    let per_epoch = batches_per_epoch(n_train, cfg.batch, true);
+    let per_epoch = batches_per_epoch(n_train, cfg.batch * shard.world, true);
     if per_epoch == 0 {
         return Err(Error::Invalid(format!(
-            "{} training frames are fewer than one batch of {}",
-            n_train, cfg.batch
+            "{} training frames are fewer than one batch of {} (x {} ranks)",
+            n_train, cfg.batch, shard.world
         )));
     }
     let mut steps_here = 0;
@@ -612,7 +658,7 @@ pub fn train(
         let epoch = state.epoch;
         let lr = cfg.optimizer.learning_rate(epoch);
         let bar = progress_bar(
-            opts.progress,
+            opts.progress && lead,
             per_epoch as u64,
             &format!("epoch {}/{}", epoch + 1, cfg.epochs),
         );
@@ -626,15 +672,22 @@ pub fn train(
             true,
             state.batch_in_epoch,
             n_train,
+            shard,
         ) {
             let b = batch?.to_device(opts.device);
             let pred = completer.forward(&b.rgb, &b.sparse, true);
-            let loss = masked_l1(&pred, &b.depth);
+            let (loss, l) = match group {
+                None => {
+                    let loss = masked_l1(&pred, &b.depth);
+                    let l = loss.double_value(&[]);
+                    (loss, l)
+                }
+                Some(g) => data_parallel_l1(g, &pred, &b.depth)?,
+            };
             // A non-finite loss or gradient stops the run before it reaches a checkpoint: the
             // ones on disk stay the last good ones. The loss is checked every step; a NaN
             // gradient that slips into the weights makes the next loss NaN, so the gradients
             // (a full pass over them) are checked only before a step that is saved right after.
-            let l = loss.double_value(&[]);
             let diverged = |what: &str| {
                 Error::Invalid(format!(
                     "training diverged at step {} (epoch {}): {what}; the last good checkpoint is kept \
@@ -647,6 +700,10 @@ pub fn train(
                 return Err(diverged(&format!("loss {l}")));
             }
             opt.backward(&loss);
+            if let Some(g) = group {
+                // Summed: each rank's loss is already divided by the valid pixels of all ranks.
+                g.all_reduce_sum_bucketed(&opt.gradients(), BUCKET_BYTES)?;
+            }
             let saved_next = (cfg.checkpoint_every > 0
                 && (state.step + 1) % cfg.checkpoint_every == 0)
                 || state.batch_in_epoch + 1 == per_epoch
@@ -655,6 +712,9 @@ pub fn train(
                 return Err(diverged("a gradient is NaN or infinite"));
             }
             opt.step(lr);
+            if let Some(g) = group {
+                g.broadcast_from_lead(&buffers)?;
+            }
             state.epoch_loss_sum += l;
             state.epoch_loss_count += 1;
             state.step += 1;
@@ -666,15 +726,25 @@ pub fn train(
             bar.inc(1);
             // Logged before the checkpoint: a kill between the two replays the step from the
             // previous checkpoint, and resuming cuts the log back to that checkpoint.
-            append_log(
-                &run.log(),
-                serde_json::json!({"event": "step", "epoch": epoch, "step": state.step, "loss": l, "lr": lr, "samples_per_s": rate}),
-            )?;
-            if cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
+            if lead {
+                append_log(
+                    &run.log(),
+                    serde_json::json!({"event": "step", "epoch": epoch, "step": state.step, "loss": l, "lr": lr, "samples_per_s": rate * shard.world as f64}),
+                )?;
+            }
+            let saving = (cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0)
+                || opts.max_steps.is_some_and(|m| steps_here >= m);
+            if let (Some(g), true) = (group, saving) {
+                g.check_replicas(&params)?;
+                replica_checks += 1;
+            }
+            if lead && cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
                 checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
             }
             if opts.max_steps.is_some_and(|m| steps_here >= m) {
-                checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+                if lead {
+                    checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+                }
                 bar.abandon();
                 return Err(Error::Invalid(format!(
                     "stopped after {steps_here} steps as asked (resume with --resume)"
@@ -682,6 +752,21 @@ pub fn train(
             }
         }
         bar.finish_and_clear();
+        if let Some(g) = group {
+            g.check_replicas(&params)?;
+            replica_checks += 1;
+        }
+        if !lead {
+            state.epoch += 1;
+            state.batch_in_epoch = 0;
+            state.epoch_loss_sum = 0.0;
+            state.epoch_loss_count = 0;
+            // Rank 0 validates and saves meanwhile.
+            if let Some(g) = group {
+                g.barrier()?;
+            }
+            continue;
+        }
         let epoch_loss = if state.epoch_loss_count > 0 {
             state.epoch_loss_sum / state.epoch_loss_count as f64
         } else {
@@ -716,6 +801,9 @@ pub fn train(
             checkpoint::save_training(&run.best(), &completer, None, &state)?;
         }
         checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+        if let Some(g) = group {
+            g.barrier()?;
+        }
         if opts.progress {
             eprintln!(
                 "epoch {}/{}: train L1 {:.4}  val RMSE {:.4} MAE {:.4} delta1 {:.3}{}",
@@ -736,13 +824,31 @@ pub fn train(
         best_epoch: state.best_epoch.unwrap_or(0),
         last_val: state.last_val.unwrap_or_default(),
         seconds: started.elapsed().as_secs_f64(),
+        world_size: shard.world,
+        replica_checks,
     };
-    write_atomic(
-        &run.0.join("summary.json"),
-        &serde_json::to_vec_pretty(&summary).expect("json"),
-    )?;
-    plot_losses(run)?;
+    if lead {
+        write_atomic(
+            &run.0.join("summary.json"),
+            &serde_json::to_vec_pretty(&summary).expect("json"),
+        )?;
+        plot_losses(run)?;
+    }
     Ok(summary)
+}
+
+/// The masked L1 loss of a data-parallel step: this rank's absolute errors divided by the
+/// valid pixels of every rank, so that the summed gradients of the ranks are exactly those of
+/// one process on all their frames. Returns the loss to back-propagate and the step's loss over
+/// all ranks.
+fn data_parallel_l1(g: &ProcessGroup, pred: &Tensor, gt: &Tensor) -> Result<(Tensor, f64)> {
+    let valid = gt.gt(0.0).to_kind(Kind::Float);
+    let count = valid.sum(Kind::Float).detach();
+    g.all_reduce_sum(std::slice::from_ref(&count))?;
+    let loss = ((pred - gt).abs() * valid).sum(Kind::Float) / count.clamp_min(1.0);
+    let total = loss.detach().copy();
+    g.all_reduce_sum(std::slice::from_ref(&total))?;
+    Ok((loss, total.double_value(&[])))
 }
 
 /// The training curve `RUN/loss.png` from the JSONL log.

@@ -1161,3 +1161,326 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
     assert_eq!(summary("full"), summary("killed"));
     assert!(!killed.join("lock").exists());
 }
+
+/// A small tmpfs mounted for one test (root only); unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    /// None (the test then says it is skipped) where mounting is not allowed.
+    fn mount(at: &Path, kib: u64) -> Option<Tmpfs> {
+        std::fs::create_dir_all(at).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+            .arg(at)
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| Tmpfs(at.to_path_buf()))
+    }
+
+    fn remount(&self, options: &str) {
+        let s = Command::new("mount")
+            .args(["-o", &format!("remount,{options}")])
+            .arg(&self.0)
+            .status()
+            .unwrap();
+        assert!(s.success(), "remount {options}");
+    }
+
+    /// KiB in use.
+    fn used_kib(&self) -> u64 {
+        let out = Command::new("df")
+            .args(["-k", "--output=used"])
+            .arg(&self.0)
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .nth(1)
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap()
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+fn tree_bytes(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out: Vec<(PathBuf, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| (p.clone(), std::fs::read(&p).unwrap()))
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn a_full_or_read_only_disk_fails_naming_the_path_and_keeps_the_previous_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let Some(disk) = Tmpfs::mount(&d.join("disk"), 1 << 20) else {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    };
+    std::fs::write(d.join("every.toml"), "checkpoint_every = 1\n").unwrap();
+    let resume = |steps: &str| {
+        tiny_train(
+            d,
+            "disk/run",
+            &["--config", "every.toml", "--resume", "--max-steps", steps],
+        )
+    };
+    let out = resume("2");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("stopped after 2 steps"));
+    let last = d.join("disk/run/last");
+    let good = tree_bytes(&last);
+    let checkpoint_kib: u64 = good.iter().map(|(_, b)| b.len() as u64).sum::<u64>() / 1024;
+
+    // Disk full: room for less than the next checkpoint.
+    disk.remount(&format!("size={}k", disk.used_kib() + checkpoint_kib / 2));
+    let out = resume("2");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(err.contains("disk/run/last.tmp/"), "names the path: {err}");
+    assert_eq!(tree_bytes(&last), good, "the previous checkpoint is intact");
+    assert!(
+        !d.join("disk/run/last.tmp").exists(),
+        "the partial write is removed"
+    );
+    // With room again the run resumes from that checkpoint.
+    disk.remount("size=1048576k");
+    let out = resume("1");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("(step 2)") && err.contains("stopped after 1 steps"),
+        "{err}"
+    );
+    let good = tree_bytes(&last);
+
+    // Read-only: training, a completed frame and metrics fail, and what was there stays.
+    let data = dataset().to_string_lossy().into_owned();
+    let (rgb, sparse) = odd_frame(d, 20, 14);
+    let complete = [
+        "complete",
+        "--model",
+        "nearest",
+        "--rgb",
+        &rgb,
+        "--sparse",
+        &sparse,
+        "--out",
+        "disk/out.png",
+    ];
+    ok(d, &complete);
+    let eval = [
+        "eval",
+        "--model",
+        "nearest",
+        "--data",
+        &data,
+        "--limit",
+        "2",
+        "--out",
+        "disk/eval",
+    ];
+    ok(d, &eval);
+    let png = std::fs::read(d.join("disk/out.png")).unwrap();
+    let metrics = tree_bytes(&d.join("disk/eval"));
+    disk.remount("ro");
+    for args in [&complete[..], &eval[..]] {
+        let err = fails(d, args);
+        assert!(err.contains("Read-only file system"), "{err}");
+        assert!(err.contains("disk/"), "names the path: {err}");
+    }
+    let err = String::from_utf8_lossy(&resume("1").stderr).into_owned();
+    assert!(
+        err.contains("Read-only file system") && err.contains("disk/run"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(d.join("disk/out.png")).unwrap(), png);
+    assert_eq!(tree_bytes(&d.join("disk/eval")), metrics);
+    assert_eq!(tree_bytes(&last), good);
+}
+
+/// `train --stage depth` (the sparse-conv network: no BatchNorm, so a step on two replicas is the
+/// same arithmetic as one step on both batches) on 16 frames with plain SGD.
+fn depth_run(d: &Path, out: &str, extra: &[&str]) -> Output {
+    let data = dataset().to_string_lossy().into_owned();
+    let mut args = vec![
+        "train",
+        "--data",
+        &data,
+        "--preset",
+        "tiny",
+        "--stage",
+        "depth",
+        "--optimizer",
+        "sgd",
+        "--lr",
+        "0.01",
+        "--train-limit",
+        "16",
+        "--val-limit",
+        "4",
+        "--out",
+        out,
+    ];
+    args.extend_from_slice(extra);
+    run(d, &args)
+}
+
+fn weights(path: &Path) -> Vec<(String, depthfuse::tch::Tensor)> {
+    let mut w = depthfuse::tch::Tensor::read_safetensors(path).unwrap();
+    w.sort_by(|a, b| a.0.cmp(&b.0));
+    w
+}
+
+#[test]
+fn two_gloo_ranks_stay_identical_and_equal_one_process_on_both_batches() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let one = depth_run(d, "one", &["--epochs", "2", "--batch", "4"]);
+    assert!(one.status.success());
+    let two = depth_run(d, "two", &["--epochs", "2", "--batch", "2", "--nproc", "2"]);
+    assert!(two.status.success());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("two/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["world_size"], 2);
+    assert_eq!(summary["steps"], 8, "16 frames / (2 ranks x 2) x 2 epochs");
+    // The replicas were compared bit for bit with rank 0's at both epoch ends (a mismatch
+    // stops the run).
+    assert_eq!(summary["replica_checks"], 2);
+    // Equal to one process with both ranks' frames per step, up to float summation order.
+    let (a, b) = (
+        weights(&d.join("one/last/model.safetensors")),
+        weights(&d.join("two/last/model.safetensors")),
+    );
+    assert_eq!(a.len(), b.len());
+    let (mut diff, mut scale) = (0f64, 0f64);
+    for ((na, ta), (nb, tb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        diff = diff.max((ta - tb).abs().max().double_value(&[]));
+        scale = scale.max(ta.abs().max().double_value(&[]));
+    }
+    eprintln!("max |w1 - w2| = {diff:e}, max |w| = {scale}");
+    assert!(
+        diff <= 1e-5 * scale,
+        "max |w1 - w2| = {diff:e} > 1e-5 x {scale}"
+    );
+    assert_eq!(
+        log_steps(&d.join("one")).len(),
+        log_steps(&d.join("two")).len()
+    );
+    for ((s1, l1), (s2, l2)) in log_steps(&d.join("one"))
+        .iter()
+        .zip(log_steps(&d.join("two")))
+    {
+        assert_eq!(*s1, s2);
+        assert!(
+            (l1 - l2).abs() <= 1e-5 * l1.abs(),
+            "step {s1}: loss {l1} vs {l2}"
+        );
+    }
+}
+
+/// The pid of the child of `parent` whose environment holds `RANK=rank`.
+fn rank_pid(parent: u32, rank: usize) -> Option<u32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+        let stat = std::fs::read_to_string(e.path().join("stat")).ok()?;
+        let ppid: u32 = stat
+            .rsplit(')')
+            .next()?
+            .split_whitespace()
+            .nth(1)?
+            .parse()
+            .ok()?;
+        let env = std::fs::read(e.path().join("environ")).ok()?;
+        let want = format!("RANK={rank}");
+        (ppid == parent && env.split(|&b| b == 0).any(|v| v == want.as_bytes())).then_some(pid)
+    })
+}
+
+#[test]
+fn a_killed_rank_stops_the_group_naming_it_and_the_run_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("every.toml"), "checkpoint_every = 1\n").unwrap();
+    let data = dataset().to_string_lossy().into_owned();
+    let args = [
+        "train",
+        "--data",
+        &data,
+        "--preset",
+        "tiny",
+        "--stage",
+        "depth",
+        "--optimizer",
+        "sgd",
+        "--lr",
+        "0.01",
+        "--train-limit",
+        "16",
+        "--val-limit",
+        "4",
+        "--out",
+        "run",
+        "--epochs",
+        "40",
+        "--batch",
+        "2",
+        "--nproc",
+        "2",
+        "--config",
+        "every.toml",
+    ];
+    let launcher = Command::new(bin())
+        .args(args)
+        .current_dir(d)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once a few steps are checkpointed, kill rank 1.
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(d.join("run/log.jsonl")).map_or(0, |l| l.lines().count()) < 3 {
+        assert!(t0.elapsed().as_secs() < 120, "the group did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let victim = rank_pid(launcher.id(), 1).expect("rank 1 runs");
+    // SAFETY: sends SIGKILL to a child of the launcher this test started.
+    assert_eq!(unsafe { libc::kill(victim as i32, libc::SIGKILL) }, 0);
+    let out = launcher.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{err}");
+    assert!(!out.status.success());
+    assert!(err.contains("rank 1 of 2 was killed by signal 9"), "{err}");
+    assert!(
+        err.contains("rank 0 of 2:") && err.contains("failed"),
+        "rank 0 stops with an error: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        t0.elapsed().as_secs() < 60,
+        "the group took {:?} to stop",
+        t0.elapsed()
+    );
+    // The checkpoint is whole, and the group resumes from it.
+    let ck = depthfuse::checkpoint::resumable(&d.join("run/last")).expect("a checkpoint");
+    depthfuse::Completer::load(&ck, depthfuse::tch::Device::Cpu).unwrap();
+    let mut resume: Vec<&str> = args.to_vec();
+    let epochs = resume.len() - 7;
+    resume[epochs] = "2"; // --epochs 2
+    resume.push("--resume");
+    let out = run(d, &resume);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("resuming run at"), "{err}");
+}

@@ -270,7 +270,6 @@ pub fn run(opts: &Options, progress: &dyn Fn(&str)) -> Result<Report> {
     FUZZING.set(false);
     let _ = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| previous_hook(info)));
-    let _ = std::fs::remove_dir_all(&scratch);
     report.seconds = started.elapsed().as_secs_f64();
     Ok(report)
 }
@@ -283,7 +282,6 @@ pub fn run(opts: &Options, progress: &dyn Fn(&str)) -> Result<Report> {
 pub fn replay(name: &str, input: &Path) -> Result<Verdict> {
     let scratch = tempdir()?;
     let all = targets::all(&scratch.join("seeds"))?;
-    let _ = std::fs::remove_dir_all(&scratch);
     let target = all
         .iter()
         .find(|t| t.name == name)
@@ -348,16 +346,32 @@ fn write_input(dir: &Path, input: &Input) -> std::io::Result<()> {
     Ok(())
 }
 
-/// A fresh scratch folder under the system temp dir.
-fn tempdir() -> Result<PathBuf> {
+/// A scratch folder under the system temp dir, removed when dropped.
+struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn tempdir() -> Result<Scratch> {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
     let dir = std::env::temp_dir().join(format!(
         "depthfuse-fuzz-{}-{}",
         std::process::id(),
-        Instant::now().elapsed().as_nanos()
+        NEXT.fetch_add(1, Ordering::Relaxed)
     ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| depthfuse_core::Error::io(&dir, e))?;
-    Ok(dir)
+    Ok(Scratch(dir))
 }
 
 /// A mutant of `seed`: mostly one file's bytes changed, sometimes a file removed, emptied or

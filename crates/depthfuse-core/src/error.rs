@@ -9,12 +9,12 @@ pub type Result<T> = std::result::Result<T, Error>;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {os_error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
+        /// The underlying error (in the message, so not also a `source`: printed once).
+        os_error: std::io::Error,
     },
     /// A file exists but its content is not what it must be (corrupt PNG, wrong dtype, sizes...).
     #[error("{path}: {problem}")]
@@ -49,10 +49,10 @@ pub enum Error {
 
 impl Error {
     /// An [`Error::Io`] for `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, os_error: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            os_error,
         }
     }
     /// An [`Error::Format`] for `path`.
