@@ -32,6 +32,7 @@ fn libtorch_lib_dir() -> Option<PathBuf> {
 
 fn main() {
     println!("cargo:rerun-if-changed=src/ffi/autocast.cpp");
+    println!("cargo:rerun-if-changed=src/ffi/inference_mode.cpp");
     let Some(lib) = libtorch_lib_dir() else {
         panic!(
             "libtorch not found: run `make setup` (or set LIBTORCH, or VIRTUAL_ENV with torch installed)"
@@ -42,8 +43,10 @@ fn main() {
     cc::Build::new()
         .cpp(true)
         .file("src/ffi/autocast.cpp")
+        .file("src/ffi/inference_mode.cpp")
         .include(&include)
-        .flag("-std=c++17")
+        // libtorch 2.15's c10 headers need C++20.
+        .flag("-std=c++20")
         .warnings(false)
         .compile("depthfuse_autocast");
     // c10d (the distributed engine) is inside libtorch_cpu. Its Gloo header includes gloo's,
@@ -77,6 +80,35 @@ fn main() {
             "cargo:warning=no gloo headers at {}: distributed training is not built (run make setup)",
             gloo.display()
         );
+    }
+    // NCCL, for CUDA tensors: ProcessGroupNCCL's headers include CUDA's runtime headers.
+    println!("cargo:rerun-if-changed=src/ffi/distributed_nccl.cpp");
+    let nvidia = lib
+        .parent()
+        .and_then(|t| t.parent())
+        .map(|sp| sp.join("nvidia"));
+    let cuda_include = nvidia.as_ref().map(|n| n.join("cu13/include"));
+    let nccl_include = nvidia.as_ref().map(|n| n.join("nccl/include"));
+    match (cuda_include, nccl_include) {
+        (Some(cuda), Some(nccl))
+            if cuda.join("crt/host_config.h").is_file()
+                && nccl.join("nccl.h").is_file()
+                && lib.join("libtorch_cuda.so").exists() =>
+        {
+            dist.file("src/ffi/distributed_nccl.cpp")
+                .include(cuda)
+                .include(nccl)
+                .define("USE_C10D_NCCL", None)
+                .define("USE_CUDA", None)
+                .define("DEPTHFUSE_NCCL", None);
+            println!(
+                "cargo:rustc-link-arg=-Wl,-L{},--no-as-needed,-lc10_cuda,--as-needed",
+                lib.display()
+            );
+        }
+        _ => println!(
+            "cargo:warning=no CUDA/NCCL headers in the venv: distributed training on GPUs (NCCL) is not built"
+        ),
     }
     dist.compile("depthfuse_distributed");
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());

@@ -20,6 +20,15 @@ if ! .venv/bin/python -c "import torch, sys; sys.exit(torch.__version__.split('+
     .venv/bin/pip install --quiet --upgrade pip
     .venv/bin/pip install --quiet "torch==$TORCH_VERSION"
 fi
+# NCCL's c10d header includes CUDA's runtime headers, whose crt/ part is a package of its own.
+if [ ! -f .venv/lib/python*/site-packages/nvidia/cu13/include/crt/host_config.h ] 2>/dev/null \
+    && CUDA_RT=$(.venv/bin/pip show nvidia-cuda-runtime 2>/dev/null | sed -n 's/^Version: //p') \
+    && [ -n "$CUDA_RT" ]; then
+    echo "setup: installing the CUDA crt headers ($CUDA_RT) for the NCCL backend"
+    .venv/bin/pip install --quiet --no-deps "nvidia-cuda-crt==$CUDA_RT" \
+        || echo "setup: warning: no CUDA crt headers; multi-GPU training (NCCL) will not be built"
+fi
+
 # The torch wheel ships c10d's ProcessGroupGloo.hpp but not the gloo headers it includes; the
 # Horovod source release (on PyPI) vendors gloo (BSD). Only its headers are used, to compile
 # src/ffi/distributed.cpp against the Gloo inside libtorch_cpu. Without them depthfuse builds

@@ -95,11 +95,13 @@ pub fn train_step_seconds(
 }
 
 /// Milliseconds per batch-1 forward pass in eval mode.
-fn forward_ms(c: &Completer, h: i64, w: i64, device: Device) -> f64 {
+fn forward_ms(c: &mut Completer, h: i64, w: i64, device: Device) -> f64 {
+    // As eval and complete run a loaded checkpoint.
+    c.model.fold_batch_norm();
     let rgb = Tensor::rand([1, 3, h, w], (Kind::Float, device));
     let sparse = Tensor::rand([1, 1, h, w], (Kind::Float, device)) * 5.0;
     1e3 * time_it(2, 7, || {
-        let _ = tch::no_grad(|| c.forward(&rgb, &sparse, false));
+        let _ = crate::precision::inference_mode(|| c.forward(&rgb, &sparse, false));
     })
 }
 
@@ -165,7 +167,7 @@ pub fn run(
                     let mut times = Vec::new();
                     for &p in precisions {
                         c.precision = p;
-                        times.push(forward_ms(&c, h, w, device));
+                        times.push(forward_ms(&mut c, h, w, device));
                     }
                     println!(
                         "| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} |{}",

@@ -88,7 +88,8 @@ impl Completer {
         Ok(config)
     }
 
-    /// Loads a checkpoint folder written by [`Completer::save`].
+    /// Loads a checkpoint folder written by [`Completer::save`], for inference: BatchNorm is
+    /// folded into the convolutions ([`DepthModel::fold_batch_norm`]).
     pub fn load(dir: &Path, device: Device) -> Result<Self> {
         let config = Self::read_config(dir)?;
         let mut c = Completer::new(&config, device)?;
@@ -100,6 +101,8 @@ impl Completer {
             )));
         }
         c.load_weights(&weights)?;
+        // A loaded checkpoint is for inference (training resumes through `load_weights`).
+        c.model.fold_batch_norm();
         Ok(c)
     }
 
@@ -268,8 +271,9 @@ impl Completer {
                 .collect::<Vec<_>>(),
             0,
         );
-        let out =
-            tch::no_grad(|| self.forward(&rgb.to_device(device), &sparse.to_device(device), false));
+        let out = crate::precision::inference_mode(|| {
+            self.forward(&rgb.to_device(device), &sparse.to_device(device), false)
+        });
         (0..frames.len() as i64)
             .map(|i| tensor_to_depth(&out.get(i)))
             .collect()
@@ -286,7 +290,7 @@ impl Completer {
         let device = self.vs.device();
         let r = rgb_tensor(rgb).unsqueeze(0).to_device(device);
         let s = depth_tensor(sparse).unsqueeze(0).to_device(device);
-        let out = tch::no_grad(|| self.forward(&r, &s, false));
+        let out = crate::precision::inference_mode(|| self.forward(&r, &s, false));
         tensor_to_depth(&out.squeeze_dim(0))
     }
 }

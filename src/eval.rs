@@ -56,7 +56,7 @@ impl Predictor<'_> {
             Predictor::Network(c) if same_size && items.len() > 1 => {
                 let dev = c.vs.device();
                 let batch = collate(items)?;
-                let out = tch::no_grad(|| {
+                let out = crate::precision::inference_mode(|| {
                     c.forward(
                         &batch.rgb.to_device(dev),
                         &batch.sparse.to_device(dev),

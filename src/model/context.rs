@@ -42,6 +42,12 @@ impl ResUpProj {
         }
     }
 
+    fn fold_batch_norm(&mut self) {
+        for c in [&mut self.conv5, &mut self.conv3a, &mut self.conv3b] {
+            c.fold_batch_norm();
+        }
+    }
+
     /// Unpools `x` to `size`, concatenates `skip` (if any) and applies the block.
     pub fn forward_t(
         &self,
@@ -113,6 +119,13 @@ impl ContextNet {
             out,
             out_channels: cfg.out_channels,
         }
+    }
+
+    /// Folds every BatchNorm into its convolution for eval-mode forwards.
+    pub fn fold_batch_norm(&mut self) {
+        self.encoder.fold_batch_norm();
+        self.reduce.fold_batch_norm();
+        self.blocks.iter_mut().for_each(ResUpProj::fold_batch_norm);
     }
 
     /// Context features at the resolution of `x` (N, c_in, H, W).

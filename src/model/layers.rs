@@ -33,6 +33,8 @@ fn add_macs(n: u64) {
 pub struct Conv {
     inner: nn::Conv2D,
     per_output: u64,
+    stride: i64,
+    padding: i64,
 }
 
 /// torchvision's ResNet conv init: Kaiming normal, fan_out, ReLU gain (std sqrt(2 / fan_out),
@@ -78,6 +80,8 @@ impl Conv {
         Conv {
             inner: nn::conv2d(p, c_in, c_out, k, cfg),
             per_output: (c_in * k * k) as u64,
+            stride,
+            padding: k / 2,
         }
     }
 
@@ -93,6 +97,8 @@ impl Conv {
         Conv {
             inner: nn::conv2d(p, c_in, c_out, k, cfg),
             per_output: (c_in * k * k) as u64,
+            stride: 1,
+            padding: k / 2,
         }
     }
 
@@ -103,16 +109,34 @@ impl Conv {
         y
     }
 
+    /// The convolution with another weight and bias of the same shapes (BatchNorm folded in).
+    fn forward_with(&self, x: &Tensor, weight: &Tensor, bias: &Tensor) -> Tensor {
+        let y = x.conv2d(
+            weight,
+            Some(bias),
+            [self.stride, self.stride],
+            [self.padding, self.padding],
+            [1, 1],
+            1,
+        );
+        add_macs(y.numel() as u64 * self.per_output);
+        y
+    }
+
     /// The weight tensor (c_out, c_in, k, k).
     pub fn weight(&self) -> &Tensor {
         &self.inner.ws
     }
 }
 
+/// BatchNorm's epsilon (PyTorch's default), set explicitly so folding uses the same one.
+const BN_EPS: f64 = 1e-5;
+
 /// BatchNorm over `c` channels starting as the identity, as in PyTorch: weight 1, bias 0.
 /// (tch's `BatchNormConfig::default()` draws the weight uniformly in [0, 1].)
 pub fn batch_norm(p: nn::Path, c: i64) -> nn::BatchNorm {
     let cfg = nn::BatchNormConfig {
+        eps: BN_EPS,
         ws_init: Init::Const(1.0),
         bs_init: Init::Const(0.0),
         ..Default::default()
@@ -121,10 +145,15 @@ pub fn batch_norm(p: nn::Path, c: i64) -> nn::BatchNorm {
 }
 
 /// Conv followed by BatchNorm when enabled (the conv then has no bias, as in torchvision).
+/// For inference the BatchNorm can be folded into the convolution
+/// ([`ConvBn::fold_batch_norm`]): one convolution instead of a convolution and a pass over its
+/// output.
 #[derive(Debug)]
 pub struct ConvBn {
     conv: Conv,
     bn: Option<nn::BatchNorm>,
+    /// The folded weight and bias, used by eval-mode forwards once set.
+    folded: Option<(Tensor, Tensor)>,
 }
 
 impl ConvBn {
@@ -140,11 +169,48 @@ impl ConvBn {
     ) -> Self {
         let conv = Conv::new(p / names.0, c_in, c_out, k, stride, !batch_norm);
         let bn = batch_norm.then(|| self::batch_norm(p / names.1, c_out));
-        ConvBn { conv, bn }
+        Self::from_parts(conv, bn)
+    }
+
+    /// A convolution and the BatchNorm that follows it (made by [`batch_norm`]).
+    pub fn from_parts(conv: Conv, bn: Option<nn::BatchNorm>) -> Self {
+        ConvBn {
+            conv,
+            bn,
+            folded: None,
+        }
+    }
+
+    /// Folds the BatchNorm's current statistics and affine parameters into the convolution for
+    /// eval-mode forwards: w' = w g / sqrt(var + eps), b' = (b - mean) g / sqrt(var + eps) + beta.
+    /// The variables themselves are unchanged (training forwards and checkpoints use them); the
+    /// fold is a snapshot, to take again after the weights change.
+    pub fn fold_batch_norm(&mut self) {
+        let Some(bn) = &self.bn else { return };
+        tch::no_grad(|| {
+            let inv_std = (&bn.running_var + BN_EPS).rsqrt();
+            let scale = match &bn.ws {
+                Some(g) => g * &inv_std,
+                None => inv_std,
+            };
+            let weight = &self.conv.inner.ws * scale.view([-1, 1, 1, 1]);
+            let conv_bias = match &self.conv.inner.bs {
+                Some(b) => b.shallow_clone(),
+                None => bn.running_mean.zeros_like(),
+            };
+            let mut bias = (conv_bias - &bn.running_mean) * &scale;
+            if let Some(beta) = &bn.bs {
+                bias += beta;
+            }
+            self.folded = Some((weight.detach(), bias.detach()));
+        });
     }
 
     /// Conv then BatchNorm (in training mode when `train`).
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        if !train && let Some((w, b)) = &self.folded {
+            return self.conv.forward_with(x, w, b);
+        }
         let y = self.conv.forward(x);
         match &self.bn {
             Some(bn) => bn.forward_t(&y, train),

@@ -53,6 +53,17 @@ impl MaNet {
         }
     }
 
+    /// Folds every BatchNorm into its convolution for eval-mode forwards.
+    pub fn fold_batch_norm(&mut self) {
+        self.encoder.fold_batch_norm();
+        self.reduce.fold_batch_norm();
+        for b in &mut self.blocks {
+            for c in [&mut b.a5, &mut b.a3, &mut b.b5] {
+                c.fold_batch_norm();
+            }
+        }
+    }
+
     /// One-channel pre-activation output at the resolution of `x`.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         let (_, _, h, w) = x.size4().expect("4-d input");

@@ -101,6 +101,19 @@ const IMAGENET_MEAN: [f64; 3] = [0.485, 0.456, 0.406];
 const IMAGENET_STD: [f64; 3] = [0.229, 0.224, 0.225];
 
 impl DepthModel {
+    /// Folds every BatchNorm into the convolution before it, for eval-mode forwards (a snapshot
+    /// of the current weights; training forwards are unaffected). The sparse-conv depth network
+    /// and the fusion blocks have none.
+    pub fn fold_batch_norm(&mut self) {
+        match &mut self.net {
+            Net::TwoBranch { context, .. }
+            | Net::EarlyFu { context, .. }
+            | Net::Rgb { context, .. } => context.fold_batch_norm(),
+            Net::EarlyMa { net } => net.fold_batch_norm(),
+            Net::Sparse { .. } => {}
+        }
+    }
+
     /// Builds the network of `config` under `p`.
     ///
     /// # Errors

@@ -2,11 +2,11 @@
 //! `layer1.0.conv1`, `layer2.0.downsample.0`, ...), so a torchvision state_dict converted to
 //! safetensors loads by name. Returns the feature maps of every stage for skip connections.
 
-use super::layers::{Conv, KAIMING_FAN_OUT, batch_norm};
+use super::layers::{Conv, ConvBn, KAIMING_FAN_OUT, batch_norm};
 use crate::error::{Error, Result};
 use std::path::Path;
 use tch::Tensor;
-use tch::nn::{self, ModuleT};
+use tch::nn;
 
 /// Feature maps of the encoder stages.
 pub struct EncoderFeatures {
@@ -18,46 +18,38 @@ pub struct EncoderFeatures {
 
 #[derive(Debug)]
 struct Block {
-    conv1: Conv,
-    bn1: nn::BatchNorm,
-    conv2: Conv,
-    bn2: nn::BatchNorm,
+    conv1: ConvBn,
+    conv2: ConvBn,
     /// Bottleneck only.
-    conv3: Option<(Conv, nn::BatchNorm)>,
-    downsample: Option<(Conv, nn::BatchNorm)>,
+    conv3: Option<ConvBn>,
+    downsample: Option<ConvBn>,
 }
 
 impl Block {
     fn new(p: &nn::Path, c_in: i64, width: i64, stride: i64, bottleneck: bool) -> Self {
-        let bn = |name: &str, c| batch_norm(p / name, c);
-        // torchvision's init for every encoder conv.
-        let conv = |q: nn::Path, c_in, c_out, k, stride| {
-            Conv::with_init(q, c_in, c_out, k, stride, false, KAIMING_FAN_OUT)
+        // torchvision's init and names for every encoder conv and its BatchNorm (the
+        // variables are created conv first, as before, so a seed gives the same weights).
+        let conv_bn = |conv: nn::Path, bn: nn::Path, c_in, c_out, k, stride| {
+            let c = Conv::with_init(conv, c_in, c_out, k, stride, false, KAIMING_FAN_OUT);
+            ConvBn::from_parts(c, Some(batch_norm(bn, c_out)))
         };
         let c_out = if bottleneck { width * 4 } else { width };
         let downsample = (stride != 1 || c_in != c_out).then(|| {
             let d = p / "downsample";
-            (
-                conv(&d / "0", c_in, c_out, 1, stride),
-                batch_norm(&d / "1", c_out),
-            )
+            conv_bn(&d / "0", &d / "1", c_in, c_out, 1, stride)
         });
         if bottleneck {
             // torchvision v1.5: the stride sits on the 3x3 conv.
             Block {
-                conv1: conv(p / "conv1", c_in, width, 1, 1),
-                bn1: bn("bn1", width),
-                conv2: conv(p / "conv2", width, width, 3, stride),
-                bn2: bn("bn2", width),
-                conv3: Some((conv(p / "conv3", width, c_out, 1, 1), bn("bn3", c_out))),
+                conv1: conv_bn(p / "conv1", p / "bn1", c_in, width, 1, 1),
+                conv2: conv_bn(p / "conv2", p / "bn2", width, width, 3, stride),
+                conv3: Some(conv_bn(p / "conv3", p / "bn3", width, c_out, 1, 1)),
                 downsample,
             }
         } else {
             Block {
-                conv1: conv(p / "conv1", c_in, width, 3, stride),
-                bn1: bn("bn1", width),
-                conv2: conv(p / "conv2", width, width, 3, 1),
-                bn2: bn("bn2", width),
+                conv1: conv_bn(p / "conv1", p / "bn1", c_in, width, 3, stride),
+                conv2: conv_bn(p / "conv2", p / "bn2", width, width, 3, 1),
                 conv3: None,
                 downsample,
             }
@@ -65,24 +57,30 @@ impl Block {
     }
 
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
-        let mut y = self.bn1.forward_t(&self.conv1.forward(x), train).relu();
-        y = self.bn2.forward_t(&self.conv2.forward(&y), train);
-        if let Some((c3, b3)) = &self.conv3 {
-            y = b3.forward_t(&c3.forward(&y.relu()), train);
+        let mut y = self.conv1.forward_t(x, train).relu();
+        y = self.conv2.forward_t(&y, train);
+        if let Some(c3) = &self.conv3 {
+            y = c3.forward_t(&y.relu(), train);
         }
         let identity = match &self.downsample {
-            Some((c, b)) => b.forward_t(&c.forward(x), train),
+            Some(d) => d.forward_t(x, train),
             None => x.shallow_clone(),
         };
         (y + identity).relu()
+    }
+
+    fn fold_batch_norm(&mut self) {
+        self.conv1.fold_batch_norm();
+        self.conv2.fold_batch_norm();
+        self.conv3.iter_mut().for_each(ConvBn::fold_batch_norm);
+        self.downsample.iter_mut().for_each(ConvBn::fold_batch_norm);
     }
 }
 
 /// A torchvision-compatible ResNet without its classifier.
 #[derive(Debug)]
 pub struct ResNet {
-    conv1: Conv,
-    bn1: nn::BatchNorm,
+    stem: ConvBn,
     layers: [Vec<Block>; 4],
     /// Output channels of layer1..layer4.
     pub stage_channels: [i64; 4],
@@ -115,16 +113,28 @@ impl ResNet {
                 .collect()
         });
         ResNet {
-            conv1: Conv::with_init(p / "conv1", c_in, 64, 7, 2, false, KAIMING_FAN_OUT),
-            bn1: batch_norm(p / "bn1", 64),
+            stem: ConvBn::from_parts(
+                Conv::with_init(p / "conv1", c_in, 64, 7, 2, false, KAIMING_FAN_OUT),
+                Some(batch_norm(p / "bn1", 64)),
+            ),
             layers,
             stage_channels: widths.map(|w| w * expansion),
         }
     }
 
+    /// Folds every BatchNorm into its convolution for eval-mode forwards
+    /// ([`ConvBn::fold_batch_norm`]).
+    pub fn fold_batch_norm(&mut self) {
+        self.stem.fold_batch_norm();
+        self.layers
+            .iter_mut()
+            .flatten()
+            .for_each(Block::fold_batch_norm);
+    }
+
     /// The stem and the four stage outputs.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> EncoderFeatures {
-        let stem = self.bn1.forward_t(&self.conv1.forward(x), train).relu();
+        let stem = self.stem.forward_t(x, train).relu();
         let mut h = stem.max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
         let stages = std::array::from_fn(|i| {
             h = self.layers[i]

@@ -796,3 +796,76 @@ fn without_a_prior_every_variant_starts_at_a_constant_fraction_of_its_depth_unit
         }
     }
 }
+
+/// Folded BatchNorm computes what conv + BatchNorm computed, in eval mode, for every variant
+/// with BatchNorm (statistics and affine parameters set away from the identity first), and
+/// leaves training-mode forwards and the variables alone.
+#[test]
+fn folding_batch_norm_keeps_eval_outputs_and_the_variables() {
+    for variant in [
+        Variant::Inductive,
+        Variant::EarlyMa,
+        Variant::EarlyFu,
+        Variant::Late,
+    ] {
+        tch::manual_seed(3);
+        let mut c =
+            Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+        let vars = c.vs.variables();
+        // A BatchNorm is wherever a running_var is: its mean, weight and bias sit beside it.
+        let bn_prefixes: Vec<String> = vars
+            .keys()
+            .filter_map(|n| n.strip_suffix("running_var").map(str::to_string))
+            .collect();
+        assert!(
+            bn_prefixes.len() > 10,
+            "{variant}: {} BatchNorms",
+            bn_prefixes.len()
+        );
+        tch::no_grad(|| {
+            for (name, mut t) in vars {
+                let r = t.rand_like();
+                if name.ends_with("running_var") {
+                    t.copy_(&(r * 2.0 + 0.2));
+                } else if bn_prefixes.iter().any(|p| name.starts_with(p.as_str())) {
+                    t.copy_(&(r - 0.5));
+                }
+            }
+        });
+        let (rgb, sparse) = inputs(2, 40, 56, 5);
+        let eval = |c: &Completer| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
+        let before = eval(&c);
+        let vars_before: Vec<(String, Tensor)> =
+            c.vs.variables()
+                .into_iter()
+                .map(|(n, t)| (n, t.copy()))
+                .collect();
+        c.model.fold_batch_norm();
+        let after = eval(&c);
+        let diff = (&before - &after).abs().max().double_value(&[]);
+        let scale = before.abs().max().double_value(&[]);
+        assert!(
+            diff <= 1e-4 * scale,
+            "{variant}: folded differs by {diff} (scale {scale})"
+        );
+        for (name, t) in vars_before {
+            assert!(
+                c.vs.variables()[&name].equal(&t),
+                "{variant}: {name} changed"
+            );
+        }
+        // Training forwards use the variables, not the fold.
+        let train = |c: &Completer| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, true));
+        let unfolded =
+            Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+        tch::no_grad(|| {
+            for (name, mut t) in unfolded.vs.variables() {
+                t.copy_(&c.vs.variables()[&name]);
+            }
+        });
+        assert!(
+            train(&c).allclose(&train(&unfolded), 1e-6, 1e-6, false),
+            "{variant}"
+        );
+    }
+}
