@@ -656,11 +656,18 @@ fn launch_local(n: usize) -> Result<()> {
             _ => args.push(arg),
         }
     }
-    eprintln!("starting {n} ranks (gloo rendezvous at 127.0.0.1:{port})");
+    // The ranks share this machine's cores: give each its share of libtorch's threads (as
+    // torchrun does), unless the caller chose.
+    let threads = std::env::var("OMP_NUM_THREADS").unwrap_or_else(|_| {
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        (cores / n).max(1).to_string()
+    });
+    eprintln!("starting {n} ranks (gloo rendezvous at 127.0.0.1:{port}, {threads} threads each)");
     let mut children = Vec::new();
     for rank in 0..n {
         let child = std::process::Command::new(&exe)
             .args(&args)
+            .env("OMP_NUM_THREADS", &threads)
             .env("RANK", rank.to_string())
             .env("LOCAL_RANK", rank.to_string())
             .env("WORLD_SIZE", n.to_string())
