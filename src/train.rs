@@ -248,7 +248,6 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
     }
 }
 
-/// Writes `over` into `base`: objects key by key (recursively), anything else replaced.
 /// The dotted key of the first NaN or infinite float in a TOML value, if any.
 fn non_finite_key(v: &toml::Value, key: &str) -> Option<String> {
     let join = |k: &str| {
@@ -269,6 +268,7 @@ fn non_finite_key(v: &toml::Value, key: &str) -> Option<String> {
     }
 }
 
+/// Writes `over` into `base`: objects key by key (recursively), anything else replaced.
 fn merge_json(base: &mut serde_json::Value, over: serde_json::Value) {
     match (base, over) {
         (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
