@@ -346,3 +346,84 @@ impl Drop for ProcessGroup {
 
 /// DDP's default bucket size.
 pub const BUCKET_BYTES: usize = 25 << 20;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn launch(vars: &[(&str, &str)]) -> Result<Option<Launch>> {
+        Launch::from_vars(|k| {
+            vars.iter()
+                .find(|(n, _)| *n == k)
+                .map(|(_, v)| v.to_string())
+        })
+    }
+
+    #[test]
+    fn the_launch_environment_is_torchruns() {
+        assert_eq!(launch(&[]).unwrap(), None);
+        let l = launch(&[("WORLD_SIZE", "4"), ("RANK", "3"), ("MASTER_ADDR", "node0")])
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            l,
+            Launch {
+                rank: 3,
+                world_size: 4,
+                local_rank: 3,
+                master_addr: "node0".into(),
+                master_port: 29500
+            }
+        );
+        let l = launch(&[
+            ("WORLD_SIZE", "2"),
+            ("RANK", "1"),
+            ("LOCAL_RANK", "0"),
+            ("MASTER_PORT", "1234"),
+        ])
+        .unwrap()
+        .unwrap();
+        assert_eq!(
+            (l.local_rank, l.master_port, l.master_addr.as_str()),
+            (0, 1234, "127.0.0.1")
+        );
+        for (vars, says) in [
+            (&[("WORLD_SIZE", "2")][..], "RANK is not"),
+            (
+                &[("WORLD_SIZE", "2"), ("RANK", "2")][..],
+                "outside WORLD_SIZE=2",
+            ),
+            (
+                &[("WORLD_SIZE", "two"), ("RANK", "0")][..],
+                "WORLD_SIZE=two",
+            ),
+            (
+                &[("WORLD_SIZE", "2"), ("RANK", "0"), ("MASTER_PORT", "99999")][..],
+                "MASTER_PORT=99999",
+            ),
+        ] {
+            let err = launch(vars).unwrap_err().to_string();
+            assert!(err.contains(says), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_group_that_cannot_rendezvous_fails_naming_the_rank_and_address() {
+        // Rank 1 of 2 with nobody serving the store: the join times out with a clear error.
+        let l = Launch {
+            rank: 1,
+            world_size: 2,
+            local_rank: 1,
+            master_addr: "127.0.0.1".into(),
+            master_port: 9, // discard: nothing listens
+        };
+        let err = ProcessGroup::join(l, Device::Cpu, Duration::from_secs(2))
+            .err()
+            .expect("no store")
+            .to_string();
+        assert!(
+            err.contains("rank 1 of 2") && err.contains("127.0.0.1:9"),
+            "{err}"
+        );
+    }
+}

@@ -179,16 +179,8 @@ pub fn epoch_batches(
     shard: Shard,
 ) -> impl Iterator<Item = Result<Batch>> {
     let order = pipeline.order(epoch, shuffle, limit);
-    let global = batch_size * shard.world;
-    // Drop the ragged last batch in training, as PyTorch's drop_last: BatchNorm dislikes size 1.
-    let chunks: Vec<Vec<usize>> = order
-        .chunks(global)
-        .filter(|c| !shuffle || c.len() == global)
-        .map(|c| {
-            let lo = (shard.rank * batch_size).min(c.len());
-            c[lo..(lo + batch_size).min(c.len())].to_vec()
-        })
-        .filter(|c| !c.is_empty())
+    let chunks: Vec<Vec<usize>> = shard_batches(&order, batch_size, !shuffle, shard)
+        .into_iter()
         .skip(skip)
         .collect();
     let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Batch>>(1);
@@ -204,11 +196,58 @@ pub fn epoch_batches(
     rx.into_iter()
 }
 
+/// `shard`'s batches of `order`: global batches of `batch_size` x `shard.world` frames, the
+/// `shard.rank`-th slice of each. The ragged last global batch is dropped unless `keep_last`
+/// (as PyTorch's drop_last in training: BatchNorm dislikes a batch of one).
+pub fn shard_batches(
+    order: &[usize],
+    batch_size: usize,
+    keep_last: bool,
+    shard: Shard,
+) -> Vec<Vec<usize>> {
+    let global = batch_size * shard.world;
+    order
+        .chunks(global)
+        .filter(|c| keep_last || c.len() == global)
+        .map(|c| {
+            let lo = (shard.rank * batch_size).min(c.len());
+            c[lo..(lo + batch_size).min(c.len())].to_vec()
+        })
+        .filter(|c| !c.is_empty())
+        .collect()
+}
+
 /// Number of batches `epoch_batches` yields for `n` frames.
 pub fn batches_per_epoch(n: usize, batch_size: usize, shuffle: bool) -> usize {
     if shuffle {
         n / batch_size
     } else {
         n.div_ceil(batch_size)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rank_shards_are_disjoint_and_together_the_single_process_batches() {
+        let order: Vec<usize> = (0..23).rev().collect();
+        let whole = shard_batches(&order, 6, false, Shard::WHOLE);
+        // 23 frames in batches of 6: three batches, the ragged 5 dropped.
+        assert_eq!(whole.len(), 3);
+        assert_eq!(whole[0], vec![22, 21, 20, 19, 18, 17]);
+        let ranks: Vec<Vec<Vec<usize>>> = (0..3)
+            .map(|rank| shard_batches(&order, 2, false, Shard { rank, world: 3 }))
+            .collect();
+        for (step, batch) in whole.iter().enumerate() {
+            // Step k of the ranks, in rank order, is step k of one process with 3x the batch.
+            let joined: Vec<usize> = ranks.iter().flat_map(|r| r[step].clone()).collect();
+            assert_eq!(&joined, batch);
+        }
+        assert!(ranks.iter().all(|r| r.len() == whole.len()));
+        // Evaluation keeps the ragged end: the last rank may get a short or no slice.
+        let tail = shard_batches(&order, 2, true, Shard { rank: 2, world: 3 });
+        assert_eq!(tail.last().unwrap(), &vec![0]);
     }
 }

@@ -117,6 +117,22 @@ pub fn cpu_has_bf16() -> bool {
     }
 }
 
+/// Runs `f` under libtorch's inference mode (`torch.inference_mode()`: no autograd graph and
+/// no version counters; src/ffi/inference_mode.cpp), for eval and completion. Tensors made
+/// inside cannot take part in a later backward pass.
+pub fn inference_mode<T>(f: impl FnOnce() -> T) -> T {
+    struct Guard(*mut std::ffi::c_void);
+    impl Drop for Guard {
+        fn drop(&mut self) {
+            // SAFETY: the guard came from depthfuse_inference_mode_enter on this thread.
+            unsafe { depthfuse_inference_mode_exit(self.0) }
+        }
+    }
+    // SAFETY: returns a new guard; dropped (left) on this thread when `f` returns or unwinds.
+    let _guard = Guard(unsafe { depthfuse_inference_mode_enter() });
+    f()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,20 +204,4 @@ mod tests {
             assert_eq!(Precision::parse(&p.to_string(), cpu), Ok(p));
         }
     }
-}
-
-/// Runs `f` under libtorch's inference mode (`torch.inference_mode()`: no autograd graph and
-/// no version counters; src/ffi/inference_mode.cpp), for eval and completion. Tensors made
-/// inside cannot take part in a later backward pass.
-pub fn inference_mode<T>(f: impl FnOnce() -> T) -> T {
-    struct Guard(*mut std::ffi::c_void);
-    impl Drop for Guard {
-        fn drop(&mut self) {
-            // SAFETY: the guard came from depthfuse_inference_mode_enter on this thread.
-            unsafe { depthfuse_inference_mode_exit(self.0) }
-        }
-    }
-    // SAFETY: returns a new guard; dropped (left) on this thread when `f` returns or unwinds.
-    let _guard = Guard(unsafe { depthfuse_inference_mode_enter() });
-    f()
 }
