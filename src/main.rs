@@ -634,6 +634,9 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// Set by `--nproc` in its ranks' environment: the launcher's pid.
+const NPROC_PARENT: &str = "DEPTHFUSE_NPROC_PARENT";
+
 /// `train --nproc N`: runs this same command as N worker processes on this machine (ranks 0..N,
 /// a free local port for the rendezvous), as torchrun would, and waits for them. When one fails,
 /// the others are stopped, and the error names the rank.
@@ -668,6 +671,7 @@ fn launch_local(n: usize) -> Result<()> {
         let child = std::process::Command::new(&exe)
             .args(&args)
             .env("OMP_NUM_THREADS", &threads)
+            .env(NPROC_PARENT, std::process::id().to_string())
             .env("RANK", rank.to_string())
             .env("LOCAL_RANK", rank.to_string())
             .env("WORLD_SIZE", n.to_string())
@@ -728,6 +732,20 @@ fn train(a: TrainArgs) -> Result<()> {
         }
         if n > 1 {
             return launch_local(n);
+        }
+    }
+    if let Some(parent) = std::env::var(NPROC_PARENT)
+        .ok()
+        .and_then(|p| p.parse::<i32>().ok())
+    {
+        // A rank started by --nproc dies with its launcher (a killed launcher leaves no
+        // orphaned group training on).
+        // SAFETY: prctl(PR_SET_PDEATHSIG) only sets this process's parent-death signal.
+        unsafe {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            if libc::getppid() != parent {
+                std::process::exit(1);
+            }
         }
     }
     let launch = depthfuse::distributed::Launch::from_env()?.filter(|l| l.world_size > 1);
