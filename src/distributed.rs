@@ -198,24 +198,25 @@ impl ProcessGroup {
         tensors.iter().map(|t| t.as_ptr() as *mut c_void).collect()
     }
 
+    /// Runs one C collective, handing it an error buffer of ERR_LEN bytes; a non-zero return
+    /// becomes an error naming `what` and this rank.
+    fn collective(&self, what: &str, call: impl FnOnce(*mut c_char, c_int) -> c_int) -> Result<()> {
+        let mut err = vec![0u8; ERR_LEN];
+        let rc = call(err.as_mut_ptr() as *mut c_char, ERR_LEN as c_int);
+        self.check(rc, what, &err)
+    }
+
     /// Sums each tensor over the ranks, in place.
     ///
     /// # Errors
     /// A peer that died or timed out.
     pub fn all_reduce_sum(&self, tensors: &[Tensor]) -> Result<()> {
         let ptrs = Self::pointers(tensors);
-        let mut err = vec![0u8; ERR_LEN];
-        // SAFETY: live tensor handles for the duration of the call; the buffer is ERR_LEN bytes.
-        let rc = unsafe {
-            depthfuse_dist_allreduce_sum(
-                self.handle,
-                ptrs.as_ptr(),
-                ptrs.len() as c_int,
-                err.as_mut_ptr() as *mut c_char,
-                ERR_LEN as c_int,
-            )
-        };
-        self.check(rc, "all-reduce", &err)
+        let n = ptrs.len() as c_int;
+        // SAFETY: live tensor handles for the duration of the call; `err` holds `len` bytes.
+        self.collective("all-reduce", |err, len| unsafe {
+            depthfuse_dist_allreduce_sum(self.handle, ptrs.as_ptr(), n, err, len)
+        })
     }
 
     /// Copies each tensor from rank `root` to every rank, in place.
@@ -224,19 +225,11 @@ impl ProcessGroup {
     /// A peer that died or timed out.
     pub fn broadcast(&self, tensors: &[Tensor], root: usize) -> Result<()> {
         let ptrs = Self::pointers(tensors);
-        let mut err = vec![0u8; ERR_LEN];
+        let n = ptrs.len() as c_int;
         // SAFETY: as all_reduce_sum.
-        let rc = unsafe {
-            depthfuse_dist_broadcast(
-                self.handle,
-                ptrs.as_ptr(),
-                ptrs.len() as c_int,
-                root as c_int,
-                err.as_mut_ptr() as *mut c_char,
-                ERR_LEN as c_int,
-            )
-        };
-        self.check(rc, "broadcast", &err)
+        self.collective("broadcast", |err, len| unsafe {
+            depthfuse_dist_broadcast(self.handle, ptrs.as_ptr(), n, root as c_int, err, len)
+        })
     }
 
     /// Waits for every rank.
@@ -244,16 +237,10 @@ impl ProcessGroup {
     /// # Errors
     /// A peer that died or timed out.
     pub fn barrier(&self) -> Result<()> {
-        let mut err = vec![0u8; ERR_LEN];
-        // SAFETY: the buffer is ERR_LEN bytes.
-        let rc = unsafe {
-            depthfuse_dist_barrier(
-                self.handle,
-                err.as_mut_ptr() as *mut c_char,
-                ERR_LEN as c_int,
-            )
-        };
-        self.check(rc, "barrier", &err)
+        // SAFETY: `err` holds `len` bytes.
+        self.collective("barrier", |err, len| unsafe {
+            depthfuse_dist_barrier(self.handle, err, len)
+        })
     }
 
     /// Sums `tensors` over the ranks in buckets of about `bucket_bytes`, as DDP does: each

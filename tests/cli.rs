@@ -9,34 +9,38 @@ fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_depthfuse")
 }
 
-fn run(dir: &Path, args: &[&str]) -> Output {
+fn joined(args: &[impl AsRef<str>]) -> String {
+    args.iter().map(AsRef::as_ref).collect::<Vec<_>>().join(" ")
+}
+
+fn run(dir: &Path, args: &[impl AsRef<str>]) -> Output {
     let out = Command::new(bin())
-        .args(args)
+        .args(args.iter().map(AsRef::as_ref))
         .current_dir(dir)
         .output()
         .expect("binary runs");
     eprintln!(
         "$ (cd {}) depthfuse {}\n--- stdout\n{}--- stderr\n{}",
         dir.display(),
-        args.join(" "),
+        joined(args),
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
     out
 }
 
-fn ok(dir: &Path, args: &[&str]) -> String {
+fn ok(dir: &Path, args: &[impl AsRef<str>]) -> String {
     let out = run(dir, args);
-    assert!(out.status.success(), "depthfuse {} failed", args.join(" "));
+    assert!(out.status.success(), "depthfuse {} failed", joined(args));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-fn fails(dir: &Path, args: &[&str]) -> String {
+fn fails(dir: &Path, args: &[impl AsRef<str>]) -> String {
     let out = run(dir, args);
     assert!(
         !out.status.success(),
         "depthfuse {} should fail",
-        args.join(" ")
+        joined(args)
     );
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(
@@ -64,27 +68,34 @@ fn dataset() -> &'static Path {
     })
 }
 
-fn tiny_train(dir: &Path, out: &str, extra: &[&str]) -> Output {
+/// `train --data DATASET RECIPE... --out OUT EXTRA...` on the shared dataset.
+fn train_args(recipe: &[&str], out: &str, extra: &[&str]) -> Vec<String> {
     let data = dataset().to_string_lossy().into_owned();
-    let mut args = vec![
-        "train",
-        "--data",
-        &data,
-        "--preset",
-        "tiny",
-        "--epochs",
-        "2",
-        "--batch",
-        "4",
-        "--optimizer",
-        "adam",
-        "--lr",
-        "0.002",
-        "--out",
-        out,
-    ];
-    args.extend_from_slice(extra);
-    run(dir, &args)
+    ["train", "--data", &data]
+        .iter()
+        .chain(recipe)
+        .chain(&["--out", out])
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// The tiny network's recipe of most training tests (without its length).
+const TINY: [&str; 8] = [
+    "--preset",
+    "tiny",
+    "--batch",
+    "4",
+    "--optimizer",
+    "adam",
+    "--lr",
+    "0.002",
+];
+
+fn tiny_train(dir: &Path, out: &str, extra: &[&str]) -> Output {
+    let mut recipe = TINY.to_vec();
+    recipe.extend(["--epochs", "2"]);
+    run(dir, &train_args(&recipe, out, extra))
 }
 
 fn log_steps(run: &Path) -> Vec<(u64, f64)> {
@@ -1024,32 +1035,9 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
     let d = dir.path();
     // A checkpoint after every step, so many kills land inside a checkpoint write.
     std::fs::write(d.join("every.toml"), "checkpoint_every = 1\n").unwrap();
-    let data = dataset().to_string_lossy().into_owned();
-    let args = |out: &'static str| -> Vec<String> {
-        [
-            "train",
-            "--data",
-            &data,
-            "--preset",
-            "tiny",
-            "--epochs",
-            "10",
-            "--batch",
-            "4",
-            "--optimizer",
-            "adam",
-            "--lr",
-            "0.002",
-            "--config",
-            "every.toml",
-            "--out",
-            out,
-            "--resume",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect()
-    };
+    let mut recipe = TINY.to_vec();
+    recipe.extend(["--epochs", "10", "--config", "every.toml"]);
+    let args = |out: &str| train_args(&recipe, out, &["--resume"]);
     let reference = Command::new(bin())
         .args(args("full"))
         .current_dir(d)
@@ -1312,29 +1300,23 @@ fn a_full_or_read_only_disk_fails_naming_the_path_and_keeps_the_previous_files()
 /// `train --stage depth` (the sparse-conv network: no BatchNorm, so a step on two replicas is the
 /// same arithmetic as one step on both batches) on 16 frames with plain SGD.
 fn depth_run(d: &Path, out: &str, extra: &[&str]) -> Output {
-    let data = dataset().to_string_lossy().into_owned();
-    let mut args = vec![
-        "train",
-        "--data",
-        &data,
-        "--preset",
-        "tiny",
-        "--stage",
-        "depth",
-        "--optimizer",
-        "sgd",
-        "--lr",
-        "0.01",
-        "--train-limit",
-        "16",
-        "--val-limit",
-        "4",
-        "--out",
-        out,
-    ];
-    args.extend_from_slice(extra);
-    run(d, &args)
+    run(d, &train_args(&DEPTH, out, extra))
 }
+
+const DEPTH: [&str; 12] = [
+    "--preset",
+    "tiny",
+    "--stage",
+    "depth",
+    "--optimizer",
+    "sgd",
+    "--lr",
+    "0.01",
+    "--train-limit",
+    "16",
+    "--val-limit",
+    "4",
+];
 
 fn weights(path: &Path) -> Vec<(String, depthfuse::tch::Tensor)> {
     let mut w = depthfuse::tch::Tensor::read_safetensors(path).unwrap();
@@ -1414,34 +1396,8 @@ fn a_killed_rank_stops_the_group_naming_it_and_the_run_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     std::fs::write(d.join("every.toml"), "checkpoint_every = 1\n").unwrap();
-    let data = dataset().to_string_lossy().into_owned();
-    let args = [
-        "train",
-        "--data",
-        &data,
-        "--preset",
-        "tiny",
-        "--stage",
-        "depth",
-        "--optimizer",
-        "sgd",
-        "--lr",
-        "0.01",
-        "--train-limit",
-        "16",
-        "--val-limit",
-        "4",
-        "--out",
-        "run",
-        "--epochs",
-        "40",
-        "--batch",
-        "2",
-        "--nproc",
-        "2",
-        "--config",
-        "every.toml",
-    ];
+    let group = ["--batch", "2", "--nproc", "2", "--config", "every.toml"];
+    let args = train_args(&DEPTH, "run", &[&["--epochs", "40"], &group[..]].concat());
     let launcher = Command::new(bin())
         .args(args)
         .current_dir(d)
@@ -1475,12 +1431,34 @@ fn a_killed_rank_stops_the_group_naming_it_and_the_run_resumes() {
     // The checkpoint is whole, and the group resumes from it.
     let ck = depthfuse::checkpoint::resumable(&d.join("run/last")).expect("a checkpoint");
     depthfuse::Completer::load(&ck, depthfuse::tch::Device::Cpu).unwrap();
-    let mut resume: Vec<&str> = args.to_vec();
-    let epochs = resume.len() - 7;
-    resume[epochs] = "2"; // --epochs 2
-    resume.push("--resume");
+    let resume = train_args(
+        &DEPTH,
+        "run",
+        &[&["--epochs", "2"], &group[..], &["--resume"]].concat(),
+    );
     let out = run(d, &resume);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("resuming run at"), "{err}");
+}
+
+#[test]
+fn nproc_refuses_zero_and_a_launch_it_did_not_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let err = fails(d, &train_args(&DEPTH, "run", &["--nproc", "0"]));
+    assert!(err.contains("--nproc must be at least 1"), "{err}");
+    let out = Command::new(bin())
+        .args(train_args(&DEPTH, "run", &["--nproc", "2"]))
+        .env("WORLD_SIZE", "2")
+        .env("RANK", "0")
+        .current_dir(d)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("leave it out under torchrun"),
+        "{err}"
+    );
+    assert!(!d.join("run").exists(), "nothing written");
 }

@@ -521,26 +521,10 @@ pub fn fix_png_crcs(b: &mut [u8]) {
         let Some(end) = (at + 8).checked_add(len).filter(|&e| e + 4 <= b.len()) else {
             return;
         };
-        let crc = crc32(&b[at + 4..end]);
+        let crc = crc32fast::hash(&b[at + 4..end]);
         b[end..end + 4].copy_from_slice(&crc.to_be_bytes());
         at = end + 4;
     }
-}
-
-/// CRC-32 (ISO 3309, as PNG uses), bitwise.
-pub fn crc32(data: &[u8]) -> u32 {
-    let mut c = 0xffff_ffffu32;
-    for &byte in data {
-        c ^= byte as u32;
-        for _ in 0..8 {
-            c = if c & 1 != 0 {
-                0xedb8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
 }
 
 #[cfg(test)]
@@ -548,11 +532,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn crc32_matches_the_standard_check_value() {
-        // The CRC-32 check value of "123456789" (every CRC catalogue lists it).
-        assert_eq!(crc32(b"123456789"), 0xcbf4_3926);
-        // The IEND chunk every PNG ends with: CRC AE 42 60 82.
-        assert_eq!(crc32(b"IEND"), 0xae42_6082);
+    fn fixing_crcs_restores_a_png_whose_checksums_were_zeroed() {
+        let img =
+            ::image::RgbImage::from_fn(5, 3, |x, y| ::image::Rgb([x as u8 * 40, y as u8 * 80, 7]));
+        let mut png = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut png),
+            ::image::ImageFormat::Png,
+        )
+        .unwrap();
+        let mut broken = png.clone();
+        // Zero every chunk's CRC (IHDR's sits at 29..33, IEND's in the last 4 bytes).
+        for range in [29..33, png.len() - 4..png.len()] {
+            broken[range].fill(0);
+        }
+        assert_ne!(broken, png);
+        fix_png_crcs(&mut broken);
+        assert_eq!(broken, png);
     }
 
     #[test]

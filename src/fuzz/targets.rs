@@ -193,9 +193,9 @@ fn check_intrinsics_value(k: &Intrinsics) -> std::result::Result<(), String> {
 }
 
 /// Opens a split and reads every frame; any frame error is the verdict.
-fn read_dataset(
+fn read_dataset<D: Dataset>(
     dir: &Path,
-    open: impl Fn(&Path, Split) -> depthfuse_core::Result<Box<dyn Dataset>>,
+    open: impl Fn(&Path, Split) -> depthfuse_core::Result<D>,
     splits: &[Split],
 ) -> Check {
     for &split in splits {
@@ -407,11 +407,7 @@ fn h5_seeds(dir: &Path) -> Result<Vec<Input>> {
 }
 
 fn check_nyu(dir: &Path) -> Check {
-    read_dataset(
-        dir,
-        |d, s| NyuDataset::open(d, s).map(|ds| Box::new(ds) as Box<dyn Dataset>),
-        &[Split::Train],
-    )
+    read_dataset(dir, NyuDataset::open, &[Split::Train])
 }
 
 // ---- KITTI ----
@@ -461,11 +457,7 @@ fn kitti_tree(root: &Path) -> Result<Input> {
 }
 
 fn check_kitti(dir: &Path) -> Check {
-    read_dataset(
-        dir,
-        |d, s| KittiDataset::open(d, s).map(|ds| Box::new(ds) as Box<dyn Dataset>),
-        &[Split::Train],
-    )
+    read_dataset(dir, KittiDataset::open, &[Split::Train])
 }
 
 /// `val_selection_cropped` with one frame and its intrinsics file.
@@ -486,11 +478,7 @@ fn kitti_selection(root: &Path) -> Result<Input> {
 }
 
 fn check_kitti_selection(dir: &Path) -> Check {
-    read_dataset(
-        dir,
-        |d, s| KittiDataset::open(d, s).map(|ds| Box::new(ds) as Box<dyn Dataset>),
-        &[Split::Val],
-    )
+    read_dataset(dir, KittiDataset::open, &[Split::Val])
 }
 
 // ---- folder ----
@@ -517,11 +505,7 @@ fn folder_seed(root: &Path) -> Result<Input> {
 }
 
 fn check_folder(dir: &Path) -> Check {
-    read_dataset(
-        dir,
-        |d, s| FolderDataset::open(d, s).map(|ds| Box::new(ds) as Box<dyn Dataset>),
-        &[Split::Train, Split::Val],
-    )
+    read_dataset(dir, FolderDataset::open, &[Split::Train, Split::Val])
 }
 
 // ---- text files and specs ----
