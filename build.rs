@@ -33,6 +33,7 @@ fn libtorch_lib_dir() -> Option<PathBuf> {
 fn main() {
     println!("cargo:rerun-if-changed=src/ffi/autocast.cpp");
     println!("cargo:rerun-if-changed=src/ffi/inference_mode.cpp");
+    println!("cargo:rerun-if-changed=src/ffi/profiler.cpp");
     let Some(lib) = libtorch_lib_dir() else {
         panic!(
             "libtorch not found: run `make setup` (or set LIBTORCH, or VIRTUAL_ENV with torch installed)"
@@ -44,6 +45,7 @@ fn main() {
         .cpp(true)
         .file("src/ffi/autocast.cpp")
         .file("src/ffi/inference_mode.cpp")
+        .file("src/ffi/profiler.cpp")
         .include(&include)
         // libtorch 2.15's c10 headers need C++20.
         .flag("-std=c++20")

@@ -12,6 +12,7 @@ use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::TransformConfig;
 use depthfuse_core::synth::{SceneKind, SynthConfig};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 use tch::{Device, Kind, Tensor};
@@ -48,6 +49,48 @@ fn time_it(warmup: usize, reps: usize, mut f: impl FnMut()) -> f64 {
     times[times.len() / 2]
 }
 
+/// Profiles 3 more calls of `f` (after the timing's warm-up) when `dir` is set: prints the
+/// operators with the most self time and writes `dir/<label>.trace.json` (Chrome trace) and
+/// `dir/<label>.ops.csv` (self time per operator and input shapes, per call).
+fn profile_row(dir: Option<&Path>, label: &str, mut f: impl FnMut()) -> Result<()> {
+    let Some(dir) = dir else { return Ok(()) };
+    const REPS: usize = 3;
+    let trace = dir.join(format!("{label}.trace.json"));
+    // Written beside its final name, then renamed: a stopped run leaves no half trace.
+    let partial = dir.join(format!("{label}.trace.json.tmp"));
+    let t = Instant::now();
+    let ((), events) = crate::profile::profile(Some(&partial), || {
+        for _ in 0..REPS {
+            f();
+        }
+    })?;
+    let total = t.elapsed().as_nanos() as u64;
+    std::fs::rename(&partial, &trace).map_err(|e| {
+        crate::Error::Invalid(format!("the profiler's trace {}: {e}", partial.display()))
+    })?;
+    let by_shape = crate::profile::self_times(&events, true);
+    let mut csv = String::from("operator,input_shapes,calls_per_step,self_ms_per_step\n");
+    for r in &by_shape {
+        csv.push_str(&format!(
+            "{},\"{}\",{},{:.4}\n",
+            r.name,
+            r.shapes,
+            r.calls as f64 / REPS as f64,
+            r.self_ns as f64 / 1e6 / REPS as f64
+        ));
+    }
+    let csv_path = dir.join(format!("{label}.ops.csv"));
+    depthfuse_core::image::write_atomic(&csv_path, csv.as_bytes())?;
+    println!(
+        "\n### profile: {label} ({:.1} ms per call under the profiler; {} and {})\n{}",
+        total as f64 / 1e6 / REPS as f64,
+        trace.display(),
+        csv_path.display(),
+        crate::profile::table(&crate::profile::self_times(&events, false), total, REPS, 12)
+    );
+    Ok(())
+}
+
 /// Which rows to run: every filter that is set must match.
 #[derive(Clone, Debug, Default)]
 pub struct Filter {
@@ -67,7 +110,8 @@ impl Filter {
     }
 }
 
-/// Seconds per training step of `variant` (`preset`) at batch `batch`, `h` x `w`, `precision`.
+/// Seconds per training step of `variant` (`preset`) at batch `batch`, `h` x `w`, `precision`
+/// (profiled into `profile` when set, see [`profile_row`]).
 #[allow(clippy::too_many_arguments)]
 pub fn train_step_seconds(
     variant: Variant,
@@ -77,6 +121,7 @@ pub fn train_step_seconds(
     w: i64,
     device: Device,
     precision: Precision,
+    profile: Option<&Path>,
 ) -> Result<f64> {
     tch::manual_seed(0);
     let c =
@@ -88,21 +133,36 @@ pub fn train_step_seconds(
         * Tensor::rand([batch, 1, h, w], (Kind::Float, device))
             .lt(0.01)
             .to_kind(Kind::Float);
-    Ok(time_it(2, 5, || {
+    let mut step = || {
         let loss = masked_l1(&c.forward(&rgb, &sparse, true), &gt);
         opt.backward_step(&loss, 1e-4);
-    }))
+    };
+    let seconds = time_it(2, 5, &mut step);
+    let label = format!("train-{variant}-{preset:?}-b{batch}-{h}x{w}-{precision}");
+    profile_row(profile, &label, step)?;
+    Ok(seconds)
 }
 
-/// Milliseconds per batch-1 forward pass in eval mode.
-fn forward_ms(c: &mut Completer, h: i64, w: i64, device: Device) -> f64 {
+/// Milliseconds per batch-1 forward pass in eval mode (profiled into `profile` under `label`
+/// when set).
+fn forward_ms(
+    c: &mut Completer,
+    h: i64,
+    w: i64,
+    device: Device,
+    profile: Option<&Path>,
+    label: &str,
+) -> Result<f64> {
     // As eval and complete run a loaded checkpoint.
     c.model.fold_batch_norm();
     let rgb = Tensor::rand([1, 3, h, w], (Kind::Float, device));
     let sparse = Tensor::rand([1, 1, h, w], (Kind::Float, device)) * 5.0;
-    1e3 * time_it(2, 7, || {
+    let forward = || {
         let _ = crate::precision::inference_mode(|| c.forward(&rgb, &sparse, false));
-    })
+    };
+    let ms = 1e3 * time_it(2, 7, forward);
+    profile_row(profile, label, forward)?;
+    Ok(ms)
 }
 
 /// One timing per precision, `| a | b | b/a |` (the ratio only for two).
@@ -128,12 +188,13 @@ fn header(unit: &str, precisions: &[Precision]) -> (String, String) {
 }
 
 /// Prints the tables for `target`, each timing at every precision of `precisions` side by side,
-/// for the rows `filter` keeps.
+/// for the rows `filter` keeps; profiles the network rows into `profile` when set.
 pub fn run(
     target: Target,
     device: Device,
     precisions: &[Precision],
     filter: &Filter,
+    profile: Option<&Path>,
 ) -> anyhow::Result<()> {
     let all = target == Target::All;
     println!(
@@ -167,7 +228,8 @@ pub fn run(
                     let mut times = Vec::new();
                     for &p in precisions {
                         c.precision = p;
-                        times.push(forward_ms(&mut c, h, w, device));
+                        let label = format!("forward-{variant}-{preset:?}-{h}x{w}-{p}");
+                        times.push(forward_ms(&mut c, h, w, device, profile, &label)?);
                     }
                     println!(
                         "| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} |{}",
@@ -198,7 +260,7 @@ pub fn run(
             }
             let times = precisions
                 .iter()
-                .map(|&p| train_step_seconds(variant, preset, batch, th, tw, device, p))
+                .map(|&p| train_step_seconds(variant, preset, batch, th, tw, device, p, profile))
                 .collect::<Result<Vec<f64>>>()?;
             let last = *times.last().expect("at least one precision");
             println!(

@@ -44,6 +44,7 @@ pub mod model;
 pub mod models;
 pub mod optim;
 pub mod precision;
+pub mod profile;
 pub mod reproduce;
 pub mod train;
 pub mod ui;

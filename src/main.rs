@@ -359,6 +359,11 @@ struct BenchArgs {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Also profile each network row (3 more calls under libtorch's operator profiler): print
+    /// the operators that take the time, and write a Chrome trace and a CSV of self time per
+    /// operator and input shapes per row into this folder.
+    #[arg(long)]
+    profile: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -624,7 +629,11 @@ fn run(cli: Cli) -> Result<()> {
                 preset: a.preset,
                 size,
             };
-            bench::run(a.target, device, &precisions, &filter)
+            if let Some(dir) = &a.profile {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+            }
+            bench::run(a.target, device, &precisions, &filter, a.profile.as_deref())
         }
         Command::Info(a) => {
             let (h, w) = app::parse_size(&a.size)?;

@@ -1462,3 +1462,69 @@ fn nproc_refuses_zero_and_a_launch_it_did_not_start() {
     );
     assert!(!d.join("run").exists(), "nothing written");
 }
+
+/// `bench --profile` prints the operators that take the time and writes a Chrome trace and a
+/// CSV of self time per operator and input shapes; a profile folder that cannot be made fails.
+#[test]
+fn bench_profiles_a_network_row_into_a_trace_and_a_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "bench",
+        "model",
+        "--variant",
+        "sparse",
+        "--preset",
+        "small",
+        "--size",
+        "228x304",
+        "--precision",
+        "fp32",
+        "--profile",
+        "prof",
+    ];
+    let out = ok(dir.path(), &args);
+    assert!(
+        out.contains("### profile: forward-sparse-Small-228x304-fp32"),
+        "{out}"
+    );
+    assert!(out.contains("| aten::"), "{out}");
+    let label = dir.path().join("prof/forward-sparse-Small-228x304-fp32");
+    let trace = std::fs::read_to_string(label.with_extension("trace.json")).unwrap();
+    let trace: serde_json::Value = serde_json::from_str(&trace).unwrap();
+    let names: Vec<&str> = trace["traceEvents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|e| e["name"].as_str())
+        .collect();
+    assert!(names.contains(&"aten::conv2d"), "{names:?}");
+    let csv = std::fs::read_to_string(label.with_extension("ops.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("operator,input_shapes,calls_per_step,self_ms_per_step")
+    );
+    // The sparse network's five sparse convolutions and its head, once per forward.
+    let convs: f64 = lines
+        .filter(|l| l.starts_with("aten::conv2d,\"[1,"))
+        .map(|l| l.rsplit(',').nth(1).unwrap().parse::<f64>().unwrap())
+        .sum();
+    assert_eq!(convs, 6.0, "{csv}");
+    let mut files: Vec<String> = std::fs::read_dir(dir.path().join("prof"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "forward-sparse-Small-228x304-fp32.ops.csv",
+            "forward-sparse-Small-228x304-fp32.trace.json"
+        ]
+    );
+    std::fs::write(dir.path().join("file"), "").unwrap();
+    let mut bad = args.to_vec();
+    *bad.last_mut().unwrap() = "file/prof";
+    let err = fails(dir.path(), &bad);
+    assert!(err.contains("file/prof"), "{err}");
+}

@@ -3,7 +3,7 @@
 //! conv to the context features, brought to the input resolution.
 
 use super::ContextConfig;
-use super::layers::{Conv, ConvBn};
+use super::layers::{Conv, ConvBn, cat_channels, in_nhwc};
 use super::resnet::ResNet;
 use tch::Tensor;
 use tch::nn;
@@ -12,11 +12,14 @@ use tch::nn;
 /// cropped to `size` (H, W) so odd encoder sizes line up with the skip features.
 pub fn unpool2x2(x: &Tensor, size: (i64, i64)) -> Tensor {
     let (n, c, h, w) = x.size4().expect("4-d features");
-    x.view([n, c, h, 1, w, 1])
-        .constant_pad_nd([0, 1, 0, 0, 0, 1])
-        .view([n, c, 2 * h, 2 * w])
-        .narrow(2, 0, size.0)
-        .narrow(3, 0, size.1)
+    // Built channels-last, the layout of the convolutions around it.
+    in_nhwc(x, |t| {
+        t.reshape([n, h, 1, w, 1, c])
+            .constant_pad_nd([0, 0, 0, 1, 0, 0, 0, 1])
+            .reshape([n, 2 * h, 2 * w, c])
+            .narrow(1, 0, size.0)
+            .narrow(2, 0, size.1)
+    })
 }
 
 /// Residual up-projection block as drawn: UnPool(2x2) -> Conv5x5 -> ReLU -> Conv3x3 -> ReLU ->
@@ -58,7 +61,7 @@ impl ResUpProj {
     ) -> Tensor {
         let mut h = unpool2x2(x, size);
         if let Some(s) = skip {
-            h = Tensor::cat(&[h, s.shallow_clone()], 1);
+            h = cat_channels(&[h, s.shallow_clone()]);
         }
         let r = self.conv5.forward_t(&h, train);
         let y = self.conv3a.forward_t(&r.relu(), train).relu();
@@ -140,7 +143,11 @@ impl ContextNet {
             y = block.forward_t(&y, skips[i], targets[i], train);
         }
         // Stride 2 -> input size; bilinear copes with odd sizes.
-        let y = y.relu().upsample_bilinear2d([h, w], false, None, None);
+        // (Autocast upsamples in fp32: back to the activations' kind.)
+        let y = y
+            .relu()
+            .upsample_bilinear2d([h, w], false, None, None)
+            .to_kind(super::layers::activation_kind());
         self.out.forward(&y)
     }
 }

@@ -56,11 +56,12 @@ impl DepthNet {
     /// Features (N, C, H, W) and propagated mask (N, 1, H, W) from normalised sparse depth `d`
     /// and its observation mask `m`.
     pub fn forward(&self, d: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
-        let (mut x, mut mask) = (d.shallow_clone(), m.shallow_clone());
+        // Each layer's output is 0 where no observation reached it, so only the input needs
+        // masking.
+        let (mut x, mut mask) = (d * m.to_kind(d.kind()), m.shallow_clone());
         for layer in &self.layers {
-            let (y, m2) = layer.forward(&x, &mask);
-            // Zero the features where the propagated mask is empty: no observation reached them.
-            x = y.relu() * &m2;
+            let (y, m2) = layer.forward_masked(&x, &mask);
+            x = y.relu();
             mask = m2;
         }
         (x, mask)

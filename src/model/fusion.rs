@@ -5,7 +5,7 @@
 //! context features and the aggregate, predicts depth everywhere. Also the plain late-fusion
 //! ablation (the same inputs through 9 residual blocks).
 
-use super::layers::{Conv, ResidualStack};
+use super::layers::{Conv, ResidualStack, cat_channels, in_nhwc};
 use super::{Aggregation, FusionConfig};
 use tch::nn;
 use tch::{Kind, Tensor};
@@ -34,11 +34,17 @@ pub fn aggregate(r: &Tensor, m: &Tensor, patch: i64, mode: Aggregation) -> Tenso
         // Where no pixel is observed the numerator is 0 too, so the clamp gives 0, not NaN.
         Aggregation::Masked => pool(&(r * m)) / density.clamp_min(1e-6),
     };
-    Tensor::cat(&[mean, density], 1)
-        .repeat_interleave_self_int(patch, Some(2), None)
-        .narrow(2, 0, h)
-        .repeat_interleave_self_int(patch, Some(3), None)
-        .narrow(3, 0, w)
+    // Each patch's values repeated over its patch x patch pixels.
+    // Built channels-last, the layout of the convolutions that read it.
+    let low = Tensor::cat(&[mean, density], 1);
+    let (n, c, ph, pw) = low.size4().expect("4-d");
+    in_nhwc(&low, |t| {
+        t.reshape([n, ph, 1, pw, 1, c])
+            .expand([n, ph, patch, pw, patch, c], false)
+            .reshape([n, ph * patch, pw * patch, c])
+            .narrow(1, 0, h)
+            .narrow(2, 0, w)
+    })
 }
 
 /// The CNP's original aggregation: the mean of `r` over every observed pixel of the image,
@@ -49,7 +55,7 @@ pub fn global_mean(r: &Tensor, m: &Tensor) -> Tensor {
     let den = m
         .sum_dim_intlist([2i64, 3].as_slice(), true, Kind::Float)
         .clamp_min(1.0);
-    (num / den).expand_as(r)
+    (num / den).to_kind(r.kind()).expand_as(r)
 }
 
 /// Demonstration net + aggregation + prediction net + 1x1 head.
@@ -98,7 +104,7 @@ impl InductiveFusion {
         mask: &Tensor,
         prior: Option<&Tensor>,
     ) -> Tensor {
-        let x = Tensor::cat(&[ctx * mask, depth.shallow_clone()], 1);
+        let x = cat_channels(&[ctx * mask, depth.shallow_clone()]);
         let r = self.demonstration.forward(&x);
         let mut parts = vec![
             ctx.shallow_clone(),
@@ -110,7 +116,7 @@ impl InductiveFusion {
         if let Some(p) = prior {
             parts.push(p.shallow_clone());
         }
-        let y = self.prediction.forward(&Tensor::cat(&parts, 1));
+        let y = self.prediction.forward(&cat_channels(&parts));
         self.head.forward(&y)
     }
 }
@@ -151,6 +157,6 @@ impl LateFusion {
             parts.push(p.shallow_clone());
         }
         self.head
-            .forward(&self.blocks.forward(&Tensor::cat(&parts, 1)))
+            .forward(&self.blocks.forward(&cat_channels(&parts)))
     }
 }

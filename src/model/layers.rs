@@ -3,8 +3,8 @@
 //! convolution of Uhrig et al.
 
 use std::cell::Cell;
-use tch::Tensor;
 use tch::nn::{self, Init, ModuleT};
+use tch::{Kind, Tensor};
 
 thread_local! {
     /// Multiply-accumulates of the convolutions run on this thread while counting is enabled.
@@ -26,6 +26,56 @@ fn add_macs(n: u64) {
             m.set(Some(v + n));
         }
     });
+}
+
+/// The kind of the activations between layers: bf16 under autocast (CPU or CUDA), fp32
+/// otherwise. Autocast's convolutions cast their inputs to bf16 anyway; keeping the work
+/// between them (masks, sums, concatenations) in bf16 spares a cast before every convolution
+/// and another in the backward pass, where an fp32 operand would promote them back to fp32.
+pub fn activation_kind() -> Kind {
+    let autocast = crate::precision::autocast_enabled(tch::Device::Cpu)
+        || crate::precision::autocast_enabled(tch::Device::Cuda(0));
+    if autocast {
+        Kind::BFloat16
+    } else {
+        Kind::Float
+    }
+}
+
+/// Whether `t` (N, C, H, W) is stored channels-last (NHWC strides): C innermost, then W, H.
+pub fn is_channels_last(t: &Tensor) -> bool {
+    let (size, stride) = (t.size(), t.stride());
+    size.len() == 4 && stride[1] == 1 && stride[3] == size[1] && stride[2] == size[1] * size[3]
+}
+
+/// `t` (N, C, H, W) stored channels-last (NHWC), the layout the networks run in. oneDNN runs
+/// bf16 convolutions in NHWC: given NCHW it converts the input, and the output back, a copy as
+/// long as the convolution itself at 16 channels. In fp32 its NCHW kernels for the
+/// full-resolution 16-channel convolutions of the depth and fusion networks are 2-3x slower
+/// than NHWC at batch 8 (forward and backward), and no other shape measured slower in NHWC
+/// (docs/speed.md). A no-op when `t` already is or has one channel; other ranks are returned
+/// as they are.
+pub fn channels_last(t: &Tensor) -> Tensor {
+    // One channel: both layouts are the same order of values.
+    if t.dim() != 4 || t.size()[1] == 1 || is_channels_last(t) {
+        t.shallow_clone()
+    } else {
+        t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+    }
+}
+
+/// `f` applied to the NHWC view of `t` (N, C, H, W), whose result (N, H', W', C') is returned as
+/// (N, C', H', W'): layout-building ops (concatenation, unpooling, repeats) written this way
+/// give channels-last results.
+pub fn in_nhwc(t: &Tensor, f: impl FnOnce(Tensor) -> Tensor) -> Tensor {
+    f(t.permute([0, 2, 3, 1])).permute([0, 3, 1, 2])
+}
+
+/// Concatenates (N, C_i, H, W) tensors along the channels into a channels-last
+/// (N, sum C_i, H, W), whatever the parts' layouts.
+pub fn cat_channels(parts: &[Tensor]) -> Tensor {
+    let nhwc: Vec<Tensor> = parts.iter().map(|t| t.permute([0, 2, 3, 1])).collect();
+    Tensor::cat(&nhwc, 3).permute([0, 3, 1, 2])
 }
 
 /// A 2-D convolution (stride, "same" padding) that reports its cost to [`count_macs`].
@@ -104,14 +154,14 @@ impl Conv {
 
     /// Applies the convolution.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        let y = x.apply(&self.inner);
+        let y = channels_last(x).apply(&self.inner);
         add_macs(y.numel() as u64 * self.per_output);
         y
     }
 
     /// The convolution with another weight and bias of the same shapes (BatchNorm folded in).
     fn forward_with(&self, x: &Tensor, weight: &Tensor, bias: &Tensor) -> Tensor {
-        let y = x.conv2d(
+        let y = channels_last(x).conv2d(
             weight,
             Some(bias),
             [self.stride, self.stride],
@@ -202,7 +252,8 @@ impl ConvBn {
             if let Some(beta) = &bn.bs {
                 bias += beta;
             }
-            self.folded = Some((weight.detach(), bias.detach()));
+            // Stored channels-last like the activations, or every call would convert it.
+            self.folded = Some((channels_last(&weight.detach()), bias.detach()));
         });
     }
 
@@ -294,9 +345,10 @@ impl ResidualStack {
 }
 
 /// Sparsity-invariant convolution (Uhrig et al., 3DV 2017):
-/// `out = conv(x * m) / (conv_ones(m) + eps) + b`, and the mask propagated by a stride-1
-/// max-pool of the same kernel. The normaliser counts observed pixels in each window, so the
-/// output is a weighted mean of the observed inputs, whatever the density.
+/// `out = conv(x * m) / conv_ones(m) + b` where the window holds an observation (0 where it
+/// holds none), and the mask propagated by a stride-1 max-pool of the same kernel. The
+/// normaliser counts observed pixels in each window, so the output is a weighted mean of the
+/// observed inputs, whatever the density.
 ///
 /// Initialisation: a normal conv's init is scaled for a *sum* over `c_in k^2` taps, but this
 /// layer takes a *mean* over the `n` observed taps of each window, so it shrank activations about
@@ -314,9 +366,6 @@ pub struct SparseConv {
     k: i64,
 }
 
-/// Added to the normaliser so windows without any observation give 0 rather than NaN.
-pub const SPARSE_EPS: f64 = 1e-8;
-
 impl SparseConv {
     /// `k` x `k` sparse convolution from `c_in` to `c_out` channels. `gain` is Kaiming's for the
     /// input: 1 for raw depth, `sqrt(2)` for features that went through a ReLU (which halves
@@ -332,26 +381,43 @@ impl SparseConv {
     }
 
     /// Applies it to features `x` (N, C, H, W) with mask `m` (N, 1, H, W, values 0/1); returns
-    /// the features (before any non-linearity) and the propagated mask.
+    /// the features (before any non-linearity; 0 where no observation reached) and the
+    /// propagated mask.
     pub fn forward(&self, x: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
-        let num = self.conv.forward(&(x * m));
+        self.forward_masked(&(x * m.to_kind(x.kind())), m)
+    }
+
+    /// [`SparseConv::forward`] for features already 0 wherever `m` is (as every layer's output
+    /// is), which saves a pass over them.
+    pub fn forward_masked(&self, x: &Tensor, m: &Tensor) -> (Tensor, Tensor) {
+        let num = self.conv.forward(x);
         // The observed count in each window as a mean pool times k^2 (padding counted as
-        // unobserved): one cheap pass instead of a ones-kernel convolution, and the propagated
-        // mask (a max-pool of the mask) is just "count > 0". The mask carries no gradient.
-        let den = tch::no_grad(|| {
-            m.avg_pool2d(
+        // unobserved; in fp32, where counts are exact): one cheap pass instead of a ones-kernel
+        // convolution, and the propagated mask (a max-pool of the mask) is just "count > 0".
+        // The mask carries no gradient. Counts are whole numbers; 0.5 separates "none" from
+        // "one" whatever the rounding.
+        let (mask, inv_count) = tch::no_grad(|| {
+            let count = m.to_kind(Kind::Float).avg_pool2d(
                 [self.k, self.k],
                 [1, 1],
                 [self.k / 2, self.k / 2],
                 false,
                 true,
                 None::<i64>,
-            ) * (self.k * self.k) as f64
+            ) * (self.k * self.k) as f64;
+            let mask = count.gt(0.5).to_kind(Kind::Float);
+            let inv_count = &mask / count.clamp_min(1.0);
+            (mask, inv_count)
         });
-        let out = num / (&den + SPARSE_EPS) + &self.bias;
-        // Counts are whole numbers; 0.5 separates "none" from "one" whatever the rounding.
-        let mask = den.gt(0.5).to_kind(m.kind());
-        (out, mask)
+        // (Mask and normaliser in the features' precision: an fp32 factor would promote bf16
+        // features to fp32, only for the next convolution to cast them back.)
+        let kind = num.kind();
+        // The weighted mean of the observed inputs plus the bias where any was observed, 0
+        // where none was: two passes over the features (a product, then a fused add of bias x
+        // mask) where a division, a bias add and a masking took three.
+        let out =
+            (num * inv_count.to_kind(kind)).addcmul(&self.bias.to_kind(kind), &mask.to_kind(kind));
+        (out, mask.to_kind(m.kind()))
     }
 
     /// The convolution weight (c_out, c_in, k, k).

@@ -215,17 +215,22 @@ impl DepthModel {
                 Some(p.where_self(&p.gt(0.0), &p.ones_like()))
             }
         };
+        // The networks' inputs in their activations' kind (bf16 under autocast, see
+        // layers::activation_kind) and layout (channels-last, see layers::channels_last); the
+        // prior and scale stay fp32 for the output.
+        let act = layers::activation_kind();
+        let (d, mask) = (d.to_kind(act), mask.to_kind(act));
         // (N, PRIOR_CHANNELS, H, W): the raw points and their mask beside the prior.
         let dense = prior.as_ref().map(|p| {
             Tensor::cat(
-                &[d.shallow_clone(), mask.shallow_clone(), p.shallow_clone()],
+                &[d.shallow_clone(), mask.shallow_clone(), p.to_kind(act)],
                 1,
             )
         });
-        let image = normalize_rgb(rgb);
+        let image = layers::channels_last(&normalize_rgb(rgb).to_kind(act));
         let rgbd = || match &dense {
-            Some(x) => Tensor::cat(&[image.shallow_clone(), x.shallow_clone()], 1),
-            None => Tensor::cat(&[image.shallow_clone(), d.shallow_clone()], 1),
+            Some(x) => layers::cat_channels(&[image.shallow_clone(), x.shallow_clone()]),
+            None => layers::cat_channels(&[image.shallow_clone(), d.shallow_clone()]),
         };
         let raw = match &self.net {
             Net::TwoBranch {
@@ -248,7 +253,7 @@ impl DepthModel {
             Net::Sparse { depth, head } => {
                 let feat = depth.forward(&d, &mask).0;
                 head.forward(&match &dense {
-                    Some(x) => Tensor::cat(&[feat, x.shallow_clone()], 1),
+                    Some(x) => layers::cat_channels(&[feat, x.shallow_clone()]),
                     None => feat,
                 })
             }

@@ -81,6 +81,25 @@ fn sparse_conv_is_the_normalised_weighted_mean_of_observed_inputs() {
     let noisy = &x + Tensor::rand([1, 1, 3, 3], (Kind::Float, Device::Cpu)) * 100.0 * (1.0 - &m);
     let (y2, _) = conv.forward(&noisy, &m);
     assert!(y.allclose(&y2, 1e-6, 1e-6, false));
+    // Where no observation is in the window the output is 0, not the bias: observed only at
+    // (0,0) in a 4x4 image, the 3x3 windows of (2..4, 2..4) see nothing.
+    let _ = tch::no_grad(|| conv_bias(&vs).fill_(0.5));
+    let x = Tensor::zeros([1, 1, 4, 4], (Kind::Float, Device::Cpu));
+    let _ = x.i((0, 0, 0, 0)).fill_(2.0);
+    let m = x.gt(0.0).to_kind(Kind::Float);
+    let (y, mask) = conv.forward(&x, &m);
+    // (0,0): only tap (1,1) = 5 sees it -> 5 * 2 / 1 + 0.5.
+    assert!((y.double_value(&[0, 0, 0, 0]) - 10.5).abs() < 1e-4);
+    assert_eq!(y.double_value(&[0, 0, 3, 3]), 0.0);
+    assert_eq!(mask.sum(Kind::Float).double_value(&[]), 4.0);
+}
+
+fn conv_bias(vs: &nn::VarStore) -> Tensor {
+    vs.variables()
+        .into_iter()
+        .find(|(n, _)| n.ends_with("bias"))
+        .expect("a bias")
+        .1
 }
 
 #[test]
@@ -423,7 +442,7 @@ fn sparse_layer_stats(
         let (si, ri) = masked_stats(&x, &mask);
         let (so, ro) = masked_stats(&y, &m2);
         stats.push((si, so, ri, ro));
-        x = y.relu() * &m2;
+        x = y.relu();
         mask = m2;
     }
     stats
@@ -868,4 +887,119 @@ fn folding_batch_norm_keeps_eval_outputs_and_the_variables() {
             "{variant}"
         );
     }
+}
+
+/// The layout helpers keep every value where it was and give channels-last tensors.
+#[test]
+fn channels_last_helpers_keep_values_and_give_nhwc_strides() {
+    use super::layers::{cat_channels, channels_last, is_channels_last};
+    tch::manual_seed(8);
+    let a = Tensor::rand([2, 3, 5, 7], (Kind::Float, Device::Cpu));
+    let b = Tensor::rand([2, 1, 5, 7], (Kind::Float, Device::Cpu));
+    let cl = channels_last(&a);
+    assert!(!is_channels_last(&a) && is_channels_last(&cl));
+    assert_eq!(cl.stride(), [105, 1, 21, 3]);
+    assert!(cl.equal(&a));
+    // Already channels-last: the same storage, no copy.
+    assert_eq!(channels_last(&cl).data_ptr(), cl.data_ptr());
+    let want = Tensor::cat(&[&a, &b], 1);
+    for first in [a.shallow_clone(), cl] {
+        let cat = cat_channels(&[first, b.shallow_clone()]);
+        assert!(is_channels_last(&cat) && cat.equal(&want));
+    }
+}
+
+/// Unpooling puts each value in the top-left corner of its 2x2 block with zeros elsewhere,
+/// cropped to odd sizes, whatever the input's layout.
+#[test]
+fn unpooling_places_values_top_left_in_either_layout() {
+    use super::context::unpool2x2;
+    use super::layers::channels_last;
+    let x = Tensor::arange(2 * 2 * 3, (Kind::Float, Device::Cpu)).view([1, 2, 2, 3]) + 1.0;
+    for input in [x.shallow_clone(), channels_last(&x)] {
+        let u = unpool2x2(&input, (3, 5));
+        assert_eq!(u.stride()[1], 1, "channels innermost");
+        assert_eq!(u.size(), [1, 2, 3, 5]);
+        for c in 0..2 {
+            for y in 0..3 {
+                for xx in 0..5 {
+                    let want = if y % 2 == 0 && xx % 2 == 0 {
+                        x.double_value(&[0, c, y / 2, xx / 2])
+                    } else {
+                        0.0
+                    };
+                    assert_eq!(u.double_value(&[0, c, y, xx]), want, "c {c} y {y} x {xx}");
+                }
+            }
+        }
+    }
+}
+
+/// Every variant gives the same depth for NCHW and channels-last inputs.
+#[test]
+fn outputs_do_not_depend_on_the_input_layout() {
+    use super::layers::channels_last;
+    for variant in Variant::ALL {
+        tch::manual_seed(2);
+        let c = Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+        let (rgb, sparse) = inputs(2, 37, 53, 4);
+        let run = |r: &Tensor, s: &Tensor| tch::no_grad(|| c.model.forward_t(r, s, false));
+        let a = run(&rgb, &sparse);
+        let b = run(&channels_last(&rgb), &channels_last(&sparse));
+        assert!(a.allclose(&b, 1e-5, 1e-6, false), "{variant}");
+    }
+}
+
+/// The aggregation, built channels-last, equals pooling then repeating each patch's values
+/// (the NCHW construction), at sizes that do not divide by the patch.
+#[test]
+fn aggregation_equals_the_repeated_patch_pool() {
+    tch::manual_seed(9);
+    let r = Tensor::rand([2, 5, 13, 18], (Kind::Float, Device::Cpu));
+    let m = Tensor::rand([2, 1, 13, 18], (Kind::Float, Device::Cpu))
+        .lt(0.3)
+        .to_kind(Kind::Float);
+    let pool = |t: &Tensor| t.avg_pool2d([4, 4], [4, 4], [0, 0], true, false, None::<i64>);
+    let repeat = |t: Tensor| {
+        t.repeat_interleave_self_int(4, Some(2), None)
+            .narrow(2, 0, 13)
+            .repeat_interleave_self_int(4, Some(3), None)
+            .narrow(3, 0, 18)
+    };
+    let density = pool(&m);
+    let masked = pool(&(&r * &m)) / density.clamp_min(1e-6);
+    for (mode, mean) in [(Aggregation::Masked, masked), (Aggregation::Mean, pool(&r))] {
+        let want = repeat(Tensor::cat(&[mean, density.shallow_clone()], 1));
+        let got = aggregate(&r, &m, 4, mode);
+        assert_eq!(got.stride()[1], 1, "channels innermost");
+        assert!(got.allclose(&want, 1e-6, 1e-7, false), "{mode:?}");
+    }
+}
+
+/// Under bf16 autocast the depth network's features stay bf16 from layer to layer (an fp32
+/// mask or normaliser would promote them to fp32, to be cast back by the next convolution),
+/// and match fp32's to bf16 accuracy.
+#[test]
+fn bf16_depth_features_stay_bf16_and_match_fp32() {
+    use super::depth::DepthNet;
+    use crate::precision::Precision;
+    tch::manual_seed(6);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let cfg = ModelConfig::preset(Preset::Small, Variant::Inductive).depth;
+    let net = DepthNet::new(&vs.root(), &cfg);
+    let (_, sparse) = inputs(1, 48, 64, 7);
+    let mask = sparse.gt(0.0).to_kind(Kind::Float);
+    let d = &sparse / 5.0;
+    let (f32_feat, _) = tch::no_grad(|| net.forward(&d, &mask));
+    let (bf16_feat, bf16_mask) =
+        Precision::Bf16.run(Device::Cpu, || tch::no_grad(|| net.forward(&d, &mask)));
+    assert_eq!(f32_feat.kind(), Kind::Float);
+    assert_eq!(bf16_feat.kind(), Kind::BFloat16);
+    assert_eq!(bf16_mask.kind(), Kind::Float);
+    let err = (bf16_feat.to_kind(Kind::Float) - &f32_feat)
+        .abs()
+        .max()
+        .double_value(&[]);
+    let scale = f32_feat.abs().max().double_value(&[]);
+    assert!(err <= 0.03 * scale, "bf16 off by {err} (scale {scale})");
 }
