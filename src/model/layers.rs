@@ -415,8 +415,16 @@ impl SparseConv {
         // The weighted mean of the observed inputs plus the bias where any was observed, 0
         // where none was: two passes over the features (a product, then a fused add of bias x
         // mask) where a division, a bias add and a masking took three.
-        let out =
-            (num * inv_count.to_kind(kind)).addcmul(&self.bias.to_kind(kind), &mask.to_kind(kind));
+        let bias = self.bias.to_kind(kind);
+        let out = if kind == Kind::BFloat16 {
+            // In bf16, a product broadcasting a per-pixel factor over the channels of a
+            // channels-last tensor runs 16-value inner loops (half an AVX-512 bf16 vector) and
+            // measured 6x slower than a same-shape one; the factors are expanded first.
+            let full = |t: &Tensor| channels_last(&t.to_kind(kind).expand_as(&num));
+            (bias * full(&mask)).addcmul(&num, &full(&inv_count))
+        } else {
+            (num * inv_count.to_kind(kind)).addcmul(&bias, &mask.to_kind(kind))
+        };
         (out, mask.to_kind(m.kind()))
     }
 
