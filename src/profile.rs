@@ -215,9 +215,8 @@ mod tests {
 
     #[test]
     fn profiles_libtorch_operators_with_shapes_and_a_chrome_trace() {
-        let dir = std::env::temp_dir().join(format!("depthfuse-profile-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let trace = dir.join("trace.json");
+        let dir = tempfile::tempdir().unwrap();
+        let trace = dir.path().join("trace.json");
         let x = Tensor::ones([2, 3, 8, 8], (Kind::Float, tch::Device::Cpu));
         let w = Tensor::ones([4, 3, 3, 3], (Kind::Float, tch::Device::Cpu));
         let (y, events) = profile(Some(&trace), || {
@@ -246,6 +245,28 @@ mod tests {
                 .as_array()
                 .is_some_and(|a| !a.is_empty())
         );
-        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn bad_event_lines_and_trace_paths_are_errors() {
+        let err = parse_events("aten::add\t1\t5\n").unwrap_err().to_string();
+        assert!(
+            err.contains("unreadable event line") && err.contains("aten::add"),
+            "{err}"
+        );
+        let err = parse_events("aten::add\tone\t5\t9\t\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unreadable event line"), "{err}");
+        let ok = parse_events("aten::add\t1\t5\t9\t[2,3] [2,3]\n").unwrap();
+        let want = Event {
+            shapes: "[2,3] [2,3]".into(),
+            ..ev("aten::add", 1, 5, 9)
+        };
+        assert_eq!(ok, vec![want]);
+        let err = profile(Some(Path::new("a\0b")), || ())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("NUL"), "{err}");
     }
 }

@@ -152,7 +152,8 @@ impl Conv {
         }
     }
 
-    /// Applies the convolution.
+    /// Applies the convolution to `x` stored channels-last (converted first if it is not; see
+    /// [`channels_last`]).
     pub fn forward(&self, x: &Tensor) -> Tensor {
         let y = channels_last(x).apply(&self.inner);
         add_macs(y.numel() as u64 * self.per_output);
