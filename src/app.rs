@@ -1,12 +1,13 @@
 //! What the command line does, as library functions (so tests and the demo call the same code):
 //! synthesising, staged training, evaluation, completing one frame, model info.
 
-use crate::checkpoint::{Completer, resolve_checkpoint};
+use crate::checkpoint::{Completer, FrameRef, resolve_checkpoint};
 use crate::error::{Error, Result};
 use crate::eval::{EvalResult, Predictor, evaluate, write_results};
 use crate::loader::Pipeline;
 use crate::model::{ModelConfig, Preset, Variant, parameter_count, prefix};
 use crate::precision::Precision;
+use crate::scale::ScaleRule;
 use crate::train::{RunDir, RunOptions, TrainConfig, TrainData, TrainSummary, train};
 use crate::ui::progress_bar;
 use depthfuse_core::baselines::Baseline;
@@ -14,6 +15,7 @@ use depthfuse_core::data::folder::Manifest;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::{CropAnchor, TransformConfig};
 use depthfuse_core::data::{self, Dataset, Format, Split};
+use depthfuse_core::synth::dataset::SynthSpec;
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use depthfuse_core::viz::{Colormap, Tile, colorize, depth_range, overlay_points, write_panel};
 use depthfuse_core::{DepthMap, Rgb};
@@ -178,7 +180,12 @@ pub fn open_dataset(
     spec: &str,
     split: Split,
 ) -> Result<(Arc<dyn Dataset>, Format, (usize, usize))> {
-    let (_, format) = data::resolve(spec)?;
+    // Rendered frames come at their own size, as folder data does: the same transforms.
+    let format = if SynthSpec::is_synth(spec) {
+        Format::Folder
+    } else {
+        data::resolve(spec)?.1
+    };
     let ds: Arc<dyn Dataset> = Arc::from(data::open(spec, split)?);
     let first = ds.get(0)?;
     Ok((ds, format, (first.rgb.height, first.rgb.width)))
@@ -212,11 +219,14 @@ impl PredictorSource {
         &self,
         device: Device,
         precision: Precision,
+        scale: ScaleRule,
         sparse: Option<&DepthMap>,
     ) -> Result<Loaded> {
         Ok(match self {
             PredictorSource::Checkpoint(p) => Loaded::Network(Box::new(
-                Completer::load(&resolve_checkpoint(p)?, device)?.with_precision(precision),
+                Completer::load(&resolve_checkpoint(p)?, device)?
+                    .with_precision(precision)
+                    .with_scale(scale),
             )),
             PredictorSource::Classical(b) => Loaded::Classical(*b),
             PredictorSource::Shipped => {
@@ -227,7 +237,9 @@ impl PredictorSource {
                 })?;
                 let dir = crate::models::require(crate::models::name_for_input(sparse)?)?;
                 Loaded::Network(Box::new(
-                    Completer::load(&dir, device)?.with_precision(precision),
+                    Completer::load(&dir, device)?
+                        .with_precision(precision)
+                        .with_scale(scale),
                 ))
             }
         })
@@ -267,11 +279,12 @@ pub fn evaluate_command(
     seed: u64,
     device: Device,
     precision: Precision,
+    scale: ScaleRule,
     out: &Path,
     progress: bool,
 ) -> Result<Vec<EvalResult>> {
     let (ds, format, native) = open_dataset(data_spec, Split::Val)?;
-    let loaded = source.load(device, precision, None)?;
+    let loaded = source.load(device, precision, scale, None)?;
     let predictor = loaded.predictor();
     let (_, val_transform) = transforms(format, size, native);
     let n = limit.map_or(ds.len(), |l| l.min(ds.len()));
@@ -329,6 +342,7 @@ pub fn complete_command(
     color: Option<&Path>,
     device: Device,
     precision: Precision,
+    scale: ScaleRule,
 ) -> Result<String> {
     let rgb = Rgb::read_png(rgb_path)?;
     let sparse = DepthMap::read_png16(sparse_path)?;
@@ -350,12 +364,14 @@ pub fn complete_command(
             sparse_path.display()
         )));
     }
-    if let Some(k) = intrinsics {
-        data::read_intrinsics_txt(k)?;
-    }
-    let loaded = source.load(device, precision, Some(&sparse))?;
+    let intrinsics = intrinsics.map(data::read_intrinsics_txt).transpose()?;
+    let loaded = source.load(device, precision, scale, Some(&sparse))?;
     let predictor = loaded.predictor();
-    let dense = predictor.predict(&rgb, &sparse)?;
+    let dense = predictor.predict_frame(&FrameRef {
+        rgb: &rgb,
+        sparse: &sparse,
+        intrinsics: intrinsics.as_ref(),
+    })?;
     dense.write_png16(out)?;
     if let Some(c) = color {
         let (lo, hi) = depth_range(&[&dense]);

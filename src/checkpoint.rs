@@ -6,7 +6,8 @@ use crate::error::{Error, Result};
 use crate::model::{DepthModel, ModelConfig};
 use crate::optim::Optimizer;
 use crate::precision::Precision;
-use depthfuse_core::image::write_atomic;
+use crate::scale::{self, ScaleRule};
+use depthfuse_core::image::{Intrinsics, write_atomic};
 use depthfuse_core::{DepthMap, Rgb};
 use std::path::{Path, PathBuf};
 use tch::{Device, Tensor, nn};
@@ -29,6 +30,20 @@ pub struct Completer {
     /// The arithmetic of [`Completer::forward`] (not saved: a property of the run, not of the
     /// weights). fp32 unless set.
     pub precision: Precision,
+    /// The scale frames run at ([`crate::scale`]); [`ScaleRule::Auto`] unless set.
+    pub scale: ScaleRule,
+}
+
+/// One frame to complete: image, sparse depth of the same size, and the camera's intrinsics
+/// when known (scale-aware inference uses them; without, the training field of view is assumed).
+#[derive(Clone, Copy, Debug)]
+pub struct FrameRef<'a> {
+    /// The camera image.
+    pub rgb: &'a Rgb,
+    /// The sparse depth (0 = none), metres.
+    pub sparse: &'a DepthMap,
+    /// The camera's intrinsics at this size.
+    pub intrinsics: Option<&'a Intrinsics>,
 }
 
 impl Completer {
@@ -41,12 +56,19 @@ impl Completer {
             vs,
             model,
             precision: Precision::Fp32,
+            scale: ScaleRule::Auto,
         })
     }
 
     /// This network at `precision`.
     pub fn with_precision(mut self, precision: Precision) -> Self {
         self.precision = precision;
+        self
+    }
+
+    /// This network with frames run under `scale`.
+    pub fn with_scale(mut self, scale: ScaleRule) -> Self {
+        self.scale = scale;
         self
     }
 
@@ -237,61 +259,105 @@ impl Completer {
         Completer::load(&resolve_checkpoint(spec.as_ref())?, device)
     }
 
-    /// Completes frames of one size as one batch, in order.
+    /// Completes frames of one size as one batch, in order, under [`Completer::scale`] with
+    /// the training field of view assumed ([`Completer::complete`] takes intrinsics).
     ///
     /// # Errors
     /// Frames of different sizes, or an rgb and sparse pair of different sizes.
     pub fn predict_batch(&self, frames: &[(&Rgb, &DepthMap)]) -> Result<Vec<DepthMap>> {
-        let Some((first, _)) = frames.first() else {
-            return Ok(Vec::new());
-        };
-        for (rgb, sparse) in frames {
-            if (rgb.width, rgb.height) != (first.width, first.height) {
-                return Err(Error::Invalid(format!(
-                    "a batch holds frames of one size: {}x{} and {}x{} (WxH)",
-                    first.width, first.height, rgb.width, rgb.height
-                )));
-            }
-            sparse
-                .check_size(rgb.width, rgb.height, "sparse depth")
-                .map_err(Error::Core)?;
-        }
-        let device = self.vs.device();
-        let rgb = Tensor::stack(
-            &frames
-                .iter()
-                .map(|(r, _)| rgb_tensor(r))
-                .collect::<Vec<_>>(),
-            0,
-        );
-        let sparse = Tensor::stack(
-            &frames
-                .iter()
-                .map(|(_, s)| depth_tensor(s))
-                .collect::<Vec<_>>(),
-            0,
-        );
-        let out = crate::precision::inference_mode(|| {
-            self.forward(&rgb.to_device(device), &sparse.to_device(device), false)
-        });
-        (0..frames.len() as i64)
-            .map(|i| tensor_to_depth(&out.get(i)))
-            .collect()
+        let frames: Vec<FrameRef> = frames
+            .iter()
+            .map(|(rgb, sparse)| FrameRef {
+                rgb,
+                sparse,
+                intrinsics: None,
+            })
+            .collect();
+        self.complete(&frames)
     }
 
-    /// Completes one frame: dense depth of the input's size. Runs in eval mode without gradients.
+    /// Completes one frame: dense depth of the input's size, under [`Completer::scale`] with
+    /// the training field of view assumed. Runs in eval mode without gradients.
     ///
     /// # Errors
     /// rgb and sparse of different sizes.
     pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<DepthMap> {
-        sparse
-            .check_size(rgb.width, rgb.height, "sparse depth")
-            .map_err(Error::Core)?;
+        let frame = FrameRef {
+            rgb,
+            sparse,
+            intrinsics: None,
+        };
+        Ok(self.complete(&[frame])?.remove(0))
+    }
+
+    /// Completes frames of one size and camera as one batch, in order: dense depth of the
+    /// input's size. The network runs them at the size [`crate::scale::network_size`] gives for
+    /// [`Completer::scale`]; at another size than the frames', its depth comes back through the
+    /// guided filter and the measured depths are kept where they were measured.
+    ///
+    /// # Errors
+    /// Frames of different sizes or cameras, or an rgb and sparse pair of different sizes.
+    pub fn complete(&self, frames: &[FrameRef]) -> Result<Vec<DepthMap>> {
+        let Some(first) = frames.first() else {
+            return Ok(Vec::new());
+        };
+        let (h, w) = (first.rgb.height, first.rgb.width);
+        let camera = self.model.config.camera.as_ref();
+        let size = scale::network_size(self.scale, camera, h, w, first.intrinsics);
+        for f in frames {
+            if (f.rgb.width, f.rgb.height) != (w, h) {
+                return Err(Error::Invalid(format!(
+                    "a batch holds frames of one size: {w}x{h} and {}x{} (WxH)",
+                    f.rgb.width, f.rgb.height
+                )));
+            }
+            scale::check_frame(f.rgb, f.sparse)?;
+            if scale::network_size(self.scale, camera, h, w, f.intrinsics) != size {
+                return Err(Error::Invalid(
+                    "a batch holds frames of one camera: their intrinsics give different scales"
+                        .into(),
+                ));
+            }
+        }
         let device = self.vs.device();
-        let r = rgb_tensor(rgb).unsqueeze(0).to_device(device);
-        let s = depth_tensor(sparse).unsqueeze(0).to_device(device);
-        let out = crate::precision::inference_mode(|| self.forward(&r, &s, false));
-        tensor_to_depth(&out.squeeze_dim(0))
+        let stack = |t: Vec<Tensor>| Tensor::stack(&t, 0).to_device(device);
+        let rgb = stack(frames.iter().map(|f| rgb_tensor(f.rgb)).collect());
+        let native = size == (h, w);
+        let sparse = stack(
+            frames
+                .iter()
+                .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.0, size.1)))
+                .collect(),
+        );
+        let out = crate::precision::inference_mode(|| {
+            if native {
+                return self.forward(&rgb, &sparse, false);
+            }
+            let rgb_low = scale::resample_images(&rgb, size.0, size.1);
+            let low = self.forward(&rgb_low, &sparse, false);
+            if size.0 < h || size.1 < w {
+                scale::guided_upsample(
+                    &low,
+                    &rgb_low,
+                    &rgb,
+                    scale::GUIDE_RADIUS,
+                    scale::GUIDE_EPS,
+                )
+            } else {
+                scale::resample_images(&low, h, w)
+            }
+        });
+        frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let mut d = tensor_to_depth(&out.get(i as i64))?;
+                if !native {
+                    scale::keep_measured(&mut d, f.sparse);
+                }
+                Ok(d)
+            })
+            .collect()
     }
 }
 

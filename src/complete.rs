@@ -3,6 +3,8 @@
 //! completed is skipped and reported; the others go on.
 
 use crate::app::PredictorSource;
+use crate::checkpoint::FrameRef;
+use crate::scale::ScaleRule;
 use crate::error::{Error, Result};
 use crate::precision::Precision;
 use crate::ui::progress_bar;
@@ -11,6 +13,7 @@ use depthfuse_core::data::{self, Split};
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::rng::Rng;
 use depthfuse_core::viz::{Colormap, colorize, depth_range};
+use depthfuse_core::image::Intrinsics;
 use depthfuse_core::{DepthMap, Rgb};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -36,8 +39,11 @@ pub enum Frames {
 /// One frame to complete, or why it could not be read.
 struct Input {
     id: String,
-    frame: std::result::Result<(Rgb, DepthMap), String>,
+    frame: std::result::Result<Frame, String>,
 }
+
+/// A frame read for completion: image, sparse depth, the camera's intrinsics when known.
+type Frame = (Rgb, DepthMap, Option<Intrinsics>);
 
 /// What a batch completion did; written as `OUT/complete.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -79,12 +85,12 @@ impl Frames {
                             // Fixed sampling per frame (seed 0), as `eval`.
                             let sparse = sparsifier.apply(&s, &mut Rng::fork(0, i as u64))?;
                             // Ids like `scene/frame` name one flat output file.
-                            Ok((s.id.replace(['/', '\\'], "_"), s.rgb, sparse))
+                            Ok((s.id.replace(['/', '\\'], "_"), s.rgb, sparse, s.intrinsics))
                         });
                         match frame {
-                            Ok((id, rgb, sparse)) => Input {
+                            Ok((id, rgb, sparse, k)) => Input {
                                 id,
-                                frame: Ok((rgb, sparse)),
+                                frame: Ok((rgb, sparse, Some(k))),
                             },
                             Err(e) => Input {
                                 id: format!("{i:06}"),
@@ -134,7 +140,7 @@ impl Frames {
                     Box::new(move |i| {
                         let (rgb, sparse) = &pairs[i];
                         let frame = Rgb::read_png(rgb)
-                            .and_then(|r| Ok((r, DepthMap::read_png16(sparse)?)))
+                            .and_then(|r| Ok((r, DepthMap::read_png16(sparse)?, None)))
                             .map_err(|e| e.to_string());
                         Input {
                             id: ids2[i].clone(),
@@ -186,6 +192,7 @@ pub fn complete_many(
     batch: usize,
     device: Device,
     precision: Precision,
+    scale: ScaleRule,
     progress: bool,
 ) -> Result<BatchSummary> {
     let started = Instant::now();
@@ -198,25 +205,36 @@ pub fn complete_many(
     let mut skipped = Vec::new();
     let mut loaded = None;
     let mut completed = 0;
-    let mut pending: Vec<(String, Rgb, DepthMap)> = Vec::new();
+    let mut pending: Vec<(String, Frame)> = Vec::new();
     let batch = batch.max(1);
-    let flush = |pending: &mut Vec<(String, Rgb, DepthMap)>,
+    let flush = |pending: &mut Vec<(String, Frame)>,
                  loaded: &crate::app::Loaded,
                  skipped: &mut Vec<(String, String)>|
      -> Result<usize> {
-        let pairs: Vec<(&Rgb, &DepthMap)> = pending.iter().map(|(_, r, s)| (r, s)).collect();
+        let frames: Vec<FrameRef> = pending
+            .iter()
+            .map(|(_, (rgb, sparse, k))| FrameRef {
+                rgb,
+                sparse,
+                intrinsics: k.as_ref(),
+            })
+            .collect();
+        let one_by_one = |f: &FrameRef| {
+            loaded
+                .predictor()
+                .predict_frame(f)
+                .map_err(|e| e.to_string())
+        };
         let results: Vec<std::result::Result<DepthMap, String>> = match loaded.network() {
-            Some(c) if pairs.len() > 1 => match c.predict_batch(&pairs) {
+            Some(c) if frames.len() > 1 => match c.complete(&frames) {
                 Ok(v) => v.into_iter().map(Ok).collect(),
-                Err(e) => vec![Err(e.to_string()); pairs.len()],
+                // Frames of one size but other cameras: one at a time.
+                Err(_) => frames.iter().map(one_by_one).collect(),
             },
-            _ => pairs
-                .iter()
-                .map(|(r, s)| loaded.predictor().predict(r, s).map_err(|e| e.to_string()))
-                .collect(),
+            _ => frames.iter().map(one_by_one).collect(),
         };
         let mut done = 0;
-        for ((id, _, _), result) in pending.iter().zip(results) {
+        for ((id, _), result) in pending.iter().zip(results) {
             match result {
                 Ok(dense) => {
                     write_outputs(out, id, &dense, color)?;
@@ -231,9 +249,9 @@ pub fn complete_many(
     };
     for i in 0..ids.len() {
         let input = read(i);
-        let (rgb, sparse) = match input
+        let (rgb, sparse, k) = match input
             .frame
-            .and_then(|(r, s)| check(&r, &s).map(|()| (r, s)))
+            .and_then(|(r, s, k)| check(&r, &s).map(|()| (r, s, k)))
         {
             Ok(f) => f,
             Err(e) => {
@@ -243,18 +261,18 @@ pub fn complete_many(
             }
         };
         if loaded.is_none() {
-            let l = source.load(device, precision, Some(&sparse))?;
+            let l = source.load(device, precision, scale, Some(&sparse))?;
             bar.println(format!("model: {}", l.predictor().name()));
             loaded = Some(l);
         }
         let l = loaded.as_ref().expect("loaded above");
         if pending
             .first()
-            .is_some_and(|(_, r, _)| (r.width, r.height) != (rgb.width, rgb.height))
+            .is_some_and(|(_, (r, _, _))| (r.width, r.height) != (rgb.width, rgb.height))
         {
             completed += flush(&mut pending, l, &mut skipped)?;
         }
-        pending.push((input.id, rgb, sparse));
+        pending.push((input.id, (rgb, sparse, k)));
         if pending.len() == batch {
             completed += flush(&mut pending, l, &mut skipped)?;
         }

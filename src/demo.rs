@@ -7,6 +7,7 @@
 //! inductive model and Ma et al.'s early fusion from scratch on the synthesised frames first.
 //! No download; minutes on a 2-core CPU.
 
+use crate::scale::ScaleRule;
 use crate::app::{self, PredictorSource};
 use crate::checkpoint::Completer;
 use crate::error::Result;
@@ -177,6 +178,7 @@ pub fn run(
             0,
             device,
             precision,
+            ScaleRule::Auto,
             &eval_dir,
             true,
         )?;
@@ -345,6 +347,7 @@ fn outdoor_part(
             0,
             device,
             precision,
+            ScaleRule::Auto,
             &out.join("eval_outdoor").join(name),
             true,
         )?;

@@ -3,10 +3,9 @@
 //! `metrics.json`, `per_image.csv` and, for several sparsifiers, the density sweep
 //! (`density.csv`, `density.json`, `density.png`).
 
-use crate::checkpoint::Completer;
-use crate::convert::tensor_to_depth;
+use crate::checkpoint::{Completer, FrameRef};
 use crate::error::Result;
-use crate::loader::{Pipeline, Prepared, collate};
+use crate::loader::{Pipeline, Prepared};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
@@ -45,29 +44,35 @@ impl Predictor<'_> {
         }
     }
 
-    /// Dense depth for prepared frames, in order; a network runs them as one batch when their
-    /// sizes agree.
-    pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<DepthMap>> {
-        let same_size = items.windows(2).all(|w| {
-            (w[0].sample.rgb.width, w[0].sample.rgb.height)
-                == (w[1].sample.rgb.width, w[1].sample.rgb.height)
-        });
+    /// Dense depth for one frame with its camera's intrinsics if known (a network uses them for
+    /// its scale, [`crate::scale`]; a classical method does not need them).
+    ///
+    /// # Errors
+    /// Size mismatch, or no valid sparse point for a classical method.
+    pub fn predict_frame(&self, frame: &FrameRef) -> Result<DepthMap> {
         match self {
-            Predictor::Network(c) if same_size && items.len() > 1 => {
-                let dev = c.vs.device();
-                let batch = collate(items)?;
-                let out = crate::precision::inference_mode(|| {
-                    c.forward(
-                        &batch.rgb.to_device(dev),
-                        &batch.sparse.to_device(dev),
-                        false,
-                    )
-                });
-                (0..items.len() as i64)
-                    .map(|i| tensor_to_depth(&out.get(i)))
-                    .collect()
-            }
-            _ => items
+            Predictor::Network(c) => Ok(c.complete(&[*frame])?.remove(0)),
+            Predictor::Classical(_) => self.predict(frame.rgb, frame.sparse),
+        }
+    }
+
+    /// Dense depth for prepared frames, in order, each with its own intrinsics (a network runs
+    /// them at its training scale, [`crate::scale`]); a network runs them as one batch when their
+    /// sizes and cameras agree.
+    pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<DepthMap>> {
+        let frames: Vec<FrameRef> = items
+            .iter()
+            .map(|p| FrameRef {
+                rgb: &p.sample.rgb,
+                sparse: &p.sparse,
+                intrinsics: Some(&p.sample.intrinsics),
+            })
+            .collect();
+        match self {
+            Predictor::Network(c) => c
+                .complete(&frames)
+                .or_else(|_| frames.iter().map(|f| self.predict_frame(f)).collect()),
+            Predictor::Classical(_) => items
                 .iter()
                 .map(|p| self.predict(&p.sample.rgb, &p.sparse))
                 .collect(),

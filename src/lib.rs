@@ -46,6 +46,7 @@ pub mod optim;
 pub mod precision;
 pub mod profile;
 pub mod reproduce;
+pub mod scale;
 pub mod train;
 pub mod ui;
 

@@ -88,7 +88,7 @@ impl Pipeline {
     /// (seed, epoch, index).
     pub fn prepare(&self, epoch: usize, index: usize) -> Result<Prepared> {
         let mut rng = Rng::fork(self.seed, ((epoch as u64) << 32) | index as u64);
-        let mut sample = self.dataset.get(index)?;
+        let mut sample = self.dataset.get_in_epoch(epoch, index)?;
         if let Some(t) = &self.transform {
             sample = t.apply(sample, &mut rng)?;
         }

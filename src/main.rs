@@ -9,6 +9,7 @@ use depthfuse::core::synth::{SceneKind, SynthConfig};
 use depthfuse::model::{Preset, Prior, Variant};
 use depthfuse::optim::OptimizerKind;
 use depthfuse::precision::Precision;
+use depthfuse::scale::ScaleRule;
 use depthfuse::{app, bench, demo, reproduce};
 use std::path::PathBuf;
 
@@ -215,7 +216,12 @@ struct EvalArgs {
     device: String,
     /// Seed of the sparse sampling.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    seed: u64,    /// The scale a network runs frames at: auto (its training scale: the frame resampled by
+    /// the training focal length over the frame's, from the intrinsics or else assuming the
+    /// training field of view; depth back at full size through a guided filter), native (the
+    /// frame's own size) or a factor (0.25 = a quarter each way).
+    #[arg(long, default_value = "auto")]
+    scale: ScaleRule,
 }
 
 #[derive(Args)]
@@ -250,9 +256,16 @@ struct CompleteArgs {
     /// Batch mode: frames of one size per network call.
     #[arg(long, default_value_t = 4)]
     batch: usize,
-    /// Intrinsics file (9 floats, K row-major); recorded, not needed by the networks.
+    /// Intrinsics file of the one frame (9 floats, K row-major): its focal length sets the scale
+    /// the network runs at (--scale auto). Batch mode takes the dataset's own.
     #[arg(long)]
     intrinsics: Option<PathBuf>,
+    /// The scale a network runs frames at: auto (its training scale: the frame resampled by
+    /// the training focal length over the frame's, from the intrinsics or else assuming the
+    /// training field of view; depth back at full size through a guided filter), native (the
+    /// frame's own size) or a factor (0.25 = a quarter each way).
+    #[arg(long, default_value = "auto")]
+    scale: ScaleRule,
     /// Output: the dense depth PNG (16-bit, value/256 m) of one frame, or the folder of a batch
     /// (ID.png each, and complete.json: what was completed and what was skipped, and why).
     #[arg(long)]
@@ -471,6 +484,7 @@ fn run(cli: Cli) -> Result<()> {
                 a.seed,
                 device,
                 parse_precision(&a.precision, device)?,
+                a.scale,
                 &a.out,
                 true,
             )?;
@@ -510,6 +524,7 @@ fn run(cli: Cli) -> Result<()> {
                     a.batch,
                     device,
                     precision,
+                    a.scale,
                     true,
                 )?;
                 println!(
@@ -550,6 +565,7 @@ fn run(cli: Cli) -> Result<()> {
                 color,
                 device,
                 precision,
+                a.scale,
             )?;
             println!("{stats}");
             Ok(())

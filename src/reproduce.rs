@@ -23,6 +23,7 @@
 //! Every step is skipped when its output exists, and an interrupted training resumes from its
 //! `last` checkpoint, so running the same command again continues where it stopped.
 
+use crate::scale::ScaleRule;
 use crate::app::{self, PredictorSource, StageKind, TrainJob};
 use crate::error::Result;
 use crate::eval::EvalResult;
@@ -440,7 +441,17 @@ fn evaluate(
     }
     let list: Vec<Sparsifier> = specs.iter().map(|(_, s)| s.clone()).collect();
     let results: Vec<EvalResult> = app::evaluate_command(
-        source, data_spec, &list, None, None, 0, device, precision, out, true,
+        source,
+        data_spec,
+        &list,
+        None,
+        None,
+        0,
+        device,
+        precision,
+        ScaleRule::Auto,
+        out,
+        true,
     )?;
     let scores: Vec<(String, f64, Metrics)> = specs
         .iter()

@@ -11,7 +11,7 @@ use crate::distributed::{BUCKET_BYTES, ProcessGroup};
 use crate::error::{Error, Result};
 use crate::eval::{Predictor, evaluate};
 use crate::loader::{Pipeline, Shard, batches_per_epoch, epoch_batches};
-use crate::model::{ModelConfig, Preset, Prior, Variant};
+use crate::model::{ModelConfig, Preset, Prior, TrainingCamera, Variant};
 use crate::optim::{Optimizer, OptimizerConfig, OptimizerKind};
 use crate::precision::Precision;
 use crate::ui::progress_bar;
@@ -51,6 +51,25 @@ pub struct TrainConfig {
     pub val_limit: Option<usize>,
     /// Arithmetic of the forward and backward passes (weights and optimizer state stay fp32).
     pub precision: Precision,
+    /// What a step minimises ([`Loss`]).
+    pub loss: Loss,
+    /// Also keep the weights of every epoch end in `RUN/epochs/NNN/` (learning curves on other
+    /// data, after the run).
+    pub keep_epochs: bool,
+}
+
+/// The training objective.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Loss {
+    /// Masked L1 over every valid pixel of the batch (the paper's).
+    #[default]
+    L1,
+    /// Each frame's masked L1 divided by that of the nearest-fill prior on the same frame, then
+    /// averaged over frames: every frame weighs by how much there is to gain on it, so sparse
+    /// frames with large errors (a planar scan line) do not own the gradient of a mixed batch.
+    /// 1.0 = as good as nearest fill.
+    PriorRelative,
 }
 
 impl Default for TrainConfig {
@@ -66,6 +85,8 @@ impl Default for TrainConfig {
             train_limit: None,
             val_limit: None,
             precision: Precision::Fp32,
+            loss: Loss::L1,
+            keep_epochs: false,
         }
     }
 }
@@ -383,10 +404,60 @@ pub fn masked_l1(pred: &Tensor, gt: &Tensor) -> Tensor {
     ((pred - gt).abs() * valid).sum(Kind::Float) / n
 }
 
+/// A frame's prior error below this (metres) counts as this much in [`Loss::PriorRelative`]: a
+/// frame the prior already gets right to a centimetre is not worth an unbounded weight.
+const PRIOR_ERROR_FLOOR: f64 = 0.01;
+
+/// The loss of one step and its value for the log: `kind` on this process's frames, normalised
+/// over the frames (or valid pixels) of every rank of `group`, so that the summed gradients of
+/// the ranks are exactly those of one process on all their frames.
+///
+/// # Errors
+/// A failed all-reduce.
+pub fn step_loss(
+    kind: Loss,
+    pred: &Tensor,
+    gt: &Tensor,
+    sparse: &Tensor,
+    group: Option<&ProcessGroup>,
+) -> Result<(Tensor, f64)> {
+    let valid = gt.gt(0.0).to_kind(Kind::Float);
+    let abs = (pred - gt).abs() * &valid;
+    let (numerator, count) = match kind {
+        Loss::L1 => (abs.sum(Kind::Float), valid.sum(Kind::Float).detach()),
+        Loss::PriorRelative => {
+            let dims: &[i64] = &[1, 2, 3];
+            let pixels = valid.sum_dim_intlist(dims, false, Kind::Float);
+            let prior = crate::model::prior::nearest_fill(sparse);
+            let prior_err = ((&prior - gt).abs() * &valid).sum_dim_intlist(dims, false, Kind::Float)
+                / pixels.clamp_min(1.0);
+            let err = abs.sum_dim_intlist(dims, false, Kind::Float) / pixels.clamp_min(1.0);
+            let ratio = err / prior_err.clamp_min(PRIOR_ERROR_FLOOR).detach();
+            // Frames without valid ground truth count for nothing.
+            (ratio.sum(Kind::Float), pixels.gt(0.0).to_kind(Kind::Float).sum(Kind::Float))
+        }
+    };
+    if let Some(g) = group {
+        g.all_reduce_sum(std::slice::from_ref(&count))?;
+    }
+    let loss = numerator / count.clamp_min(1.0);
+    let total = loss.detach().copy();
+    if let Some(g) = group {
+        g.all_reduce_sum(std::slice::from_ref(&total))?;
+    }
+    Ok((loss, total.double_value(&[])))
+}
+
 /// Where a run keeps its files.
 pub struct RunDir(pub PathBuf);
 
 impl RunDir {
+    /// `RUN/epochs/NNN`: the weights at the end of (0-based) epoch `epoch`
+    /// ([`TrainConfig::keep_epochs`]).
+    pub fn epoch(&self, epoch: usize) -> PathBuf {
+        self.0.join("epochs").join(format!("{epoch:03}"))
+    }
+
     /// `RUN/last`.
     pub fn last(&self) -> PathBuf {
         self.0.join("last")
@@ -567,6 +638,7 @@ pub fn train(
     let mut state = TrainState::default();
     tch::manual_seed(cfg.seed as i64);
     let mut completer = Completer::new(&cfg.model, opts.device)?.with_precision(cfg.precision);
+    completer.model.config.camera = Some(training_camera(&data.val)?);
     let mut opt = Optimizer::new(&completer.vs, cfg.optimizer.clone());
     match (opts.resume, resumable(run)) {
         (true, Some(dir)) => {
@@ -676,14 +748,7 @@ pub fn train(
         ) {
             let b = batch?.to_device(opts.device);
             let pred = completer.forward(&b.rgb, &b.sparse, true);
-            let (loss, l) = match group {
-                None => {
-                    let loss = masked_l1(&pred, &b.depth);
-                    let l = loss.double_value(&[]);
-                    (loss, l)
-                }
-                Some(g) => data_parallel_l1(g, &pred, &b.depth)?,
-            };
+            let (loss, l) = step_loss(cfg.loss, &pred, &b.depth, &b.sparse, group)?;
             // A non-finite loss or gradient stops the run before it reaches a checkpoint: the
             // ones on disk stay the last good ones. The loss is checked every step; a NaN
             // gradient that slips into the weights makes the next loss NaN, so the gradients
@@ -800,6 +865,9 @@ pub fn train(
         if improved {
             checkpoint::save_training(&run.best(), &completer, None, &state)?;
         }
+        if cfg.keep_epochs {
+            checkpoint::save_training(&run.epoch(epoch), &completer, None, &state)?;
+        }
         checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
         if let Some(g) = group {
             g.barrier()?;
@@ -837,18 +905,25 @@ pub fn train(
     Ok(summary)
 }
 
-/// The masked L1 loss of a data-parallel step: this rank's absolute errors divided by the
-/// valid pixels of every rank, so that the summed gradients of the ranks are exactly those of
-/// one process on all their frames. Returns the loss to back-propagate and the step's loss over
-/// all ranks.
-fn data_parallel_l1(g: &ProcessGroup, pred: &Tensor, gt: &Tensor) -> Result<(Tensor, f64)> {
-    let valid = gt.gt(0.0).to_kind(Kind::Float);
-    let count = valid.sum(Kind::Float).detach();
-    g.all_reduce_sum(std::slice::from_ref(&count))?;
-    let loss = ((pred - gt).abs() * valid).sum(Kind::Float) / count.clamp_min(1.0);
-    let total = loss.detach().copy();
-    g.all_reduce_sum(std::slice::from_ref(&total))?;
-    Ok((loss, total.double_value(&[])))
+/// The camera of the frames a network trains on, as it sees them: the median focal length of
+/// the first (up to) 16 val frames after the val transform, and the first one's size. Saved in
+/// every checkpoint's config for scale-aware inference.
+fn training_camera(val: &Pipeline) -> Result<TrainingCamera> {
+    let mut focals = Vec::new();
+    let mut size = (0, 0);
+    for i in 0..val.dataset.len().min(16) {
+        let s = val.prepare(0, i)?.sample;
+        if i == 0 {
+            size = (s.rgb.height, s.rgb.width);
+        }
+        focals.push(f64::from(s.intrinsics.fx));
+    }
+    focals.sort_by(f64::total_cmp);
+    Ok(TrainingCamera {
+        focal_px: focals[focals.len() / 2],
+        height: size.0,
+        width: size.1,
+    })
 }
 
 /// The training curve `RUN/loss.png` from the JSONL log.

@@ -171,6 +171,23 @@ pub struct ModelConfig {
     pub fusion: FusionConfig,
     /// Dense classical prior the network corrects (`none` = the paper's network).
     pub prior: Prior,
+    /// The pixel scale the network was trained at (written by training; None for a network that
+    /// was never trained, or trained before this was recorded). Scale-aware inference
+    /// ([`crate::scale`]) runs frames at this scale.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera: Option<TrainingCamera>,
+}
+
+/// The camera of a network's training frames, as the network saw them (after the val transform).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingCamera {
+    /// Focal length, pixels (the median fx of the val frames).
+    pub focal_px: f64,
+    /// Frame height, pixels.
+    pub height: usize,
+    /// Frame width, pixels.
+    pub width: usize,
 }
 
 impl Default for ContextConfig {
@@ -237,6 +254,7 @@ impl ModelConfig {
             depth: DepthConfig::default(),
             fusion: FusionConfig::default(),
             prior: Prior::None,
+            camera: None,
         }
     }
 
@@ -289,6 +307,20 @@ impl ModelConfig {
     /// [`Error::Config`] naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, why: String| Err(Error::Config(format!("{field}: {why}")));
+        if let Some(c) = &self.camera {
+            if !(c.focal_px.is_finite() && c.focal_px > 0.0 && c.focal_px <= 1e5) {
+                return bad(
+                    "camera.focal_px",
+                    format!("{} must be in (0, 1e5]", c.focal_px),
+                );
+            }
+            if !(1..=16384).contains(&c.height) || !(1..=16384).contains(&c.width) {
+                return bad(
+                    "camera",
+                    format!("size {}x{} (HxW) must be 1..=16384 each", c.height, c.width),
+                );
+            }
+        }
         if ![18, 34, 50].contains(&self.context.resnet) {
             return bad(
                 "context.resnet",

@@ -57,6 +57,15 @@ pub trait Dataset: Send + Sync {
     /// # Errors
     /// A missing or corrupt file, named in the message.
     fn get(&self, index: usize) -> Result<Sample>;
+    /// Frame `index` as seen in (0-based) `epoch`: [`Dataset::get`] for data on disk; generated
+    /// data ([`crate::synth::dataset`]) gives fresh frames every epoch.
+    ///
+    /// # Errors
+    /// As [`Dataset::get`].
+    fn get_in_epoch(&self, epoch: usize, index: usize) -> Result<Sample> {
+        let _ = epoch;
+        self.get(index)
+    }
     /// True when frames carry their own sparse depth (LIDAR), so the `dataset` sparsifier applies.
     fn has_sparse(&self) -> bool;
     /// One line for logs: format, root, split, frame count.
@@ -173,12 +182,16 @@ pub fn resolve(spec: &str) -> Result<(PathBuf, Format)> {
 }
 
 /// Opens a dataset from a spec `DIR` (format detected, see [`Format::detect`]) or `DIR:FMT` with
-/// `FMT` one of `folder`, `nyu`, `kitti` (see [`resolve`]).
+/// `FMT` one of `folder`, `nyu`, `kitti` (see [`resolve`]), or frames rendered on demand,
+/// `synth:KIND[,key=value...]` ([`crate::synth::dataset::SynthSpec::parse`]).
 ///
 /// # Errors
 /// [`Error::Dataset`] for an unknown format, a missing folder or an empty split; the readers'
 /// errors otherwise.
 pub fn open(spec: &str, split: Split) -> Result<Box<dyn Dataset>> {
+    if crate::synth::dataset::SynthSpec::is_synth(spec) {
+        return Ok(Box::new(crate::synth::dataset::SynthDataset::open(spec, split)?));
+    }
     let (root, format) = resolve(spec)?;
     Ok(match format {
         Format::Folder => Box::new(FolderDataset::open(&root, split)?),

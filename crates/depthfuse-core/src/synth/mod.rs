@@ -7,6 +7,7 @@
 //! split (train or val) comes from a hash of (seed, scene), so no val scene appears in train; the
 //! camera pose, sensor noise and LIDAR noise come from the frame's own stream.
 
+pub mod dataset;
 mod generate;
 pub mod scene;
 pub mod stats;
@@ -117,6 +118,13 @@ pub struct SynthConfig {
     pub sensor_noise: bool,
     /// Probability that a scene (all its frames) goes to val.
     pub val_fraction: f32,
+    /// Focal length relative to the kind's reference camera at this size (1 = [`SceneKind::intrinsics`]).
+    #[serde(default = "unit_focal_scale")]
+    pub focal_scale: f32,
+}
+
+fn unit_focal_scale() -> f32 {
+    1.0
 }
 
 impl SynthConfig {
@@ -130,6 +138,7 @@ impl SynthConfig {
             lidar: kind.lidar(),
             sensor_noise: true,
             val_fraction: 0.2,
+            focal_scale: 1.0,
         }
     }
 
@@ -151,7 +160,24 @@ impl SynthConfig {
                 self.val_fraction
             )));
         }
+        if !(self.focal_scale.is_finite() && (0.1..=10.0).contains(&self.focal_scale)) {
+            return Err(Error::Invalid(format!(
+                "synth focal_scale {} must be in [0.1, 10]",
+                self.focal_scale
+            )));
+        }
         self.lidar.validate()
+    }
+
+    /// The camera of every frame: the kind's reference intrinsics at this size, focal length
+    /// times [`SynthConfig::focal_scale`].
+    pub fn intrinsics(&self) -> Intrinsics {
+        let k = self.kind.intrinsics(self.width, self.height);
+        Intrinsics {
+            fx: k.fx * self.focal_scale,
+            fy: k.fy * self.focal_scale,
+            ..k
+        }
     }
 
     /// The split of frame `index`: that of its scene.
@@ -276,7 +302,7 @@ pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
     cfg.validate()?;
     let (scene, layout) = cfg.scene(index);
     let mut view_rng = Rng::fork(cfg.seed ^ 0x7669_6577, index as u64);
-    let intrinsics = cfg.kind.intrinsics(cfg.width, cfg.height);
+    let intrinsics = cfg.intrinsics();
     let mut best: Option<(f32, Frame, View)> = None;
     let mut renders = 0;
     let mut fallback = None;
@@ -392,7 +418,7 @@ pub fn write_dataset(
         kind: format!("synthetic-{}", cfg.kind),
         width: cfg.width,
         height: cfg.height,
-        intrinsics: Some(cfg.kind.intrinsics(cfg.width, cfg.height)),
+        intrinsics: Some(cfg.intrinsics()),
         lidar: Some(cfg.lidar.to_spec()),
         generator: Some(format!(
             "depthfuse synth {} v{}",

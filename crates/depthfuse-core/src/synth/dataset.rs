@@ -1,0 +1,388 @@
+//! Endless synthetic training data: `synth:KIND[,key=value...]` as a dataset spec renders fresh
+//! frames in the loader's workers instead of reading files, so a long run never sees the same
+//! frame twice.
+//!
+//! Training frame `i` of epoch `e` is frame `e * frames + i` of the train stream; val frames are
+//! the first `val` frames of a stream of their own (other scenes, fixed across epochs). Every
+//! frame is a pure function of (seed, split, frame number), so a killed run resumes on exactly
+//! the frames it would have seen.
+//!
+//! With `randomize=1` (the default) each frame also gets its own camera and sensor, drawn around
+//! the kind's preset (domain randomisation, for transfer to real cameras): focal length (train
+//! only: val frames keep the nominal camera), LIDAR mount height, pitch and roll, and the image's
+//! exposure, gamma, white balance, vignetting, blur and noise. The scene generator's realism rules
+//! are untouched.
+
+use crate::data::{Dataset, Split};
+use crate::error::{Error, Result};
+use crate::image::{Rgb, Sample};
+use crate::rng::Rng;
+use crate::synth::{SceneKind, SynthConfig, try_render};
+
+/// The spec prefix of synthetic datasets.
+pub const PREFIX: &str = "synth:";
+
+/// Frames per training epoch unless `frames=N` says otherwise.
+pub const DEFAULT_EPOCH_FRAMES: usize = 8000;
+/// Val frames unless `val=N` says otherwise.
+pub const DEFAULT_VAL_FRAMES: usize = 240;
+
+/// Streams of the splits: val scenes never appear in train.
+const VAL_STREAM: u64 = 0x5641_4c5f_5354_524d;
+/// The stream of each frame's randomised camera and sensor.
+const RANDOMIZE_STREAM: u64 = 0x4452_5f43_414d_4552;
+
+/// A parsed `synth:` spec.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthSpec {
+    /// Scene kind.
+    pub kind: SceneKind,
+    /// Frame height, pixels.
+    pub height: usize,
+    /// Frame width, pixels.
+    pub width: usize,
+    /// Seed of the streams.
+    pub seed: u64,
+    /// Training frames per epoch.
+    pub frames: usize,
+    /// Val frames.
+    pub val: usize,
+    /// Domain randomisation on.
+    pub randomize: bool,
+}
+
+impl SynthSpec {
+    /// True when `spec` names synthetic data (starts with `synth:`).
+    pub fn is_synth(spec: &str) -> bool {
+        spec.trim().starts_with(PREFIX)
+    }
+
+    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1]`. The size
+    /// defaults to the kind's training size (indoor 96x128, outdoor 80x256).
+    ///
+    /// # Errors
+    /// [`Error::Spec`] naming the field for an unknown kind or key, or a bad value.
+    pub fn parse(spec: &str) -> Result<SynthSpec> {
+        let body = spec
+            .trim()
+            .strip_prefix(PREFIX)
+            .ok_or_else(|| Error::spec(spec, "synth", "expected synth:KIND[,key=value...]"))?;
+        let mut parts = body.split(',');
+        let kind: SceneKind = parts.next().unwrap_or("").parse()?;
+        let (height, width) = default_size(kind);
+        let mut s = SynthSpec {
+            kind,
+            height,
+            width,
+            seed: 1,
+            frames: DEFAULT_EPOCH_FRAMES,
+            val: DEFAULT_VAL_FRAMES,
+            randomize: true,
+        };
+        for part in parts {
+            let (key, value) = part
+                .split_once('=')
+                .ok_or_else(|| Error::spec(spec, part, "expected key=value"))?;
+            let (key, value) = (key.trim(), value.trim());
+            let count = |field: &str| -> Result<usize> {
+                match value.parse::<usize>() {
+                    Ok(n) if (1..=100_000_000).contains(&n) => Ok(n),
+                    _ => Err(Error::spec(spec, field, "expected a count in 1..=100000000")),
+                }
+            };
+            match key {
+                "size" => {
+                    let (h, w) = crate::data::parse_size(value)?;
+                    if h > 4096 || w > 4096 {
+                        return Err(Error::spec(spec, "size", "at most 4096 per side"));
+                    }
+                    (s.height, s.width) = (h, w);
+                }
+                "seed" => {
+                    s.seed = value
+                        .parse()
+                        .map_err(|_| Error::spec(spec, "seed", "expected a whole number"))?
+                }
+                "frames" => s.frames = count("frames")?,
+                "val" => s.val = count("val")?,
+                "randomize" => {
+                    s.randomize = match value {
+                        "1" | "true" | "on" => true,
+                        "0" | "false" | "off" => false,
+                        _ => return Err(Error::spec(spec, "randomize", "expected 0 or 1")),
+                    }
+                }
+                _ => {
+                    return Err(Error::spec(
+                        spec,
+                        key,
+                        "unknown key (expected size, seed, frames, val, randomize)",
+                    ));
+                }
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// The training size of each kind (height, width): the shipped models' frames.
+pub fn default_size(kind: SceneKind) -> (usize, usize) {
+    match kind {
+        SceneKind::Indoor => (96, 128),
+        SceneKind::Outdoor => (80, 256),
+    }
+}
+
+/// Synthetic frames rendered on demand ([`Dataset::get_in_epoch`] gives fresh training frames
+/// every epoch).
+pub struct SynthDataset {
+    spec: SynthSpec,
+    split: Split,
+    base: SynthConfig,
+}
+
+impl SynthDataset {
+    /// The `split` of the synthetic data of `spec`.
+    ///
+    /// # Errors
+    /// As [`SynthSpec::parse`].
+    pub fn open(spec: &str, split: Split) -> Result<Self> {
+        let spec = SynthSpec::parse(spec)?;
+        let seed = match split {
+            Split::Train => spec.seed,
+            Split::Val => spec.seed ^ VAL_STREAM,
+        };
+        let mut base = SynthConfig::new(spec.kind, spec.width, spec.height, seed);
+        // Splits come from separate streams here, not from the scene hash.
+        base.val_fraction = 0.0;
+        base.validate()?;
+        Ok(SynthDataset { spec, split, base })
+    }
+
+    /// The parsed spec.
+    pub fn spec(&self) -> &SynthSpec {
+        &self.spec
+    }
+
+    /// Frame number `n` of this split's stream.
+    pub fn frame(&self, n: usize) -> Result<Sample> {
+        let mut cfg = self.base.clone();
+        let mut rng = Rng::fork(self.base.seed ^ RANDOMIZE_STREAM, n as u64);
+        if self.spec.randomize {
+            randomize_camera(&mut cfg, &mut rng);
+            // Val frames keep the nominal focal length: they define the pixel scale a network
+            // trained here records (and scale-aware inference runs at).
+            if self.split == Split::Val {
+                cfg.focal_scale = 1.0;
+            }
+        }
+        let mut sample = try_render(&cfg, n)?;
+        if self.spec.randomize {
+            randomize_image(&mut sample.rgb, &mut rng);
+        }
+        sample.id = format!("{}_{}", self.split.dir_name(), sample.id);
+        Ok(sample)
+    }
+}
+
+impl Dataset for SynthDataset {
+    fn len(&self) -> usize {
+        match self.split {
+            Split::Train => self.spec.frames,
+            Split::Val => self.spec.val,
+        }
+    }
+
+    fn get(&self, index: usize) -> Result<Sample> {
+        self.frame(index)
+    }
+
+    fn get_in_epoch(&self, epoch: usize, index: usize) -> Result<Sample> {
+        match self.split {
+            Split::Train => self.frame(epoch.saturating_mul(self.spec.frames).saturating_add(index)),
+            Split::Val => self.frame(index),
+        }
+    }
+
+    fn has_sparse(&self) -> bool {
+        true
+    }
+
+    fn describe(&self) -> String {
+        let s = &self.spec;
+        format!(
+            "synth:{} {} ({} frames{} at {}x{}, seed {}, randomize {})",
+            s.kind,
+            self.split.dir_name(),
+            self.len(),
+            if self.split == Split::Train {
+                " per epoch, fresh every epoch"
+            } else {
+                ""
+            },
+            s.height,
+            s.width,
+            s.seed,
+            u8::from(s.randomize)
+        )
+    }
+}
+
+/// Draws the frame's camera and LIDAR mount around the preset: focal length x e^U(-0.15, 0.15)
+/// (0.86-1.16, geometric mean 1: a horizontal field of view of 54-73 degrees for the indoor
+/// camera's 63), each plane's mount height
+/// +U(-0.08, 0.12) m (below the camera is positive), pitch +U(-2, 2) deg, roll +U(-1, 1) deg.
+pub fn randomize_camera(cfg: &mut SynthConfig, rng: &mut Rng) {
+    cfg.focal_scale = rng.range(-0.15, 0.15).exp() as f32;
+    for p in &mut cfg.lidar.planes {
+        p.offset[1] += rng.range(-0.08, 0.12) as f32;
+        p.pitch_deg += rng.range(-2.0, 2.0) as f32;
+        p.roll_deg += rng.range(-1.0, 1.0) as f32;
+    }
+}
+
+/// Photometric domain randomisation, in the order a camera applies it: white balance (each
+/// channel x e^U(-0.15, 0.15)), exposure (x e^U(-0.5, 0.4)), gamma (e^U(-0.2, 0.2)), vignetting
+/// (half the frames, 1 - k r^2 with k in U(0, 0.4), r = 1 at the corners), optics blur (a third of
+/// the frames, 3x3 binomial), then sensor noise (Gaussian sigma U(0, 0.02) plus shot noise up to
+/// 0.03 sqrt(v)); values clamped to [0, 1].
+pub fn randomize_image(rgb: &mut Rgb, rng: &mut Rng) {
+    let (w, h) = (rgb.width, rgb.height);
+    let plane = w * h;
+    let gains: [f32; 3] = std::array::from_fn(|_| rng.range(-0.15, 0.15).exp() as f32);
+    let exposure = rng.range(-0.5, 0.4).exp() as f32;
+    let gamma = rng.range(-0.2, 0.2).exp() as f32;
+    let vignette = if rng.uniform() < 0.5 {
+        rng.range(0.0, 0.4) as f32
+    } else {
+        0.0
+    };
+    let blur = rng.uniform() < 1.0 / 3.0;
+    let read_noise = rng.range(0.0, 0.02) as f32;
+    let shot_noise = rng.range(0.0, 0.03) as f32;
+    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
+    let r2_corner = (cx * cx + cy * cy).max(1e-6);
+    for c in 0..3 {
+        let channel = &mut rgb.data[c * plane..(c + 1) * plane];
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f32 - cx, y as f32 - cy);
+                let v = &mut channel[y * w + x];
+                let lit = (*v * gains[c] * exposure).clamp(0.0, 1.0).powf(gamma);
+                *v = lit * (1.0 - vignette * (dx * dx + dy * dy) / r2_corner);
+            }
+        }
+        if blur {
+            binomial_blur(channel, w, h);
+        }
+        for v in channel.iter_mut() {
+            let sigma = read_noise + shot_noise * v.max(0.0).sqrt();
+            *v = (*v + sigma * rng.normal() as f32).clamp(0.0, 1.0);
+        }
+    }
+}
+
+/// A 3x3 binomial blur ([1 2 1] / 4 each way), edges clamped.
+fn binomial_blur(channel: &mut [f32], w: usize, h: usize) {
+    let src = channel.to_vec();
+    let at = |x: usize, y: usize| src[y * w + x];
+    let mut rows = vec![0.0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            rows[y * w + x] = 0.25 * at(l, y) + 0.5 * at(x, y) + 0.25 * at(r, y);
+        }
+    }
+    for y in 0..h {
+        let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        for x in 0..w {
+            channel[y * w + x] = 0.25 * rows[u * w + x] + 0.5 * rows[y * w + x] + 0.25 * rows[d * w + x];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_with_defaults_and_name_bad_fields() {
+        let s = SynthSpec::parse("synth:indoor").unwrap();
+        assert_eq!((s.kind, s.height, s.width, s.seed), (SceneKind::Indoor, 96, 128, 1));
+        assert_eq!((s.frames, s.val, s.randomize), (DEFAULT_EPOCH_FRAMES, DEFAULT_VAL_FRAMES, true));
+        let s = SynthSpec::parse("synth:outdoor,size=40x120,seed=7,frames=16,val=4,randomize=0")
+            .unwrap();
+        assert_eq!(
+            (s.kind, s.height, s.width, s.seed, s.frames, s.val, s.randomize),
+            (SceneKind::Outdoor, 40, 120, 7, 16, 4, false)
+        );
+        for (bad, field) in [
+            ("synth:garden", "kind"),
+            ("synth:indoor,size=0x5", "height"),
+            ("synth:indoor,frames=0", "frames"),
+            ("synth:indoor,colour=1", "colour"),
+            ("synth:indoor,randomize=2", "randomize"),
+            ("synth:indoor,seed", "seed"),
+        ] {
+            let e = SynthSpec::parse(bad).unwrap_err().to_string();
+            assert!(e.contains(field), "{bad}: {e}");
+        }
+        assert!(SynthSpec::is_synth("synth:indoor") && !SynthSpec::is_synth("data/synth"));
+    }
+
+    #[test]
+    fn training_frames_are_fresh_each_epoch_deterministic_and_apart_from_val() {
+        let spec = "synth:indoor,size=24x32,frames=3,val=2";
+        let train = SynthDataset::open(spec, Split::Train).unwrap();
+        let val = SynthDataset::open(spec, Split::Val).unwrap();
+        assert_eq!((train.len(), val.len()), (3, 2));
+        let a = train.get_in_epoch(0, 1).unwrap();
+        assert_eq!(a.rgb, train.get(1).unwrap().rgb, "epoch 0 is frames 0..3");
+        let again = SynthDataset::open(spec, Split::Train).unwrap().get_in_epoch(0, 1).unwrap();
+        assert_eq!((a.rgb.clone(), a.depth.clone()), (again.rgb, again.depth), "deterministic");
+        // Epoch 1, index 1 is stream frame 4: another scene (frames 0-3 share one).
+        let b = train.get_in_epoch(1, 1).unwrap();
+        assert_ne!(a.depth, b.depth);
+        assert_eq!(b.rgb, train.frame(4).unwrap().rgb);
+        // Val is fixed across epochs and holds other scenes than train.
+        assert_eq!(val.get_in_epoch(5, 0).unwrap().rgb, val.get(0).unwrap().rgb);
+        assert_ne!(val.get(0).unwrap().depth, train.get(0).unwrap().depth);
+        assert!(a.sparse.is_some() && a.id.starts_with("train_"));
+    }
+
+    #[test]
+    fn randomisation_varies_the_camera_and_keeps_images_in_range() {
+        let mut rng = Rng::new(3);
+        let base = SynthConfig::new(SceneKind::Indoor, 32, 24, 1);
+        let mut focals = Vec::new();
+        for _ in 0..50 {
+            let mut cfg = base.clone();
+            randomize_camera(&mut cfg, &mut rng);
+            assert!((0.86..=1.162).contains(&cfg.focal_scale));
+            let p = &cfg.lidar.planes[0];
+            assert!((0.02..=0.22).contains(&p.offset[1]) && p.pitch_deg.abs() <= 2.0);
+            focals.push(cfg.focal_scale);
+            cfg.validate().unwrap();
+        }
+        let spread = focals.iter().cloned().fold(f32::MIN, f32::max)
+            - focals.iter().cloned().fold(f32::MAX, f32::min);
+        assert!(spread > 0.2, "{spread}");
+        let mut img = Rgb::new(8, 6, (0..144).map(|i| i as f32 / 143.0).collect()).unwrap();
+        let before = img.clone();
+        randomize_image(&mut img, &mut rng);
+        assert!(img.data.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert_ne!(img, before);
+    }
+
+    #[test]
+    fn binomial_blur_keeps_constants_and_spreads_an_impulse() {
+        let mut c = vec![0.5f32; 12];
+        binomial_blur(&mut c, 4, 3);
+        assert!(c.iter().all(|v| (v - 0.5).abs() < 1e-6));
+        let mut c = vec![0.0f32; 9];
+        c[4] = 1.0;
+        binomial_blur(&mut c, 3, 3);
+        // Centre 0.5 * 0.5, edge neighbours 0.25 * 0.5, corners 0.25 * 0.25.
+        assert!((c[4] - 0.25).abs() < 1e-6 && (c[1] - 0.125).abs() < 1e-6 && (c[0] - 0.0625).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The real-frames check: every shipped model (or the checkpoints given) and both classical
+# baselines on the real RGB-D dev frames, at each frame's native size, at the dataset's planar
+# LIDAR line and at 200 uniform points. Prints a markdown table (mean RMSE in metres, and each
+# model's ratio to the better classical fill) and writes OUT/real_check.json.
+#
+#   bash scripts/real_check.sh [REAL_DIR] [OUT] [ROOMS_MODEL] [STREETS_MODEL] [SCALE]
+#
+# Defaults: ../shared/data/real, out/real_check, the shipped indoor and outdoor models, --scale
+# auto. These few frames are for checking, never for training; their scores are noisy.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+real=${1:-../shared/data/real}
+out=${2:-out/real_check}
+rooms_model=${3:-indoor}
+streets_model=${4:-outdoor}
+scale=${5:-auto}
+bin=./target/release/depthfuse
+[ -x "$bin" ] || { echo "build first: make build" >&2; exit 1; }
+for kind in rooms streets; do
+  [ -d "$real/$kind" ] || { echo "$real/$kind: missing (see ../shared/data/real/README.md)" >&2; exit 1; }
+  model=$rooms_model; [ "$kind" = streets ] && model=$streets_model
+  "$bin" eval --checkpoint "$model" --data "$real/$kind" --sparsifier dataset,uniform:200 \
+    --scale "$scale" --out "$out/$kind/model" >/dev/null
+  for baseline in nearest ipbasic; do
+    "$bin" eval --model "$baseline" --data "$real/$kind" --sparsifier dataset,uniform:200 \
+      --out "$out/$kind/$baseline" >/dev/null
+  done
+done
+python3 - "$out" "$rooms_model" "$streets_model" "$scale" <<'EOF'
+import json, sys
+out, rooms_model, streets_model, scale = sys.argv[1:]
+rows, table = [], []
+print(f"| real frames (native size) | input | model (--scale {scale}) | nearest | IP-Basic | model / best classical |")
+print("|---|---|---|---|---|---|")
+for kind, model in [("rooms", rooms_model), ("streets", streets_model)]:
+    scores = {m: json.load(open(f"{out}/{kind}/{m}/metrics.json"))["sweep"] for m in ["model", "nearest", "ipbasic"]}
+    for i, name in enumerate(["planar line", "uniform:200"]):
+        m, n, b = (scores[k][i]["rmse"] for k in ["model", "nearest", "ipbasic"])
+        frames = scores["model"][i]["images"]
+        ratio = m / min(n, b)
+        print(f"| {kind} ({frames} frames), `{model}` | {name} | {m:.3f} | {n:.3f} | {b:.3f} | {ratio:.2f}x |")
+        rows.append({"kind": kind, "model": model, "input": name, "frames": frames, "scale": scale,
+                     "rmse": {"model": m, "nearest": n, "ipbasic": b}, "ratio_to_best_classical": ratio})
+json.dump(rows, open(f"{out}/real_check.json", "w"), indent=2)
+EOF

@@ -1,0 +1,312 @@
+//! Scale-aware inference: a network runs frames at the pixel scale it was trained at.
+//!
+//! A convolutional network learns features of a certain size in pixels. A 640x480 camera sees a
+//! chair five times as many pixels wide as the 128x96 frames the shipped indoor model trained
+//! on, so run at native size the network no longer recognises it. The rule ([`ScaleRule::Auto`]):
+//!
+//! - the network's training frames had focal length `f_t` pixels ([`TrainingCamera`]);
+//! - the frame has focal length `f` (its intrinsics; without them the training field of view is
+//!   assumed: `f = f_t * max(W / W_t, H / H_t)`, the frame covering the training frame's view);
+//! - the frame is resampled by `s = f_t / f` (area averaging down, bilinear up), its sparse points
+//!   moved to their pixel at that scale (the nearest depth where several meet), the network run
+//!   there, and its depth brought back to the frame's size by a guided filter steered by the
+//!   full-resolution image ([`guided_upsample`]: edges follow the image, not plain bilinear);
+//!   measured depths are kept where they were measured.
+//!
+//! Within [`NATIVE_TOLERANCE`] of 1 the frame runs at its own size.
+
+use crate::error::{Error, Result};
+use crate::model::TrainingCamera;
+use depthfuse_core::image::Intrinsics;
+use depthfuse_core::{DepthMap, Rgb};
+use std::str::FromStr;
+use tch::{Kind, Tensor};
+
+/// Scale factors this close to 1 run the frame at its own size (resampling would cost more than
+/// the mismatch).
+pub const NATIVE_TOLERANCE: f64 = 0.1;
+
+/// Box radius of the guided filter, in low-resolution pixels. Radius and [`GUIDE_EPS`] were
+/// chosen on synthetic tuning frames (seed 7; `cargo run --release --example upsampling`): at
+/// radius 4 and eps 1e-3 the mean RMSE over 12 indoor frames at 480x640 was 0.511 m at the
+/// planar LIDAR and 0.214 m at 200 points, against 0.530 and 0.279 for bilinear; outdoor
+/// (8 frames, 352x1216) 6.94 and 3.98 m against 7.60 and 4.87. Radius 8 smooths more: better at
+/// the planar line, worse at 200 points.
+pub const GUIDE_RADIUS: i64 = 4;
+/// Regularisation of the guided filter (intensity variance, image values in [0, 1]): below it a
+/// patch's texture is taken for noise, above it for an edge the depth may follow.
+pub const GUIDE_EPS: f64 = 1e-3;
+
+/// How a frame's size relates to the network's.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum ScaleRule {
+    /// Run at the training scale (module docs); native for a network without a recorded
+    /// training camera.
+    #[default]
+    Auto,
+    /// Run at the frame's own size.
+    Native,
+    /// Resample the frame by this factor (0.5 = half the size each way).
+    Factor(f64),
+}
+
+impl FromStr for ScaleRule {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "auto" => Ok(ScaleRule::Auto),
+            "native" => Ok(ScaleRule::Native),
+            f => match f.parse::<f64>() {
+                Ok(v) if v.is_finite() && (0.01..=10.0).contains(&v) => Ok(ScaleRule::Factor(v)),
+                _ => Err(Error::Invalid(format!(
+                    "--scale `{s}`: expected auto, native or a factor in [0.01, 10]"
+                ))),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for ScaleRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ScaleRule::Auto => f.write_str("auto"),
+            ScaleRule::Native => f.write_str("native"),
+            ScaleRule::Factor(v) => write!(f, "{v}"),
+        }
+    }
+}
+
+/// The size (height, width) a frame of `height` x `width` runs at under `rule`, for a network
+/// trained on `camera`, given the frame's intrinsics if known.
+pub fn network_size(
+    rule: ScaleRule,
+    camera: Option<&TrainingCamera>,
+    height: usize,
+    width: usize,
+    intrinsics: Option<&Intrinsics>,
+) -> (usize, usize) {
+    let factor = match (rule, camera) {
+        (ScaleRule::Native, _) | (ScaleRule::Auto, None) => 1.0,
+        (ScaleRule::Factor(s), _) => s,
+        (ScaleRule::Auto, Some(c)) => {
+            let focal = match intrinsics {
+                Some(k) if k.fx.is_finite() && k.fx > 0.0 => f64::from(k.fx),
+                _ => {
+                    c.focal_px
+                        * (width as f64 / c.width as f64).max(height as f64 / c.height as f64)
+                }
+            };
+            c.focal_px / focal
+        }
+    };
+    if (factor - 1.0).abs() <= NATIVE_TOLERANCE {
+        return (height, width);
+    }
+    let side = |n: usize| ((n as f64 * factor).round() as usize).max(1);
+    (side(height), side(width))
+}
+
+/// Resamples images (N, C, H, W) to `height` x `width`: area averaging when shrinking (as
+/// PyTorch's `mode="area"`), bilinear when growing.
+pub fn resample_images(images: &Tensor, height: usize, width: usize) -> Tensor {
+    let (_, _, h, w) = images.size4().expect("(N, C, H, W)");
+    let (th, tw) = (height as i64, width as i64);
+    if (th, tw) == (h, w) {
+        return images.shallow_clone();
+    }
+    if th <= h && tw <= w {
+        images.adaptive_avg_pool2d([th, tw])
+    } else {
+        images.upsample_bilinear2d([th, tw], false, None, None)
+    }
+}
+
+/// The sparse depth of `sparse` at `height` x `width`: each measured pixel moves to the pixel
+/// that covers its centre at the new size; where several meet, the nearest depth is kept (the
+/// surface in front, as a LIDAR sees it).
+pub fn resample_sparse(sparse: &DepthMap, height: usize, width: usize) -> DepthMap {
+    if (sparse.height, sparse.width) == (height, width) {
+        return sparse.clone();
+    }
+    let (sx, sy) = (
+        width as f64 / sparse.width as f64,
+        height as f64 / sparse.height as f64,
+    );
+    let mut out = DepthMap::zeros(width, height);
+    for y in 0..sparse.height {
+        let ty = (((y as f64 + 0.5) * sy) as usize).min(height - 1);
+        for x in 0..sparse.width {
+            let d = sparse.get(x, y);
+            if !(d.is_finite() && d > 0.0) {
+                continue;
+            }
+            let tx = (((x as f64 + 0.5) * sx) as usize).min(width - 1);
+            let cur = out.get(tx, ty);
+            if cur == 0.0 || d < cur {
+                out.set(tx, ty, d);
+            }
+        }
+    }
+    out
+}
+
+/// Luma (N, 1, H, W) of images (N, 3, H, W) in [0, 1].
+fn luma(rgb: &Tensor) -> Tensor {
+    let w = Tensor::from_slice(&[0.299f32, 0.587, 0.114])
+        .to_device(rgb.device())
+        .view([1, 3, 1, 1]);
+    (rgb.to_kind(Kind::Float) * w).sum_dim_intlist([1i64].as_slice(), true, Kind::Float)
+}
+
+/// Mean over the (2r + 1)^2 box around each pixel, borders averaging what is inside.
+fn box_mean(x: &Tensor, r: i64) -> Tensor {
+    let k = 2 * r + 1;
+    x.avg_pool2d([k, k], [1, 1], [r, r], false, false, None)
+}
+
+/// Brings low-resolution depth (N, 1, h, w) up to `rgb_full`'s size (N, 3, H, W) with the fast
+/// guided filter (He and Sun, 2015): per low-resolution pixel, depth is fitted as a linear
+/// function `a * luma + b` of the image over a box of radius `radius`; the coefficients are
+/// averaged, upsampled bilinearly and applied to the full-resolution luma, so depth edges land
+/// on the image's edges. `rgb_low` is the image at the depth's size. The result is clamped to
+/// the low-resolution depth's range.
+pub fn guided_upsample(
+    depth_low: &Tensor,
+    rgb_low: &Tensor,
+    rgb_full: &Tensor,
+    radius: i64,
+    eps: f64,
+) -> Tensor {
+    let (_, _, h, w) = rgb_full.size4().expect("(N, 3, H, W)");
+    let p = depth_low.to_kind(Kind::Float);
+    let guide = luma(rgb_low);
+    let mean_i = box_mean(&guide, radius);
+    let mean_p = box_mean(&p, radius);
+    let cov = box_mean(&(&guide * &p), radius) - &mean_i * &mean_p;
+    let var = box_mean(&(&guide * &guide), radius) - &mean_i * &mean_i;
+    let a = cov / (var + eps);
+    let b = &mean_p - &a * &mean_i;
+    let up = |t: &Tensor| t.upsample_bilinear2d([h, w], false, None, None);
+    let (a, b) = (up(&box_mean(&a, radius)), up(&box_mean(&b, radius)));
+    let q = a * luma(rgb_full) + b;
+    let dims: &[i64] = &[1, 2, 3];
+    let lo = p.amin(dims, true);
+    let hi = p.amax(dims, true);
+    q.clamp_tensor(Some(&lo), Some(&hi))
+}
+
+/// `dense` with the measured depths of `sparse` (same size) written back where they were measured.
+pub fn keep_measured(dense: &mut DepthMap, sparse: &DepthMap) {
+    for (d, s) in dense.data.iter_mut().zip(&sparse.data) {
+        if s.is_finite() && *s > 0.0 {
+            *d = *s;
+        }
+    }
+}
+
+/// Checks a frame before it is resampled.
+pub(crate) fn check_frame(rgb: &Rgb, sparse: &DepthMap) -> Result<()> {
+    sparse
+        .check_size(rgb.width, rgb.height, "sparse depth")
+        .map_err(Error::Core)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera() -> TrainingCamera {
+        TrainingCamera {
+            focal_px: 103.772,
+            height: 96,
+            width: 128,
+        }
+    }
+
+    #[test]
+    fn rules_parse_and_sizes_follow_the_focal_length() {
+        assert_eq!("auto".parse::<ScaleRule>().unwrap(), ScaleRule::Auto);
+        assert_eq!("native".parse::<ScaleRule>().unwrap(), ScaleRule::Native);
+        assert_eq!("0.25".parse::<ScaleRule>().unwrap(), ScaleRule::Factor(0.25));
+        for bad in ["", "big", "0", "-1", "NaN", "11"] {
+            assert!(bad.parse::<ScaleRule>().is_err(), "{bad}");
+        }
+        let c = camera();
+        // NYU's Kinect at 640x480: f = 518.86 -> s = 0.2 -> the training size.
+        let nyu = Intrinsics {
+            fx: 518.86,
+            fy: 518.86,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&nyu)), (96, 128));
+        // Without intrinsics the training field of view: the same here.
+        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, None), (96, 128));
+        // A longer lens (twice the focal length) keeps twice the pixels.
+        let tele = Intrinsics { fx: 1037.72, ..nyu };
+        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&tele)), (192, 256));
+        // The training size itself, or within 10%, runs natively.
+        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 96, 128, None), (96, 128));
+        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 100, 136, None), (100, 136));
+        assert_eq!(network_size(ScaleRule::Native, Some(&c), 480, 640, None), (480, 640));
+        assert_eq!(network_size(ScaleRule::Auto, None, 480, 640, None), (480, 640));
+        assert_eq!(network_size(ScaleRule::Factor(0.5), None, 375, 1242, None), (188, 621));
+    }
+
+    #[test]
+    fn sparse_points_move_to_their_pixel_and_the_nearest_wins() {
+        let mut s = DepthMap::zeros(8, 4);
+        s.set(0, 0, 3.0);
+        s.set(1, 1, 2.0); // the same 2x2 block as (0, 0): nearer, kept
+        s.set(7, 3, 5.0);
+        s.set(5, 0, f32::NAN);
+        let low = resample_sparse(&s, 2, 4);
+        assert_eq!((low.width, low.height), (4, 2));
+        assert_eq!(low.get(0, 0), 2.0);
+        assert_eq!(low.get(3, 1), 5.0);
+        assert_eq!(low.count_valid(), 2);
+        // Growing: a point lands on the pixel covering its centre.
+        let up = resample_sparse(&low, 4, 8);
+        assert_eq!((up.get(1, 1), up.get(7, 3), up.count_valid()), (2.0, 5.0, 2));
+    }
+
+    #[test]
+    fn area_resampling_averages_blocks() {
+        let t = Tensor::from_slice(&[1.0f32, 3.0, 5.0, 7.0, 1.0, 3.0, 5.0, 7.0]).view([1, 1, 2, 4]);
+        let low = resample_images(&t, 1, 2);
+        assert_eq!(Vec::<f32>::try_from(low.view([-1])).unwrap(), vec![2.0, 6.0]);
+    }
+
+    #[test]
+    fn the_guided_filter_puts_a_depth_step_on_the_image_edge() {
+        // Full resolution 16 wide: the image steps from dark to bright between columns 6 and 7,
+        // which is not on the 4-pixel grid of the low-resolution depth (4 wide).
+        let (h, w) = (8i64, 16i64);
+        let cols: Vec<f32> = (0..w).map(|x| if x < 7 { 0.1 } else { 0.9 }).collect();
+        let plane: Vec<f32> = (0..h).flat_map(|_| cols.clone()).collect();
+        let full = Tensor::from_slice(&plane).view([1, 1, h, w]).repeat([1, 3, 1, 1]);
+        let low_rgb = resample_images(&full, 2, 4);
+        // The depth a network would give at low resolution: near (2 m) left of the edge, far
+        // (4 m) right, the block that straddles it in between.
+        let low_depth = Tensor::from_slice(&[2.0f32, 2.0, 2.5, 4.0, 2.0, 2.0, 2.5, 4.0]).view([1, 1, 2, 4]);
+        let guided = guided_upsample(&low_depth, &low_rgb, &full, 1, 1e-4);
+        let bilinear = low_depth.upsample_bilinear2d([h, w], false, None, None);
+        let row = |t: &Tensor| Vec::<f32>::try_from(t.get(0).get(0).get(4)).unwrap();
+        let (g, b) = (row(&guided), row(&bilinear));
+        // The guided result jumps between columns 6 and 7, and is flat on either side of it
+        // near the edge; bilinear ramps across it.
+        let jump = g[7] - g[6];
+        assert!(jump > 0.8, "guided {g:?}");
+        assert!((g[5] - g[6]).abs() < 0.1 && (g[7] - g[8]).abs() < 0.1, "{g:?}");
+        assert!(b[7] - b[6] < 0.4, "bilinear {b:?}");
+        assert!(g.iter().all(|v| (2.0..=4.0).contains(v)), "{g:?}");
+    }
+
+    #[test]
+    fn measured_depths_are_kept() {
+        let mut dense = DepthMap::new(2, 1, vec![1.0, 1.0]).unwrap();
+        let sparse = DepthMap::new(2, 1, vec![0.0, 3.5]).unwrap();
+        keep_measured(&mut dense, &sparse);
+        assert_eq!(dense.data, vec![1.0, 3.5]);
+    }
+}
