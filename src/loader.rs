@@ -231,6 +231,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn rendered_training_data_is_fresh_every_epoch_and_the_same_on_a_rerun() {
+        use depthfuse_core::data::Split;
+        use depthfuse_core::synth::dataset::SynthDataset;
+        let spec = "synth:indoor,size=24x32,frames=4,val=2";
+        let ds: Arc<dyn Dataset> = Arc::new(SynthDataset::open(spec, Split::Train).unwrap());
+        let p = Pipeline::new(ds.clone(), None, Sparsifier::Uniform(20), 3, 2).unwrap();
+        let a = p.prepare(0, 1).unwrap();
+        let b = p.prepare(1, 1).unwrap();
+        assert_ne!(a.sample.depth, b.sample.depth, "epoch 1 renders other frames");
+        assert_eq!(b.sample.depth, ds.get_in_epoch(1, 1).unwrap().depth);
+        let again = Pipeline::new(ds, None, Sparsifier::Uniform(20), 3, 1).unwrap();
+        let c = again.prepare(1, 1).unwrap();
+        assert_eq!((c.sample.rgb, c.sparse), (b.sample.rgb, b.sparse), "a pure function");
+    }
+
+    #[test]
     fn rank_shards_are_disjoint_and_together_the_single_process_batches() {
         let order: Vec<usize> = (0..23).rev().collect();
         let whole = shard_batches(&order, 6, false, Shard::WHOLE);

@@ -225,6 +225,47 @@ mod tests {
     }
 
     #[test]
+    fn at_a_camera_five_times_the_training_size_the_training_scale_beats_native() {
+        use crate::checkpoint::FrameRef;
+        use crate::scale::ScaleRule;
+        use depthfuse_core::metrics::Metrics;
+        use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
+        let auto = Completer::open("indoor", Device::Cpu).unwrap();
+        let native = Completer::open("indoor", Device::Cpu)
+            .unwrap()
+            .with_scale(ScaleRule::Native);
+        // Fresh rooms at NYU's own 640x480, with the planar LIDAR.
+        let cfg = SynthConfig::new(SceneKind::Indoor, 640, 480, 99);
+        let (mut a, mut n) = (0.0, 0.0);
+        for i in 0..3 {
+            let s = try_render(&cfg, i).unwrap();
+            let sparse = s.sparse.as_ref().unwrap();
+            let frame = FrameRef {
+                rgb: &s.rgb,
+                sparse,
+                intrinsics: Some(&s.intrinsics),
+            };
+            let pa = auto.complete(&[frame]).unwrap().remove(0);
+            let pn = native.complete(&[frame]).unwrap().remove(0);
+            assert_eq!((pa.width, pa.height), (640, 480));
+            for (p, m) in pa.data.iter().zip(&sparse.data) {
+                assert!(*m == 0.0 || p == m, "measured depth kept");
+                assert!(*p > 0.0);
+            }
+            a += Metrics::compute(&pa, &s.depth).unwrap().unwrap().rmse;
+            n += Metrics::compute(&pn, &s.depth).unwrap().unwrap().rmse;
+        }
+        assert!(a < 0.9 * n, "training scale {a} vs native {n}");
+        // At the training size itself the rule changes nothing.
+        let s = try_render(&SynthConfig::new(SceneKind::Indoor, 128, 96, 99), 0).unwrap();
+        let sparse = s.sparse.as_ref().unwrap();
+        assert_eq!(
+            auto.predict(&s.rgb, sparse).unwrap(),
+            native.predict(&s.rgb, sparse).unwrap()
+        );
+    }
+
+    #[test]
     fn half_export_round_trips_within_fp16_precision() {
         tch::manual_seed(3);
         let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);

@@ -242,9 +242,9 @@ mod tests {
         assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&nyu)), (96, 128));
         // Without intrinsics the training field of view: the same here.
         assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, None), (96, 128));
-        // A longer lens (twice the focal length) keeps twice the pixels.
+        // A longer lens (twice the focal length) shows things twice as large: half the pixels.
         let tele = Intrinsics { fx: 1037.72, ..nyu };
-        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&tele)), (192, 256));
+        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&tele)), (48, 64));
         // The training size itself, or within 10%, runs natively.
         assert_eq!(network_size(ScaleRule::Auto, Some(&c), 96, 128, None), (96, 128));
         assert_eq!(network_size(ScaleRule::Auto, Some(&c), 100, 136, None), (100, 136));
@@ -293,12 +293,15 @@ mod tests {
         let bilinear = low_depth.upsample_bilinear2d([h, w], false, None, None);
         let row = |t: &Tensor| Vec::<f32>::try_from(t.get(0).get(0).get(4)).unwrap();
         let (g, b) = (row(&guided), row(&bilinear));
-        // The guided result jumps between columns 6 and 7, and is flat on either side of it
-        // near the edge; bilinear ramps across it.
+        // The guided result keeps the near side at 2 m up to the image edge and jumps there;
+        // bilinear bleeds the far depth into the near side and ramps across the edge (by
+        // hand: columns 6 and 7 sample the low-resolution row at 1.125 and 1.375, 2.0625 and
+        // 2.1875 m).
+        assert!(g[..7].iter().all(|v| (v - 2.0).abs() < 0.01), "guided {g:?}");
         let jump = g[7] - g[6];
-        assert!(jump > 0.8, "guided {g:?}");
-        assert!((g[5] - g[6]).abs() < 0.1 && (g[7] - g[8]).abs() < 0.1, "{g:?}");
-        assert!(b[7] - b[6] < 0.4, "bilinear {b:?}");
+        assert!(jump > 0.5, "guided {g:?}");
+        assert!((b[6] - 2.0625).abs() < 1e-5 && (b[7] - 2.1875).abs() < 1e-5, "bilinear {b:?}");
+        assert!(jump > 4.0 * (b[7] - b[6]), "guided {g:?} bilinear {b:?}");
         assert!(g.iter().all(|v| (2.0..=4.0).contains(v)), "{g:?}");
     }
 

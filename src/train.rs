@@ -972,6 +972,31 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_prior_relative_loss_weighs_frames_by_the_prior_error_on_them() {
+        let t = |v: &[f32]| Tensor::from_slice(v).view([2, 1, 1, 2]);
+        // Frame A: the prior (nearest fill of [2, -]) is exact, so its error counts against the
+        // 1 cm floor. Frame B: the prior fills 3 m where the truth is 4 m (its second pixel has
+        // no ground truth).
+        let gt = t(&[2.0, 2.0, 4.0, 0.0]);
+        let sparse = t(&[2.0, 0.0, 0.0, 3.0]);
+        let pred = t(&[2.0, 2.1, 4.5, 9.0]).set_requires_grad(true);
+        let (loss, value) = step_loss(Loss::PriorRelative, &pred, &gt, &sparse, None).unwrap();
+        // A: mean error 0.05 / 0.01 = 5; B: 0.5 / 1.0 = 0.5; mean over frames 2.75.
+        assert!((value - 2.75).abs() < 1e-5, "{value}");
+        loss.backward();
+        let g = Vec::<f32>::try_from(pred.grad().view([-1])).unwrap();
+        // d/dpred: A's pixels 1/(2 * 0.01 * 2 frames) each (sign of the error, 0 where exact);
+        // B's valid pixel 1/(1 * 1.0 * 2); its invalid one 0.
+        let want = [0.0, 25.0, 0.5, 0.0];
+        for (a, b) in g.iter().zip(want) {
+            assert!((a - b).abs() < 1e-4, "{g:?}");
+        }
+        // Plain L1: 0.6 m over 3 valid pixels.
+        let (_, l1) = step_loss(Loss::L1, &pred, &gt, &sparse, None).unwrap();
+        assert!((l1 - 0.2).abs() < 1e-6, "{l1}");
+    }
+
+    #[test]
     fn presets_carry_their_training_recipe() {
         let small = TrainConfig::preset(Preset::Small, Variant::Inductive, None);
         assert_eq!(

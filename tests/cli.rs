@@ -150,6 +150,15 @@ fn training_lowers_the_loss_writes_loadable_checkpoints_and_resumes_at_the_right
     )
     .unwrap();
     assert_eq!(summary["steps"].as_u64().unwrap(), full.last().unwrap().0);
+    // The checkpoint records the pixel scale it trained at: the 48x64 synthetic frames, whose
+    // camera is the Kinect's scaled by 0.1 (fx 51.886).
+    let config: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("full/last/config.json")).unwrap(),
+    )
+    .unwrap();
+    let camera = &config["camera"];
+    assert_eq!((camera["height"].as_u64(), camera["width"].as_u64()), (Some(48), Some(64)));
+    assert!((camera["focal_px"].as_f64().unwrap() - 51.886).abs() < 1e-3, "{camera}");
 
     // Killed after 3 steps, then resumed: the same steps, the same losses.
     let stopped = tiny_train(dir.path(), "resumed", &["--max-steps", "3"]);
@@ -1527,4 +1536,56 @@ fn bench_profiles_a_network_row_into_a_trace_and_a_table() {
     *bad.last_mut().unwrap() = "file/prof";
     let err = fails(dir.path(), &bad);
     assert!(err.contains("file/prof"), "{err}");
+}
+
+#[test]
+fn a_large_frame_runs_at_the_training_scale_with_its_intrinsics() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // One 640x480 room (NYU's camera) with its planar LIDAR, in the folder format.
+    ok(
+        d,
+        &[
+            "synth", "--kind", "indoor", "--count", "1", "--seed", "9", "--size", "480x640",
+            "--val-fraction", "1", "--out", "vga",
+        ],
+    );
+    let find = |sub: &str| {
+        let dir = d.join("vga/val").join(sub);
+        let f = std::fs::read_dir(&dir).unwrap().next().unwrap().unwrap().path();
+        f.to_string_lossy().into_owned()
+    };
+    let (rgb, sparse, k) = (find("image"), find("velodyne_raw"), find("intrinsics"));
+    let complete = |out: &str, extra: &[&str]| {
+        let mut args = vec![
+            "complete", "--checkpoint", "indoor", "--rgb", &rgb, "--sparse", &sparse, "--out", out,
+            "--precision", "fp32",
+        ];
+        args.extend(extra);
+        ok(d, &args);
+        let img = image::open(d.join(out)).unwrap().into_luma16();
+        assert_eq!(img.dimensions(), (640, 480));
+        img.into_raw()
+    };
+    let auto = complete("auto.png", &["--intrinsics", &k]);
+    // NYU's focal length at 640x480 over the model's 96x128 training frames: a factor of 0.2.
+    let fifth = complete("fifth.png", &["--scale", "0.2"]);
+    let native = complete("native.png", &["--scale", "native"]);
+    let no_intrinsics = complete("assumed.png", &[]);
+    assert_eq!(auto, fifth, "auto with NYU intrinsics runs at 0.2");
+    assert_eq!(auto, no_intrinsics, "the assumed field of view is the training one here");
+    assert_ne!(auto, native);
+    // Measured depths come back exactly where they were measured (at full resolution).
+    let measured = image::open(&sparse).unwrap().into_luma16().into_raw();
+    let kept = measured
+        .iter()
+        .zip(&auto)
+        .filter(|(m, _)| **m > 0)
+        .all(|(m, a)| m == a);
+    assert!(kept && measured.iter().any(|m| *m > 0));
+    let err = fails(
+        d,
+        &["complete", "--rgb", &rgb, "--sparse", &sparse, "--out", "x.png", "--scale", "huge"],
+    );
+    assert!(err.contains("--scale") && err.contains("huge"), "{err}");
 }
