@@ -16,6 +16,7 @@ unsafe extern "C" {
     fn depthfuse_dist_init(
         backend: *const c_char,
         host: *const c_char,
+        bind_host: *const c_char,
         port: c_int,
         rank: c_int,
         world: c_int,
@@ -55,12 +56,16 @@ pub struct Launch {
     pub master_addr: String,
     /// Port of rank 0's store.
     pub master_port: u16,
+    /// Where rank 0's store listens: `DEPTHFUSE_RDZV_BIND` (`train --rdzv-bind`), else
+    /// `MASTER_ADDR`. Never every interface unless asked for (`0.0.0.0`).
+    pub bind_addr: String,
 }
 
 impl Launch {
     /// The group described by `RANK`, `WORLD_SIZE`, `LOCAL_RANK` (default: `RANK`),
     /// `MASTER_ADDR` (default 127.0.0.1) and `MASTER_PORT` (default 29500), as torchrun sets
-    /// them; None when `WORLD_SIZE` is unset (a single process).
+    /// them, and [`RDZV_BIND`] (default: `MASTER_ADDR`); None when `WORLD_SIZE` is unset (a
+    /// single process).
     ///
     /// # Errors
     /// A variable that is not a number, or a rank outside the world.
@@ -105,15 +110,20 @@ impl Launch {
             })?,
             None => 29500,
         };
+        let master_addr = var("MASTER_ADDR").unwrap_or_else(|| "127.0.0.1".into());
         Ok(Some(Launch {
             rank,
             world_size,
             local_rank,
-            master_addr: var("MASTER_ADDR").unwrap_or_else(|| "127.0.0.1".into()),
+            bind_addr: var(RDZV_BIND).unwrap_or_else(|| master_addr.clone()),
+            master_addr,
             master_port,
         }))
     }
 }
+
+/// The variable naming the address rank 0's store listens on (set by `train --rdzv-bind`).
+pub const RDZV_BIND: &str = "DEPTHFUSE_RDZV_BIND";
 
 /// How long a collective waits for the other ranks before it fails (`DEPTHFUSE_DIST_TIMEOUT`
 /// seconds; default 600).
@@ -154,13 +164,18 @@ impl ProcessGroup {
         let c = |s: &str| {
             CString::new(s).map_err(|_| Error::Invalid(format!("`{s}` holds a NUL byte")))
         };
-        let (b, host) = (c(backend)?, c(&launch.master_addr)?);
+        let (b, host, bind) = (
+            c(backend)?,
+            c(&launch.master_addr)?,
+            c(&launch.bind_addr)?,
+        );
         let mut err = vec![0u8; ERR_LEN];
         // SAFETY: valid C strings and an error buffer of ERR_LEN bytes.
         let handle = unsafe {
             depthfuse_dist_init(
                 b.as_ptr(),
                 host.as_ptr(),
+                bind.as_ptr(),
                 launch.master_port as c_int,
                 launch.rank as c_int,
                 launch.world_size as c_int,
@@ -359,9 +374,20 @@ mod tests {
                 world_size: 4,
                 local_rank: 3,
                 master_addr: "node0".into(),
-                master_port: 29500
+                master_port: 29500,
+                bind_addr: "node0".into(),
             }
         );
+        // A host with several interfaces: the store listens where --rdzv-bind says.
+        let l = launch(&[
+            ("WORLD_SIZE", "2"),
+            ("RANK", "0"),
+            ("MASTER_ADDR", "node0"),
+            (RDZV_BIND, "10.0.0.5"),
+        ])
+        .unwrap()
+        .unwrap();
+        assert_eq!((l.master_addr.as_str(), l.bind_addr.as_str()), ("node0", "10.0.0.5"));
         let l = launch(&[
             ("WORLD_SIZE", "2"),
             ("RANK", "1"),
@@ -371,8 +397,8 @@ mod tests {
         .unwrap()
         .unwrap();
         assert_eq!(
-            (l.local_rank, l.master_port, l.master_addr.as_str()),
-            (0, 1234, "127.0.0.1")
+            (l.local_rank, l.master_port, l.master_addr.as_str(), l.bind_addr.as_str()),
+            (0, 1234, "127.0.0.1", "127.0.0.1")
         );
         for (vars, says) in [
             (&[("WORLD_SIZE", "2")][..], "RANK is not"),
@@ -403,6 +429,7 @@ mod tests {
             local_rank: 1,
             master_addr: "127.0.0.1".into(),
             master_port: 9, // discard: nothing listens
+            bind_addr: "127.0.0.1".into(),
         };
         let err = ProcessGroup::join(l, Device::Cpu, Duration::from_secs(2))
             .err()
@@ -412,5 +439,24 @@ mod tests {
             err.contains("rank 1 of 2") && err.contains("127.0.0.1:9"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn rank_zero_refuses_a_bind_address_it_cannot_listen_on_naming_it() {
+        // 192.0.2.1 (TEST-NET-1) is on no interface of this machine: binding fails before any
+        // store starts, and the error says where.
+        let l = Launch {
+            rank: 0,
+            world_size: 2,
+            local_rank: 0,
+            master_addr: "127.0.0.1".into(),
+            master_port: 29999,
+            bind_addr: "192.0.2.1".into(),
+        };
+        let err = ProcessGroup::join(l, Device::Cpu, Duration::from_secs(2))
+            .err()
+            .expect("no such interface")
+            .to_string();
+        assert!(err.contains("cannot listen on 192.0.2.1:29999"), "{err}");
     }
 }

@@ -181,6 +181,11 @@ struct TrainArgs {
     /// MASTER_ADDR, MASTER_PORT set) leave it out: see docs/distributed.md.
     #[arg(long)]
     nproc: Option<usize>,
+    /// Multi-node launches: the address rank 0's rendezvous store listens on (default:
+    /// MASTER_ADDR; also DEPTHFUSE_RDZV_BIND). 0.0.0.0 listens on every interface, only if you
+    /// ask for it. A --nproc launch listens on loopback.
+    #[arg(long, conflicts_with = "nproc")]
+    rdzv_bind: Option<String>,
 }
 
 #[derive(Args)]
@@ -773,7 +778,14 @@ fn train(a: TrainArgs) -> Result<()> {
             }
         }
     }
-    let launch = depthfuse::distributed::Launch::from_env()?.filter(|l| l.world_size > 1);
+    let launch = depthfuse::distributed::Launch::from_env()?
+        .filter(|l| l.world_size > 1)
+        .map(|mut l| {
+            if let Some(addr) = &a.rdzv_bind {
+                l.bind_addr = addr.clone();
+            }
+            l
+        });
     let mut device = app::parse_device(&a.device)?;
     if let (Some(l), true) = (&launch, device.is_cuda()) {
         // One GPU per local rank, as torchrun's LOCAL_RANK means.

@@ -1589,3 +1589,112 @@ fn a_large_frame_runs_at_the_training_scale_with_its_intrinsics() {
     );
     assert!(err.contains("--scale") && err.contains("huge"), "{err}");
 }
+
+/// The local addresses (`/proc/net/tcp{,6}` hex, e.g. `0100007F:1F90`) of the TCP sockets that
+/// process `pid` listens on.
+fn listening_addresses(pid: u32) -> Vec<String> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|d| {
+            d.flatten()
+                .filter_map(|fd| {
+                    let link = std::fs::read_link(fd.path()).ok()?;
+                    let link = link.to_str()?;
+                    Some(link.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut found = Vec::new();
+    for table in ["/proc/net/tcp", "/proc/net/tcp6"] {
+        let text = std::fs::read_to_string(table).unwrap_or_default();
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            // local_address, state (0A = LISTEN), inode.
+            if f.len() > 9 && f[3] == "0A" && inodes.contains(f[9]) {
+                found.push(f[1].to_string());
+            }
+        }
+    }
+    found
+}
+
+/// True for 0.0.0.0 or :: (every interface).
+fn is_wildcard(address: &str) -> bool {
+    address.split(':').next().is_some_and(|ip| ip.chars().all(|c| c == '0'))
+}
+
+/// Polls the listening sockets of the processes `pids()` gives until one listens on `port`
+/// (or any, for None) or 120 s pass; returns every address seen.
+fn group_listeners(pids: impl Fn() -> Vec<u32>, port: Option<u16>) -> Vec<String> {
+    let t0 = std::time::Instant::now();
+    loop {
+        let seen: Vec<String> = pids().into_iter().flat_map(listening_addresses).collect();
+        let hit = match port {
+            Some(p) => seen.iter().any(|a| a.ends_with(&format!(":{p:04X}"))),
+            None => !seen.is_empty(),
+        };
+        if hit || t0.elapsed().as_secs() > 120 {
+            return seen;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_local_group_listens_on_loopback_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let args = train_args(&DEPTH, "run", &["--epochs", "40", "--batch", "2", "--nproc", "2"]);
+    let mut launcher = Command::new(bin())
+        .args(args)
+        .current_dir(d)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let parent = launcher.id();
+    // Wait until the group trains: the store and Gloo's pairs are listening by then.
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(d.join("run/log.jsonl")).map_or(0, |l| l.lines().count()) < 1 {
+        assert!(t0.elapsed().as_secs() < 120, "the group did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let seen = group_listeners(|| (0..2).filter_map(|r| rank_pid(parent, r)).collect(), None);
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    assert!(!seen.is_empty(), "no listening socket found for the ranks");
+    assert!(!seen.iter().any(|a| is_wildcard(a)), "listening on every interface: {seen:?}");
+}
+
+#[test]
+fn an_env_launched_pair_listens_where_master_addr_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut ranks: Vec<std::process::Child> = (0..2)
+        .map(|rank| {
+            Command::new(bin())
+                .args(train_args(&DEPTH, &format!("run{rank}"), &["--epochs", "40", "--batch", "2"]))
+                .env("WORLD_SIZE", "2")
+                .env("RANK", rank.to_string())
+                .env("MASTER_ADDR", "127.0.0.1")
+                .env("MASTER_PORT", port.to_string())
+                .current_dir(d)
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let pids: Vec<u32> = ranks.iter().map(|c| c.id()).collect();
+    let seen = group_listeners(|| pids.clone(), Some(port));
+    for r in &mut ranks {
+        r.kill().unwrap();
+        r.wait().unwrap();
+    }
+    let store = format!("0100007F:{port:04X}");
+    assert!(seen.contains(&store), "the store is not on 127.0.0.1:{port}: {seen:?}");
+    assert!(!seen.iter().any(|a| is_wildcard(a)), "listening on every interface: {seen:?}");
+}

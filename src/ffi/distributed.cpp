@@ -9,8 +9,14 @@
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #endif
 
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -47,6 +53,41 @@ std::vector<at::Tensor> tensors_of(at::Tensor** ts, int n) {
   return v;
 }
 
+// A socket bound to host:port and listening, for rank 0's store. c10d's own server binds every
+// interface; binding here and handing the socket over (TCPStoreOptions::masterListenFd) keeps
+// the store where the launch says: loopback for a local launch. host is an address or a name
+// resolved to its first address that binds; a wildcard (0.0.0.0, ::) only when given as such.
+int listen_on(const std::string& host, int port) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_NUMERICSERV;
+  addrinfo* found = nullptr;
+  const std::string service = std::to_string(port);
+  int rc = getaddrinfo(host.c_str(), service.c_str(), &hints, &found);
+  if (rc != 0) {
+    throw std::runtime_error("rendezvous bind address `" + host + "`: " + gai_strerror(rc));
+  }
+  std::string why = "no address";
+  for (addrinfo* ai = found; ai != nullptr; ai = ai->ai_next) {
+    int fd = socket(ai->ai_family, ai->ai_socktype | SOCK_CLOEXEC, ai->ai_protocol);
+    if (fd < 0) {
+      why = std::strerror(errno);
+      continue;
+    }
+    int one = 1;
+    setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+    if (bind(fd, ai->ai_addr, ai->ai_addrlen) == 0 && listen(fd, SOMAXCONN) == 0) {
+      freeaddrinfo(found);
+      return fd;
+    }
+    why = std::strerror(errno);
+    close(fd);
+  }
+  freeaddrinfo(found);
+  throw std::runtime_error("cannot listen on " + host + ":" + service + ": " + why);
+}
+
 }  // namespace
 
 #ifdef DEPTHFUSE_NCCL
@@ -56,11 +97,11 @@ c10::intrusive_ptr<c10d::Backend> depthfuse_nccl_backend(
 
 extern "C" {
 
-// Joins the group: rank 0 serves the store at host:port, the others connect to it (waiting up
-// to timeout_ms for it and for every rank). backend: "gloo" or "nccl". Null on failure, with
-// the reason in err.
-void* depthfuse_dist_init(const char* backend, const char* host, int port, int rank, int world,
-                          long timeout_ms, char* err, int err_len) {
+// Joins the group: rank 0 serves the store on bind_host:port (listening there only), the others
+// connect to host:port (waiting up to timeout_ms for it and for every rank). backend: "gloo" or
+// "nccl". Null on failure, with the reason in err.
+void* depthfuse_dist_init(const char* backend, const char* host, const char* bind_host, int port,
+                          int rank, int world, long timeout_ms, char* err, int err_len) {
   Group* group = nullptr;
   int rc = guarded(err, err_len, [&] {
     auto timeout = std::chrono::milliseconds(timeout_ms);
@@ -70,7 +111,21 @@ void* depthfuse_dist_init(const char* backend, const char* host, int port, int r
     opts.numWorkers = world;
     opts.waitWorkers = true;
     opts.timeout = timeout;
-    auto tcp = c10::make_intrusive<c10d::TCPStore>(host, opts);
+    int listen_fd = -1;
+    if (rank == 0) {
+      listen_fd = listen_on(bind_host, port);
+      // The server takes the socket over. The legacy backend is the one documented to honour
+      // a given socket; the store serves a handful of ranks, where libuv's speed is moot.
+      opts.masterListenFd = listen_fd;
+      opts.useLibUV = false;
+    }
+    c10::intrusive_ptr<c10d::TCPStore> tcp;
+    try {
+      tcp = c10::make_intrusive<c10d::TCPStore>(host, opts);
+    } catch (...) {
+      if (listen_fd >= 0) close(listen_fd);
+      throw;
+    }
     auto store = c10::make_intrusive<c10d::PrefixStore>("depthfuse", tcp);
     c10::intrusive_ptr<c10d::Backend> b;
     std::string name(backend);
