@@ -874,7 +874,7 @@ pub fn train(
         }
         if opts.progress {
             eprintln!(
-                "epoch {}/{}: train L1 {:.4}  val RMSE {:.4} MAE {:.4} delta1 {:.3}{}",
+                "epoch {}/{}: train loss {:.4}  val RMSE {:.4} MAE {:.4} delta1 {:.3}{}",
                 epoch + 1,
                 cfg.epochs,
                 epoch_loss,
@@ -900,7 +900,7 @@ pub fn train(
             &run.0.join("summary.json"),
             &serde_json::to_vec_pretty(&summary).expect("json"),
         )?;
-        plot_losses(run)?;
+        plot_losses(run, cfg.loss)?;
     }
     Ok(summary)
 }
@@ -927,7 +927,7 @@ fn training_camera(val: &Pipeline) -> Result<TrainingCamera> {
 }
 
 /// The training curve `RUN/loss.png` from the JSONL log.
-fn plot_losses(run: &RunDir) -> Result<()> {
+fn plot_losses(run: &RunDir, loss: Loss) -> Result<()> {
     let text = std::fs::read_to_string(run.log()).unwrap_or_default();
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for line in text.lines() {
@@ -947,15 +947,19 @@ fn plot_losses(run: &RunDir) -> Result<()> {
     if train.len() < 2 {
         return Ok(());
     }
+    let train_name = match loss {
+        Loss::L1 => "train L1 (m)",
+        Loss::PriorRelative => "train loss (x the prior's L1)",
+    };
     let series = vec![
-        ("train L1".to_string(), train),
-        ("val MAE".to_string(), val),
+        (train_name.to_string(), train),
+        ("val MAE (m)".to_string(), val),
     ];
     depthfuse_core::viz::plot_lines(
         &run.0.join("loss.png"),
         "training",
         "epoch",
-        "metres",
+        "loss",
         &series,
         false,
     )?;
