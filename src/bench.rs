@@ -1,5 +1,6 @@
 //! `depthfuse bench`: speed tables (not tests). Network forward and training step per variant,
-//! the data loader with the NYU train transform, and the scene generator.
+//! the data loader with the NYU train transform, the scene generator and the endless synthetic
+//! loader, and one camera frame completed end to end.
 
 use crate::checkpoint::Completer;
 use crate::error::Result;
@@ -10,7 +11,7 @@ use crate::precision::Precision;
 use crate::train::masked_l1;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
-use depthfuse_core::data::transform::TransformConfig;
+use depthfuse_core::data::transform::{CropAnchor, TransformConfig};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use std::path::Path;
 use std::sync::Arc;
@@ -26,8 +27,11 @@ pub enum Target {
     Train,
     /// Loader samples/s with the NYU train transform, against the training step's consumption.
     Loader,
-    /// Synthetic frames/s.
+    /// Synthetic frames/s, and the endless training loader (`synth:KIND` data).
     Synth,
+    /// One camera frame completed end to end with a shipped model (read PNGs, the network at its
+    /// training scale, guided upsampling, write the PNG): rooms at 640x480, streets at 1242x375.
+    Complete,
     /// Everything.
     All,
 }
@@ -319,7 +323,104 @@ pub fn run(
                 depthfuse_core::synth::bench(kind, 320, 240, 40)?
             );
         }
+        println!(
+            "\n## endless training frames (`synth:KIND`: rendered, randomised, augmented, `mix` input), 2 workers"
+        );
+        println!("| data | size | frames/s |");
+        println!("|---|---|---|");
+        for spec in ["synth:indoor", "synth:outdoor"] {
+            let ds: Arc<dyn depthfuse_core::data::Dataset> =
+                Arc::from(depthfuse_core::data::open(spec, Split::Train)?);
+            let first = ds.get(0)?;
+            let (h, w) = (first.rgb.height, first.rgb.width);
+            let transform = TransformConfig::fit(h, w, true, CropAnchor::Center);
+            let p = Pipeline::new(ds, Some(transform), Sparsifier::Mix { lo: 50, hi: 500 }, 1, 2)?;
+            let idx: Vec<usize> = (0..64).collect();
+            let t = Instant::now();
+            p.prepare_many(1, &idx)?;
+            let rate = idx.len() as f64 / t.elapsed().as_secs_f64();
+            println!("| {spec} | {h}x{w} | {rate:.1} |");
+        }
     }
+    if all || target == Target::Complete {
+        complete_table(device, precisions)?;
+    }
+    Ok(())
+}
+
+/// `bench complete`: the shipped models on one synthetic camera frame each, from PNG files to a
+/// PNG file, and the completion alone (network at the training scale + guided upsampling).
+fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()> {
+    let dir = tempfile_dir()?;
+    let (h, rule) = header("ms", precisions);
+    println!("\n## complete one frame with a shipped model, end to end (--scale auto)");
+    println!("| model | frame | network at | stage |{h}");
+    println!("|---|---|---|---|{rule}");
+    for (name, kind, (width, height)) in [
+        ("indoor", SceneKind::Indoor, (640, 480)),
+        ("outdoor", SceneKind::Outdoor, (1242, 375)),
+    ] {
+        let frame = depthfuse_core::synth::try_render(&SynthConfig::new(kind, width, height, 3), 0)?;
+        let sparse = frame.sparse.clone().expect("synthetic frames carry their LIDAR");
+        let (rgb_path, sparse_path, out) = (
+            dir.join(format!("{name}_rgb.png")),
+            dir.join(format!("{name}_sparse.png")),
+            dir.join(format!("{name}_dense.png")),
+        );
+        frame.rgb.write_png(&rgb_path)?;
+        sparse.write_png16(&sparse_path)?;
+        let mut c = Completer::open(name, device)?;
+        let camera = c.model.config.camera;
+        let at = crate::scale::network_size(
+            c.scale,
+            camera.as_ref(),
+            height,
+            width,
+            Some(&frame.intrinsics),
+        );
+        let (mut whole, mut inner) = (Vec::new(), Vec::new());
+        for &p in precisions {
+            c.precision = p;
+            let mut failed = None;
+            whole.push(time_it(2, 7, || {
+                let run = || -> Result<()> {
+                    let rgb = depthfuse_core::Rgb::read_png(&rgb_path)?;
+                    let sparse = depthfuse_core::DepthMap::read_png16(&sparse_path)?;
+                    let f = crate::checkpoint::FrameRef {
+                        rgb: &rgb,
+                        sparse: &sparse,
+                        intrinsics: Some(&frame.intrinsics),
+                    };
+                    c.complete(&[f])?.remove(0).write_png16(&out)?;
+                    Ok(())
+                };
+                if let Err(e) = run() {
+                    failed = Some(e);
+                }
+            }) * 1e3);
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
+            let f = crate::checkpoint::FrameRef {
+                rgb: &frame.rgb,
+                sparse: &sparse,
+                intrinsics: Some(&frame.intrinsics),
+            };
+            inner.push(time_it(2, 7, || {
+                let _ = c.complete(&[f]);
+            }) * 1e3);
+        }
+        let size = format!("{}x{}", at.1, at.0);
+        println!(
+            "| {name} | {width}x{height} | {size} | PNGs in, PNG out |{}",
+            columns(&whole, 1)
+        );
+        println!(
+            "| {name} | {width}x{height} | {size} | completion only |{}",
+            columns(&inner, 1)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
 
