@@ -3,7 +3,8 @@
 //! The layout follows the pipeline of Fu et al. (IROS 2020): images and camera geometry
 //! ([`image`]), datasets and their augmentation ([`data`]), the planar LIDAR model ([`lidar`]),
 //! the synthetic scene generator ([`synth`]), the standard metrics ([`metrics`]), the classical
-//! baselines ([`baselines`]) and pictures and plots ([`viz`]).
+//! baselines ([`baselines`]), pictures and plots ([`viz`]), and robots' scans and calibration
+//! ([`robot`]).
 #![warn(missing_docs)]
 
 pub mod baselines;
@@ -14,6 +15,7 @@ pub mod lidar;
 pub mod metrics;
 pub mod report;
 pub mod rng;
+pub mod robot;
 pub mod synth;
 pub mod viz;
 
