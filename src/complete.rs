@@ -1,5 +1,6 @@
-//! Batch completion (`depthfuse complete --input` / `--list`): every frame of a dataset or of a
-//! list of RGB + sparse PNG pairs, completed into a folder. A frame that cannot be read or
+//! Batch completion (`depthfuse complete --input` / `--list` / `--sequence`): every frame of a
+//! dataset, of a list of RGB + sparse PNG pairs, or of a recorded sequence of camera frames and
+//! laser scans, completed into a folder. A frame that cannot be read or
 //! completed is skipped and reported; the others go on.
 
 use crate::app::PredictorSource;
@@ -14,6 +15,8 @@ use depthfuse_core::image::write_atomic;
 use depthfuse_core::rng::Rng;
 use depthfuse_core::viz::{Colormap, colorize, depth_range};
 use depthfuse_core::image::Intrinsics;
+use depthfuse_core::robot::sequence::{self, Sequence};
+use depthfuse_core::robot::{Occlusion, project_scan};
 use depthfuse_core::{DepthMap, Rgb};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -34,6 +37,14 @@ pub enum Frames {
     /// A text file of `RGB.png SPARSE.png` lines (paths relative to the file's folder; blank
     /// lines and lines starting with `#` are ignored). Output names are the RGB files' stems.
     List(PathBuf),
+    /// A sequence folder ([`depthfuse_core::robot::sequence`]): each image with the scan
+    /// nearest in time, within `max_dt` seconds, projected; images without one are skipped.
+    Sequence {
+        /// The folder.
+        dir: PathBuf,
+        /// The largest image-to-scan time difference, seconds.
+        max_dt: f64,
+    },
 }
 
 /// One frame to complete, or why it could not be read.
@@ -96,6 +107,59 @@ impl Frames {
                                 id: format!("{i:06}"),
                                 frame: Err(e.to_string()),
                             },
+                        }
+                    }),
+                ))
+            }
+            Frames::Sequence { dir, max_dt } => {
+                let seq = Sequence::open(dir)?;
+                let ids: Vec<String> = seq
+                    .images
+                    .iter()
+                    .map(|(_, p)| {
+                        p.file_stem()
+                            .map_or_else(String::new, |s| s.to_string_lossy().into_owned())
+                    })
+                    .collect();
+                let max_dt = *max_dt;
+                Ok((
+                    ids.clone(),
+                    Box::new(move |i| {
+                        let (stamp, path) = &seq.images[i];
+                        let frame = (|| {
+                            let (j, dt) = seq.nearest_scan(*stamp);
+                            if dt > max_dt {
+                                return Err(format!(
+                                    "no scan within {:.0} ms (the nearest is {:.0} ms away)",
+                                    max_dt * 1e3,
+                                    dt * 1e3
+                                ));
+                            }
+                            let rgb = Rgb::read_png(path).map_err(|e| e.to_string())?;
+                            let cam = &seq.camera;
+                            if (rgb.width, rgb.height) != (cam.width, cam.height) {
+                                return Err(format!(
+                                    "{}: the image is {}x{} but {} says {}x{}",
+                                    path.display(),
+                                    rgb.width,
+                                    rgb.height,
+                                    sequence::CAMERA_INFO,
+                                    cam.width,
+                                    cam.height
+                                ));
+                            }
+                            let (sparse, _) = project_scan(
+                                &seq.scans[j],
+                                cam,
+                                &seq.laser_to_camera,
+                                Occlusion::default(),
+                            )
+                            .map_err(|e| e.to_string())?;
+                            Ok((rgb, sparse, Some(cam.intrinsics)))
+                        })();
+                        Input {
+                            id: ids[i].clone(),
+                            frame,
                         }
                     }),
                 ))

@@ -32,6 +32,7 @@
 pub mod app;
 pub mod bench;
 pub mod checkpoint;
+pub mod cmd;
 pub mod complete;
 pub mod convert;
 pub mod demo;

@@ -49,6 +49,9 @@ enum Command {
     Bench(BenchArgs),
     /// Print a network's parameter count and forward FLOPs at a size.
     Info(InfoArgs),
+    /// Project one laser scan (LaserScan fields, a JSONL file) into a sparse depth PNG for a
+    /// camera (camera_info YAML) with the laser-to-camera transform (YAML).
+    Project(ProjectArgs),
 }
 
 #[derive(Args)]
@@ -81,6 +84,11 @@ struct SynthArgs {
     /// classical baselines; prints a table and writes OUT/stats.json and OUT/stats.md.
     #[arg(long)]
     stats: bool,
+    /// Write a robot's recording instead of a dataset: OUT/images/STAMP.png at 30 Hz, each with
+    /// its planar scan 13 ms later in OUT/scans.jsonl, OUT/camera_info.yaml and
+    /// OUT/laser_to_camera.yaml (the input of `complete --sequence` and `project`).
+    #[arg(long, conflicts_with = "stats")]
+    sequence: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -239,7 +247,7 @@ struct CompleteArgs {
     #[arg(long, value_parser = parse_baseline)]
     model: Option<Baseline>,
     /// Camera image (PNG) of the one frame to complete.
-    #[arg(long, required_unless_present_any = ["input", "list"], conflicts_with_all = ["input", "list"], requires = "sparse")]
+    #[arg(long, required_unless_present_any = ["input", "list", "sequence"], conflicts_with_all = ["input", "list", "sequence"], requires = "sparse")]
     rgb: Option<PathBuf>,
     /// Sparse depth of that frame, 16-bit PNG at value/256 m, 0 = none.
     #[arg(long, requires = "rgb")]
@@ -252,6 +260,13 @@ struct CompleteArgs {
     /// the file) into the folder --out, named after the RGB files.
     #[arg(long)]
     list: Option<PathBuf>,
+    /// Batch mode: a sequence folder (images/STAMP.png, scans.jsonl, camera_info.yaml,
+    /// laser_to_camera.yaml): each image with the scan nearest in time (--max-dt), projected.
+    #[arg(long, conflicts_with_all = ["input", "list"])]
+    sequence: Option<PathBuf>,
+    /// With --sequence: the largest image-to-scan time difference, seconds.
+    #[arg(long, default_value_t = 0.05)]
+    max_dt: f64,
     /// With --input: the split.
     #[arg(long, value_enum, default_value_t = SplitChoice::Val)]
     split: SplitChoice,
@@ -314,6 +329,36 @@ struct DemoArgs {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+}
+
+#[derive(Args)]
+struct ProjectArgs {
+    /// Scans file: one JSON object per line with the LaserScan fields (stamp in seconds,
+    /// angle_min, angle_increment, range_min, range_max, ranges; null or "inf" for no return).
+    #[arg(long)]
+    scans: PathBuf,
+    /// The scan at this line (0-based).
+    #[arg(long, conflicts_with = "stamp")]
+    index: Option<usize>,
+    /// The scan nearest this time (seconds).
+    #[arg(long)]
+    stamp: Option<f64>,
+    /// With --stamp: the largest time difference accepted, seconds.
+    #[arg(long, default_value_t = 0.05)]
+    max_dt: f64,
+    /// Camera calibration: a camera_info YAML as ROS's camera_calibration writes it.
+    #[arg(long)]
+    camera_info: PathBuf,
+    /// The laser's pose in the camera's optical frame (translation: [x, y, z], rotation:
+    /// [x, y, z, w]): p_camera = R p_laser + t.
+    #[arg(long)]
+    transform: PathBuf,
+    /// Radius in pixels within which a nearer return hides a farther one (parallax; 0 = off).
+    #[arg(long, default_value_t = 1)]
+    occlusion_radius: usize,
+    /// The sparse depth PNG16 (value/256 m, 0 = none), at the camera's size.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -443,6 +488,11 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(spec) = &a.lidar {
                 cfg.lidar = depthfuse::core::lidar::LidarSpec::parse(spec).context("--lidar")?;
             }
+            if a.sequence {
+                let n = depthfuse::core::robot::sequence::write_synthetic(&cfg, a.count, &a.out)?;
+                println!("wrote a sequence of {n} frames ({h}x{w}) to {}", a.out.display());
+                return Ok(());
+            }
             if a.stats {
                 let table = app::synth_stats(&cfg, a.count, &a.out)?;
                 println!("{table}");
@@ -506,6 +556,10 @@ fn run(cli: Cli) -> Result<()> {
                 (None, None) => app::PredictorSource::Shipped,
             };
             let frames = match (&a.input, &a.list) {
+                _ if a.sequence.is_some() => Some(depthfuse::complete::Frames::Sequence {
+                    dir: a.sequence.clone().expect("checked"),
+                    max_dt: a.max_dt,
+                }),
                 (Some(spec), _) => Some(depthfuse::complete::Frames::Dataset {
                     spec: spec.clone(),
                     split: match a.split {
@@ -655,6 +709,37 @@ fn run(cli: Cli) -> Result<()> {
                     .with_context(|| format!("cannot create {}", dir.display()))?;
             }
             bench::run(a.target, device, &precisions, &filter, a.profile.as_deref())
+        }
+        Command::Project(a) => {
+            let pick = match (a.index, a.stamp) {
+                (Some(i), _) => depthfuse::cmd::project::Pick::Index(i),
+                (None, Some(t)) => depthfuse::cmd::project::Pick::Stamp {
+                    at: t,
+                    max_dt: a.max_dt,
+                },
+                (None, None) => depthfuse::cmd::project::Pick::Index(0),
+            };
+            let occlusion = depthfuse::core::robot::Occlusion {
+                radius: a.occlusion_radius,
+                ..Default::default()
+            };
+            let st = depthfuse::cmd::project::project_command(
+                &a.scans,
+                pick,
+                &a.camera_info,
+                &a.transform,
+                occlusion,
+                &a.out,
+            )?;
+            println!(
+                "{} returns: {} outside the image, {} occluded; {} pixels -> {}",
+                st.returns,
+                st.outside,
+                st.occluded,
+                st.pixels,
+                a.out.display()
+            );
+            Ok(())
         }
         Command::Info(a) => {
             let (h, w) = app::parse_size(&a.size)?;

@@ -1698,3 +1698,51 @@ fn an_env_launched_pair_listens_where_master_addr_says() {
     assert!(seen.contains(&store), "the store is not on 127.0.0.1:{port}: {seen:?}");
     assert!(!seen.iter().any(|a| is_wildcard(a)), "listening on every interface: {seen:?}");
 }
+
+#[test]
+fn a_recorded_sequence_projects_and_completes_and_unpaired_frames_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(
+        d,
+        &["synth", "--kind", "indoor", "--count", "3", "--seed", "4", "--size", "120x160", "--sequence", "--out", "seq"],
+    );
+    for f in ["scans.jsonl", "camera_info.yaml", "laser_to_camera.yaml"] {
+        assert!(d.join("seq").join(f).is_file(), "{f}");
+    }
+    let out = ok(
+        d,
+        &[
+            "project", "--scans", "seq/scans.jsonl", "--stamp", "1000.04", "--camera-info",
+            "seq/camera_info.yaml", "--transform", "seq/laser_to_camera.yaml", "--out", "sparse.png",
+        ],
+    );
+    assert!(out.contains("returns") && out.contains("pixels"), "{out}");
+    let sparse = image::open(d.join("sparse.png")).unwrap().into_luma16();
+    assert_eq!(sparse.dimensions(), (160, 120));
+    assert!(sparse.pixels().filter(|p| p.0[0] > 0).count() > 20);
+    // A scan too far in time is refused, naming the gap.
+    let err = fails(
+        d,
+        &[
+            "project", "--scans", "seq/scans.jsonl", "--stamp", "1005", "--camera-info",
+            "seq/camera_info.yaml", "--transform", "seq/laser_to_camera.yaml", "--out", "x.png",
+        ],
+    );
+    assert!(err.contains("no scan within 50 ms"), "{err}");
+    // One more image with no scan near it: completed frames are kept, it is reported.
+    std::fs::copy(d.join("seq/images/1000.000.png"), d.join("seq/images/1009.000.png")).unwrap();
+    let out = run(
+        d,
+        &["complete", "--sequence", "seq", "--out", "dense", "--checkpoint", "indoor"],
+    );
+    assert!(!out.status.success());
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("dense/complete.json")).unwrap()).unwrap();
+    assert_eq!(summary["completed"].as_u64(), Some(3), "{summary}");
+    let skipped = summary["skipped"].to_string();
+    assert!(skipped.contains("1009.000") && skipped.contains("no scan within 50 ms"), "{skipped}");
+    let dense = image::open(d.join("dense/1000.033.png")).unwrap().into_luma16();
+    assert_eq!(dense.dimensions(), (160, 120));
+    assert!(dense.pixels().all(|p| p.0[0] > 0));
+}

@@ -8,6 +8,7 @@
 //! transform maps laser points into the optical frame: `p_camera = R p_laser + t` (what ROS's
 //! tf gives for parent = the camera's optical frame, child = the laser).
 
+pub mod sequence;
 pub mod yaml;
 
 use crate::error::{Error, Result};
@@ -338,10 +339,12 @@ pub struct Occlusion {
 }
 
 impl Default for Occlusion {
-    /// Radius 2 px, 5% + 10 cm.
+    /// Radius 1 px (a 3x3 window), 5% + 10 cm. A wider window also drops returns the camera does
+    /// see, beside slanted surfaces: at radius 2, 4.4% of the simulator's visible returns on
+    /// 160x120 rooms were dropped, at radius 1 under 1% (the test below).
     fn default() -> Self {
         Occlusion {
-            radius: 2,
+            radius: 1,
             relative: 0.05,
             absolute: 0.1,
         }
@@ -519,10 +522,10 @@ mod tests {
 
     #[test]
     fn a_far_return_beside_a_near_one_is_occluded() {
-        // Two beams 1 pixel apart: 2 m and 6 m. The camera cannot see the far surface right
-        // beside the near edge (the LIDAR, 10 cm lower, does).
+        // Two beams 1 pixel apart: 2 m at (32, 26) and 2.6 m at (31, 25). The camera cannot see
+        // the far surface right beside the near edge (the LIDAR, 10 cm lower, does).
         let step = (1.0f64 / 50.0).atan();
-        let s = scan(vec![2.0, 6.0], 0.0, step);
+        let s = scan(vec![2.0, 2.6], 0.0, step);
         let (d, stats) = project_scan(&s, &camera(), &below(), Occlusion::default()).unwrap();
         assert_eq!((stats.occluded, d.count_valid()), (1, 1));
         let off = Occlusion { radius: 0, ..Occlusion::default() };
@@ -576,5 +579,65 @@ mod tests {
         std::fs::write(&tf, "translation: [0, 0.1]\nrotation: [0, 0, 0, 1]\n").unwrap();
         let e = Transform::read_yaml(&tf).unwrap_err().to_string();
         assert!(e.contains("tf.yaml") && e.contains("translation"), "{e}");
+    }
+
+    #[test]
+    fn a_simulated_scan_projects_where_the_simulator_puts_its_points() {
+        use crate::lidar::{self, DepthMapCaster, LidarSpec, Tolerance};
+        use crate::synth::{SceneKind, SynthConfig, try_render};
+        // The simulator's LIDAR cast on synthetic rooms (against their dense depth), projected
+        // by the simulator with its dense-depth occlusion test, against the same returns
+        // written as a LaserScan and projected by the robot path.
+        let spec = LidarSpec::indoor(); // 360 deg, 0.5 deg steps, 10 cm below the camera
+        let plane = spec.planes[0].clone();
+        let (mut found, mut total) = (0, 0);
+        for i in 0..4 {
+            let s = try_render(&SynthConfig::new(SceneKind::Indoor, 160, 120, 4), i).unwrap();
+            let (w, h, k) = (s.depth.width, s.depth.height, s.intrinsics);
+            let points = lidar::scan(&spec, &DepthMapCaster::new(&s.depth, &k).unwrap(), &mut crate::Rng::new(1));
+            let sim = lidar::project(&points, &k, w, h, Some(&s.depth), Tolerance::for_spec(&spec)).unwrap();
+            // Beam a (deg, + = right in the camera) is laser angle -a: angle_min 180 deg,
+            // increment -0.5 deg.
+            let n = plane.beam_count();
+            let mut ranges = vec![f32::INFINITY; n];
+            for p in &points {
+                let d = [p[0] - plane.offset[0], p[1] - plane.offset[1], p[2] - plane.offset[2]];
+                let a = f64::from(d[0]).atan2(f64::from(d[2])).to_degrees();
+                let beam = (((a + 180.0) / 0.5).round() as usize) % n;
+                ranges[beam] = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            }
+            let scan = LaserScan {
+                stamp: 0.0,
+                angle_min: std::f64::consts::PI,
+                angle_increment: -0.5f64.to_radians(),
+                range_min: 0.0,
+                range_max: 12.0,
+                ranges,
+                intensities: vec![],
+            };
+            let camera = CameraModel {
+                width: w,
+                height: h,
+                intrinsics: k,
+                distortion: Distortion::None,
+            };
+            let (ours, _) = project_scan(&scan, &camera, &below(), Occlusion::default()).unwrap();
+            for y in 0..h {
+                for x in 0..w {
+                    let z = sim.get(x, y);
+                    if z == 0.0 {
+                        continue;
+                    }
+                    total += 1;
+                    let near = (y.saturating_sub(1)..=(y + 1).min(h - 1)).any(|yy| {
+                        (x.saturating_sub(1)..=(x + 1).min(w - 1))
+                            .any(|xx| (ours.get(xx, yy) - z).abs() <= 0.01)
+                    });
+                    found += usize::from(near);
+                }
+            }
+        }
+        assert!(total > 100, "{total}");
+        assert!(found as f64 >= 0.99 * total as f64, "{found} of {total}");
     }
 }
