@@ -61,6 +61,21 @@ pub fn all(seeds: &Path) -> Result<Vec<Target>> {
             check: check_intrinsics,
         },
         Target {
+            name: "scans-jsonl",
+            seeds: text_seeds(SCAN_SEEDS),
+            check: check_scans,
+        },
+        Target {
+            name: "camera-info-yaml",
+            seeds: text_seeds(CAMERA_INFO_SEEDS),
+            check: check_camera_info,
+        },
+        Target {
+            name: "transform-yaml",
+            seeds: text_seeds(TRANSFORM_SEEDS),
+            check: check_transform,
+        },
+        Target {
             name: "kitti-calib",
             seeds: text_seeds(&[CALIB]),
             check: check_calib,
@@ -518,6 +533,87 @@ const INTRINSICS_SEEDS: &[&str] = &[
 fn check_intrinsics(dir: &Path) -> Check {
     match depthfuse_core::data::read_intrinsics_txt(&dir.join("input.txt")) {
         Ok(k) => check_intrinsics_value(&k).map(|()| Verdict::Accepted),
+        Err(e) => rejected(e, dir),
+    }
+}
+
+// ---- robots: scans, camera_info, the laser-to-camera transform ----
+
+const SCAN_SEEDS: &[&str] = &[
+    "{\"stamp\": 1.5, \"angle_min\": -1.0, \"angle_increment\": 0.01, \"range_min\": 0.1, \"range_max\": 12, \"ranges\": [1.0, null, \"inf\", 2.5, 3.0]}\n{\"stamp\": 1.6, \"angle_min\": 3.14159, \"angle_increment\": -0.0087, \"range_min\": 0.0, \"range_max\": 80, \"ranges\": [5, 6], \"intensities\": [10, 20]}\n",
+    "{\"stamp\": 0, \"angle_min\": 0, \"angle_increment\": 0, \"range_min\": 0, \"range_max\": 0, \"ranges\": [0]}\n",
+];
+
+const CAMERA_INFO_SEEDS: &[&str] = &[
+    "image_width: 640\nimage_height: 480\ncamera_name: head_camera\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [525, 0, 319.5, 0, 525, 239.5, 0, 0, 1]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0.1, -0.2, 0.001, 0.002, 0.0]\nrectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n",
+    "image_width: 64\nimage_height: 48\ncamera_matrix:\n  data: [50, 0, 31.5,\n    0, 50, 23.5, 0, 0, 1]\ndistortion_model: equidistant\ndistortion_coefficients:\n  data: [0.1, 0.01, 0, 0]\n",
+];
+
+const TRANSFORM_SEEDS: &[&str] = &[
+    "translation: [0, 0.1, 0]\nrotation: [0.5, -0.5, 0.5, 0.5]\n",
+    "translation:\n  x: 0.05\n  y: 0.1\n  z: -0.02\nrotation:\n  x: 0.5\n  y: -0.5\n  z: 0.5\n  w: 0.5\n",
+];
+
+/// Scans that read must project without panicking (onto a small camera looking along them).
+fn check_scans(dir: &Path) -> Check {
+    use depthfuse_core::robot::{CameraModel, Occlusion, Transform, project_scan, read_scans};
+    let scans = match read_scans(&dir.join("input.txt")) {
+        Ok(s) => s,
+        Err(e) => return rejected(e, dir),
+    };
+    let camera = CameraModel::new(32, 24, &[20.0, 0.0, 15.5, 0.0, 20.0, 11.5, 0.0, 0.0, 1.0], "", &[])
+        .map_err(|e| e.to_string())?;
+    let tf = Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5]).map_err(|e| e.to_string())?;
+    for scan in &scans {
+        if let Ok((d, _)) = project_scan(scan, &camera, &tf, Occlusion::default())
+            && d.data.iter().any(|v| !v.is_finite() || *v < 0.0)
+        {
+            return Err("a projected depth is negative or not finite".into());
+        }
+    }
+    Ok(Verdict::Accepted)
+}
+
+fn check_camera_info(dir: &Path) -> Check {
+    match depthfuse_core::robot::CameraModel::read_yaml(&dir.join("input.txt")) {
+        Ok(c) => {
+            check_intrinsics_value(&c.intrinsics)?;
+            // A camera read is one a scan can be projected for (its image allocated).
+            let scan = depthfuse_core::robot::LaserScan {
+                stamp: 0.0,
+                angle_min: -0.5,
+                angle_increment: 0.01,
+                range_min: 0.0,
+                range_max: 10.0,
+                ranges: vec![2.0; 100],
+                intensities: vec![],
+            };
+            let tf = depthfuse_core::robot::Transform::new([0.0; 3], [0.5, -0.5, 0.5, 0.5])
+                .map_err(|e| e.to_string())?;
+            let _ = depthfuse_core::robot::project_scan(&scan, &c, &tf, Default::default());
+            // Any point must project to a pixel inside the image or to none.
+            for p in [[0.0, 0.0, 1.0], [1e6, -1e6, 1e-3], [0.3, 0.2, 2.0]] {
+                if let Some((x, y)) = c.pixel(p)
+                    && (x >= c.width || y >= c.height)
+                {
+                    return Err(format!("pixel ({x}, {y}) outside {}x{}", c.width, c.height));
+                }
+            }
+            Ok(Verdict::Accepted)
+        }
+        Err(e) => rejected(e, dir),
+    }
+}
+
+fn check_transform(dir: &Path) -> Check {
+    match depthfuse_core::robot::Transform::read_yaml(&dir.join("input.txt")) {
+        Ok(t) => {
+            let norm: f64 = t.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if (norm - 1.0).abs() > 1e-9 || t.apply([1.0, 2.0, 3.0]).iter().any(|v| !v.is_finite()) {
+                return Err(format!("transform {t:?} is not a rigid motion"));
+            }
+            Ok(Verdict::Accepted)
+        }
         Err(e) => rejected(e, dir),
     }
 }

@@ -154,12 +154,15 @@ impl CameraModel {
         let d = Doc::read(path)?;
         let size = |key: &str| -> Result<usize> {
             let v = d.number(key)?;
-            if v >= 1.0 && v <= 65536.0 && v.fract() == 0.0 {
+            if (1.0..=crate::image::MAX_SIDE as f64).contains(&v) && v.fract() == 0.0 {
                 Ok(v as usize)
             } else {
                 Err(Error::format(path, format!("`{key}` {v} is not an image size")))
             }
         };
+        let (width, height) = (size("image_width")?, size("image_height")?);
+        // Refused before a projection allocates an image of that size.
+        crate::image::check_declared_size(width, height, path)?;
         let k = d.numbers("camera_matrix.data", Some(9))?;
         let model = if d.has("distortion_model") {
             d.scalar("distortion_model")?.to_string()
@@ -171,7 +174,7 @@ impl CameraModel {
         } else {
             Vec::new()
         };
-        CameraModel::new(size("image_width")?, size("image_height")?, &k, &model, &coeffs)
+        CameraModel::new(width, height, &k, &model, &coeffs)
             .map_err(|e| Error::format(path, e.to_string()))
     }
 
@@ -182,6 +185,7 @@ impl CameraModel {
     /// # Errors
     /// [`Error::Invalid`] for a K without finite positive focal lengths, or an unknown model.
     pub fn new(width: usize, height: usize, k: &[f64], model: &str, d: &[f64]) -> Result<Self> {
+        crate::image::check_declared_size(width, height, Path::new("camera"))?;
         let intrinsics = Intrinsics::from_matrix(&k.iter().map(|v| *v as f32).collect::<Vec<_>>())
             .ok_or_else(|| {
                 Error::Invalid(format!("camera matrix {k:?}: fx, fy must be > 0 and all finite"))
@@ -276,15 +280,19 @@ impl Transform {
     /// # Errors
     /// [`Error::Invalid`] for non-finite values or a zero quaternion.
     pub fn new(translation: [f64; 3], rotation: [f64; 4]) -> Result<Self> {
-        let norm = rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if translation.iter().chain(&rotation).any(|v| !v.is_finite()) || norm < 1e-9 {
+        // Scaled by its largest component first: the squares of 1e200 overflow (found by the
+        // fuzzer: such a quaternion normalised to all zeros).
+        let largest = rotation.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let scaled = rotation.map(|v| v / largest);
+        let norm = scaled.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if translation.iter().chain(&rotation).any(|v| !v.is_finite()) || !(largest > 1e-12) {
             return Err(Error::Invalid(format!(
                 "transform: translation {translation:?} and quaternion {rotation:?} must be finite, the quaternion non-zero"
             )));
         }
         Ok(Transform {
             translation,
-            rotation: rotation.map(|v| v / norm),
+            rotation: scaled.map(|v| v / norm),
         })
     }
 
@@ -482,6 +490,9 @@ mod tests {
         assert!(close(t.apply([0.0, 1.0, 0.0]), [-1.0, 0.1, 0.0]));
         assert!(close(t.apply([0.0, 0.0, 1.0]), [0.0, -0.9, 0.0]));
         assert!(Transform::new([0.0; 3], [0.0; 4]).is_err());
+        // A quaternion whose squares overflow still normalises (a fuzz finding).
+        let big = Transform::new([0.0; 3], [0.0, 0.0, 0.0, 1e200]).unwrap();
+        assert_eq!(big.rotation, [0.0, 0.0, 0.0, 1.0]);
     }
 
     #[test]
@@ -547,6 +558,8 @@ mod tests {
         assert_eq!(fish.pixel([0.4, 0.0, 1.0]), Some((89, 50))); // 88.60 + 0.5
         assert!(CameraModel::new(10, 10, &k, "kannala", &[0.1]).is_err());
         assert!(CameraModel::new(10, 10, &[0.0; 9], "", &[]).is_err());
+        // A declared size a projection could not allocate is refused.
+        assert!(CameraModel::new(30000, 30000, &k, "", &[]).is_err());
     }
 
     #[test]
