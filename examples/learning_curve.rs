@@ -30,8 +30,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let real_spec = real.to_string_lossy().into_owned();
     let score = |source: &PredictorSource| -> Result<Vec<f64>, Box<dyn std::error::Error>> {
         let r = evaluate_command(
-            source, &real_spec, &inputs, None, None, 0, device, precision, ScaleRule::Auto,
-            &scratch, false,
+            source,
+            &real_spec,
+            &inputs,
+            None,
+            None,
+            0,
+            device,
+            precision,
+            ScaleRule::Auto,
+            &scratch,
+            false,
         )?;
         Ok(r.iter().map(|e| e.metrics.rmse).collect())
     };
@@ -42,11 +51,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let v: serde_json::Value = serde_json::from_str(line)?;
         match v["event"].as_str() {
             Some("step") => step = v["step"].as_f64().unwrap_or(step),
-            Some("epoch") => val.push((v["epoch"].as_u64().unwrap_or(0), step, v["val"]["rmse"].as_f64().unwrap_or(f64::NAN))),
+            Some("epoch") => val.push((
+                v["epoch"].as_u64().unwrap_or(0),
+                step,
+                v["val"]["rmse"].as_f64().unwrap_or(f64::NAN),
+            )),
             _ => {}
         }
     }
-    let mut csv = String::from("epoch,step,synthetic_val_rmse,real_planar_rmse,real_uniform200_rmse\n");
+    let mut csv =
+        String::from("epoch,step,synthetic_val_rmse,real_planar_rmse,real_uniform200_rmse\n");
     let (mut synth, mut planar, mut uniform) = (Vec::new(), Vec::new(), Vec::new());
     for (epoch, step, v) in &val {
         let snapshot = run.join("epochs").join(format!("{epoch:03}"));
@@ -54,7 +68,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         }
         let r = score(&PredictorSource::Checkpoint(snapshot))?;
-        eprintln!("epoch {epoch} (step {step}): synthetic val {v:.4}, real planar {:.4}, real uniform:200 {:.4}", r[0], r[1]);
+        eprintln!(
+            "epoch {epoch} (step {step}): synthetic val {v:.4}, real planar {:.4}, real uniform:200 {:.4}",
+            r[0], r[1]
+        );
         csv.push_str(&format!("{epoch},{step},{v},{},{}\n", r[0], r[1]));
         synth.push((*step, *v));
         planar.push((*step, r[0]));
@@ -74,7 +91,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         series.push((format!("{}, 200 points", b.name()), flat(r[1])));
     }
     write_atomic(&out.join("learning_curve.csv"), csv.as_bytes())?;
-    plot_lines(&out.join("learning_curve.png"), "validation RMSE over training", "step", "RMSE (m)", &series, false)?;
+    plot_lines(
+        &out.join("learning_curve.png"),
+        "validation RMSE over training",
+        "step",
+        "RMSE (m)",
+        &series,
+        false,
+    )?;
     let _ = std::fs::remove_dir_all(&scratch);
     println!("wrote {}", out.join("learning_curve.png").display());
     Ok(())

@@ -30,20 +30,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let device = Device::Cpu;
     let c = Completer::open(kind.name(), device)?.with_precision(Precision::auto(device));
-    let camera = c.model.config.camera.ok_or("the model records no training camera")?;
-    let methods: Vec<(String, Option<(i64, f64)>)> = std::iter::once(("bilinear".to_string(), None))
-        .chain([2i64, 4, 8].into_iter().flat_map(|r| {
-            [1e-3, 1e-2].into_iter().map(move |eps| (format!("guided r{r} eps{eps:.0e}"), Some((r, eps))))
-        }))
-        .collect();
+    let camera = c
+        .model
+        .config
+        .camera
+        .ok_or("the model records no training camera")?;
+    let methods: Vec<(String, Option<(i64, f64)>)> =
+        std::iter::once(("bilinear".to_string(), None))
+            .chain([2i64, 4, 8].into_iter().flat_map(|r| {
+                [1e-3, 1e-2]
+                    .into_iter()
+                    .map(move |eps| (format!("guided r{r} eps{eps:.0e}"), Some((r, eps))))
+            }))
+            .collect();
     let cfg = SynthConfig::new(kind, w, h, seed);
-    for (input, sparsifier) in [("planar", Sparsifier::Dataset), ("uniform:200", Sparsifier::Uniform(200))] {
+    for (input, sparsifier) in [
+        ("planar", Sparsifier::Dataset),
+        ("uniform:200", Sparsifier::Uniform(200)),
+    ] {
         let mut sums = vec![0.0; methods.len()];
         let mut n = 0;
         for i in 0..frames {
             let s = try_render(&cfg, i)?;
             let sparse = sparsifier.apply(&s, &mut Rng::fork(0, i as u64))?;
-            let (lh, lw) = scale::network_size(ScaleRule::Auto, Some(&camera), h, w, Some(&s.intrinsics));
+            let (lh, lw) =
+                scale::network_size(ScaleRule::Auto, Some(&camera), h, w, Some(&s.intrinsics));
             let rgb = rgb_tensor(&s.rgb).unsqueeze(0);
             let rgb_low = scale::resample_images(&rgb, lh, lw);
             let sparse_low = depth_tensor(&scale::resample_sparse(&sparse, lh, lw)).unsqueeze(0);
@@ -61,7 +72,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             n += 1;
         }
-        println!("\n{kind} {h}x{w}, seed {seed}, {n} frames, {input}: network at {}x{}", camera.height, camera.width);
+        println!(
+            "\n{kind} {h}x{w}, seed {seed}, {n} frames, {input}: network at {}x{}",
+            camera.height, camera.width
+        );
         println!("| upsampling | mean RMSE (m) |\n|---|---|");
         for ((name, _), s) in methods.iter().zip(&sums) {
             println!("| {name} | {:.4} |", s / n as f64);

@@ -334,7 +334,13 @@ pub fn run(
             let first = ds.get(0)?;
             let (h, w) = (first.rgb.height, first.rgb.width);
             let transform = TransformConfig::fit(h, w, true, CropAnchor::Center);
-            let p = Pipeline::new(ds, Some(transform), Sparsifier::Mix { lo: 50, hi: 500 }, 1, 2)?;
+            let p = Pipeline::new(
+                ds,
+                Some(transform),
+                Sparsifier::Mix { lo: 50, hi: 500 },
+                1,
+                2,
+            )?;
             let idx: Vec<usize> = (0..64).collect();
             let t = Instant::now();
             p.prepare_many(1, &idx)?;
@@ -360,8 +366,12 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
         ("indoor", SceneKind::Indoor, (640, 480)),
         ("outdoor", SceneKind::Outdoor, (1242, 375)),
     ] {
-        let frame = depthfuse_core::synth::try_render(&SynthConfig::new(kind, width, height, 3), 0)?;
-        let sparse = frame.sparse.clone().expect("synthetic frames carry their LIDAR");
+        let frame =
+            depthfuse_core::synth::try_render(&SynthConfig::new(kind, width, height, 3), 0)?;
+        let sparse = frame
+            .sparse
+            .clone()
+            .expect("synthetic frames carry their LIDAR");
         let (rgb_path, sparse_path, out) = (
             dir.join(format!("{name}_rgb.png")),
             dir.join(format!("{name}_sparse.png")),
@@ -382,22 +392,24 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
         for &p in precisions {
             c.precision = p;
             let mut failed = None;
-            whole.push(time_it(2, 7, || {
-                let run = || -> Result<()> {
-                    let rgb = depthfuse_core::Rgb::read_png(&rgb_path)?;
-                    let sparse = depthfuse_core::DepthMap::read_png16(&sparse_path)?;
-                    let f = crate::checkpoint::FrameRef {
-                        rgb: &rgb,
-                        sparse: &sparse,
-                        intrinsics: Some(&frame.intrinsics),
+            whole.push(
+                time_it(2, 7, || {
+                    let run = || -> Result<()> {
+                        let rgb = depthfuse_core::Rgb::read_png(&rgb_path)?;
+                        let sparse = depthfuse_core::DepthMap::read_png16(&sparse_path)?;
+                        let f = crate::checkpoint::FrameRef {
+                            rgb: &rgb,
+                            sparse: &sparse,
+                            intrinsics: Some(&frame.intrinsics),
+                        };
+                        c.complete(&[f])?.remove(0).write_png16(&out)?;
+                        Ok(())
                     };
-                    c.complete(&[f])?.remove(0).write_png16(&out)?;
-                    Ok(())
-                };
-                if let Err(e) = run() {
-                    failed = Some(e);
-                }
-            }) * 1e3);
+                    if let Err(e) = run() {
+                        failed = Some(e);
+                    }
+                }) * 1e3,
+            );
             if let Some(e) = failed {
                 return Err(e.into());
             }
@@ -406,9 +418,11 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
                 sparse: &sparse,
                 intrinsics: Some(&frame.intrinsics),
             };
-            inner.push(time_it(2, 7, || {
-                let _ = c.complete(&[f]);
-            }) * 1e3);
+            inner.push(
+                time_it(2, 7, || {
+                    let _ = c.complete(&[f]);
+                }) * 1e3,
+            );
         }
         let size = format!("{}x{}", at.1, at.0);
         println!(

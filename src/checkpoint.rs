@@ -336,13 +336,7 @@ impl Completer {
             let rgb_low = scale::resample_images(&rgb, size.0, size.1);
             let low = self.forward(&rgb_low, &sparse, false);
             if size.0 < h || size.1 < w {
-                scale::guided_upsample(
-                    &low,
-                    &rgb_low,
-                    &rgb,
-                    scale::GUIDE_RADIUS,
-                    scale::GUIDE_EPS,
-                )
+                scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS)
             } else {
                 scale::resample_images(&low, h, w)
             }

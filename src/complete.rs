@@ -5,18 +5,18 @@
 
 use crate::app::PredictorSource;
 use crate::checkpoint::FrameRef;
-use crate::scale::ScaleRule;
 use crate::error::{Error, Result};
 use crate::precision::Precision;
+use crate::scale::ScaleRule;
 use crate::ui::progress_bar;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::{self, Split};
+use depthfuse_core::image::Intrinsics;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::rng::Rng;
-use depthfuse_core::viz::{Colormap, colorize, depth_range};
-use depthfuse_core::image::Intrinsics;
 use depthfuse_core::robot::sequence::{self, Sequence};
 use depthfuse_core::robot::{Occlusion, project_scan};
+use depthfuse_core::viz::{Colormap, colorize, depth_range};
 use depthfuse_core::{DepthMap, Rgb};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

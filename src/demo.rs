@@ -7,7 +7,6 @@
 //! inductive model and Ma et al.'s early fusion from scratch on the synthesised frames first.
 //! No download; minutes on a 2-core CPU.
 
-use crate::scale::ScaleRule;
 use crate::app::{self, PredictorSource};
 use crate::checkpoint::Completer;
 use crate::error::Result;
@@ -15,6 +14,7 @@ use crate::eval::{EvalResult, Predictor};
 use crate::loader::Pipeline;
 use crate::model::{Preset, Variant};
 use crate::precision::Precision;
+use crate::scale::ScaleRule;
 use crate::train::TrainConfig;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::Split;

@@ -164,11 +164,7 @@ impl ProcessGroup {
         let c = |s: &str| {
             CString::new(s).map_err(|_| Error::Invalid(format!("`{s}` holds a NUL byte")))
         };
-        let (b, host, bind) = (
-            c(backend)?,
-            c(&launch.master_addr)?,
-            c(&launch.bind_addr)?,
-        );
+        let (b, host, bind) = (c(backend)?, c(&launch.master_addr)?, c(&launch.bind_addr)?);
         let mut err = vec![0u8; ERR_LEN];
         // SAFETY: valid C strings and an error buffer of ERR_LEN bytes.
         let handle = unsafe {
@@ -387,7 +383,10 @@ mod tests {
         ])
         .unwrap()
         .unwrap();
-        assert_eq!((l.master_addr.as_str(), l.bind_addr.as_str()), ("node0", "10.0.0.5"));
+        assert_eq!(
+            (l.master_addr.as_str(), l.bind_addr.as_str()),
+            ("node0", "10.0.0.5")
+        );
         let l = launch(&[
             ("WORLD_SIZE", "2"),
             ("RANK", "1"),
@@ -397,7 +396,12 @@ mod tests {
         .unwrap()
         .unwrap();
         assert_eq!(
-            (l.local_rank, l.master_port, l.master_addr.as_str(), l.bind_addr.as_str()),
+            (
+                l.local_rank,
+                l.master_port,
+                l.master_addr.as_str(),
+                l.bind_addr.as_str()
+            ),
             (0, 1234, "127.0.0.1", "127.0.0.1")
         );
         for (vars, says) in [

@@ -239,11 +239,18 @@ mod tests {
         let p = Pipeline::new(ds.clone(), None, Sparsifier::Uniform(20), 3, 2).unwrap();
         let a = p.prepare(0, 1).unwrap();
         let b = p.prepare(1, 1).unwrap();
-        assert_ne!(a.sample.depth, b.sample.depth, "epoch 1 renders other frames");
+        assert_ne!(
+            a.sample.depth, b.sample.depth,
+            "epoch 1 renders other frames"
+        );
         assert_eq!(b.sample.depth, ds.get_in_epoch(1, 1).unwrap().depth);
         let again = Pipeline::new(ds, None, Sparsifier::Uniform(20), 3, 1).unwrap();
         let c = again.prepare(1, 1).unwrap();
-        assert_eq!((c.sample.rgb, c.sparse), (b.sample.rgb, b.sparse), "a pure function");
+        assert_eq!(
+            (c.sample.rgb, c.sparse),
+            (b.sample.rgb, b.sparse),
+            "a pure function"
+        );
     }
 
     #[test]

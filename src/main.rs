@@ -229,7 +229,8 @@ struct EvalArgs {
     device: String,
     /// Seed of the sparse sampling.
     #[arg(long, default_value_t = 0)]
-    seed: u64,    /// The scale a network runs frames at: auto (its training scale: the frame resampled by
+    seed: u64,
+    /// The scale a network runs frames at: auto (its training scale: the frame resampled by
     /// the training focal length over the frame's, from the intrinsics or else assuming the
     /// training field of view; depth back at full size through a guided filter), native (the
     /// frame's own size) or a factor (0.25 = a quarter each way).
@@ -490,7 +491,10 @@ fn run(cli: Cli) -> Result<()> {
             }
             if a.sequence {
                 let n = depthfuse::core::robot::sequence::write_synthetic(&cfg, a.count, &a.out)?;
-                println!("wrote a sequence of {n} frames ({h}x{w}) to {}", a.out.display());
+                println!(
+                    "wrote a sequence of {n} frames ({h}x{w}) to {}",
+                    a.out.display()
+                );
                 return Ok(());
             }
             if a.stats {

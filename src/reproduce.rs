@@ -23,12 +23,12 @@
 //! Every step is skipped when its output exists, and an interrupted training resumes from its
 //! `last` checkpoint, so running the same command again continues where it stopped.
 
-use crate::scale::ScaleRule;
 use crate::app::{self, PredictorSource, StageKind, TrainJob};
 use crate::error::Result;
 use crate::eval::EvalResult;
 use crate::model::{Preset, Prior, Variant};
 use crate::precision::Precision;
+use crate::scale::ScaleRule;
 use crate::train::{TrainConfig, TrainSummary};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;

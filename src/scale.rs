@@ -227,7 +227,10 @@ mod tests {
     fn rules_parse_and_sizes_follow_the_focal_length() {
         assert_eq!("auto".parse::<ScaleRule>().unwrap(), ScaleRule::Auto);
         assert_eq!("native".parse::<ScaleRule>().unwrap(), ScaleRule::Native);
-        assert_eq!("0.25".parse::<ScaleRule>().unwrap(), ScaleRule::Factor(0.25));
+        assert_eq!(
+            "0.25".parse::<ScaleRule>().unwrap(),
+            ScaleRule::Factor(0.25)
+        );
         for bad in ["", "big", "0", "-1", "NaN", "11"] {
             assert!(bad.parse::<ScaleRule>().is_err(), "{bad}");
         }
@@ -239,18 +242,42 @@ mod tests {
             cx: 319.5,
             cy: 239.5,
         };
-        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&nyu)), (96, 128));
+        assert_eq!(
+            network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&nyu)),
+            (96, 128)
+        );
         // Without intrinsics the training field of view: the same here.
-        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, None), (96, 128));
+        assert_eq!(
+            network_size(ScaleRule::Auto, Some(&c), 480, 640, None),
+            (96, 128)
+        );
         // A longer lens (twice the focal length) shows things twice as large: half the pixels.
         let tele = Intrinsics { fx: 1037.72, ..nyu };
-        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&tele)), (48, 64));
+        assert_eq!(
+            network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&tele)),
+            (48, 64)
+        );
         // The training size itself, or within 10%, runs natively.
-        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 96, 128, None), (96, 128));
-        assert_eq!(network_size(ScaleRule::Auto, Some(&c), 100, 136, None), (100, 136));
-        assert_eq!(network_size(ScaleRule::Native, Some(&c), 480, 640, None), (480, 640));
-        assert_eq!(network_size(ScaleRule::Auto, None, 480, 640, None), (480, 640));
-        assert_eq!(network_size(ScaleRule::Factor(0.5), None, 375, 1242, None), (188, 621));
+        assert_eq!(
+            network_size(ScaleRule::Auto, Some(&c), 96, 128, None),
+            (96, 128)
+        );
+        assert_eq!(
+            network_size(ScaleRule::Auto, Some(&c), 100, 136, None),
+            (100, 136)
+        );
+        assert_eq!(
+            network_size(ScaleRule::Native, Some(&c), 480, 640, None),
+            (480, 640)
+        );
+        assert_eq!(
+            network_size(ScaleRule::Auto, None, 480, 640, None),
+            (480, 640)
+        );
+        assert_eq!(
+            network_size(ScaleRule::Factor(0.5), None, 375, 1242, None),
+            (188, 621)
+        );
     }
 
     #[test]
@@ -267,14 +294,20 @@ mod tests {
         assert_eq!(low.count_valid(), 2);
         // Growing: a point lands on the pixel covering its centre.
         let up = resample_sparse(&low, 4, 8);
-        assert_eq!((up.get(1, 1), up.get(7, 3), up.count_valid()), (2.0, 5.0, 2));
+        assert_eq!(
+            (up.get(1, 1), up.get(7, 3), up.count_valid()),
+            (2.0, 5.0, 2)
+        );
     }
 
     #[test]
     fn area_resampling_averages_blocks() {
         let t = Tensor::from_slice(&[1.0f32, 3.0, 5.0, 7.0, 1.0, 3.0, 5.0, 7.0]).view([1, 1, 2, 4]);
         let low = resample_images(&t, 1, 2);
-        assert_eq!(Vec::<f32>::try_from(low.view([-1])).unwrap(), vec![2.0, 6.0]);
+        assert_eq!(
+            Vec::<f32>::try_from(low.view([-1])).unwrap(),
+            vec![2.0, 6.0]
+        );
     }
 
     #[test]
@@ -284,11 +317,14 @@ mod tests {
         let (h, w) = (8i64, 16i64);
         let cols: Vec<f32> = (0..w).map(|x| if x < 7 { 0.1 } else { 0.9 }).collect();
         let plane: Vec<f32> = (0..h).flat_map(|_| cols.clone()).collect();
-        let full = Tensor::from_slice(&plane).view([1, 1, h, w]).repeat([1, 3, 1, 1]);
+        let full = Tensor::from_slice(&plane)
+            .view([1, 1, h, w])
+            .repeat([1, 3, 1, 1]);
         let low_rgb = resample_images(&full, 2, 4);
         // The depth a network would give at low resolution: near (2 m) left of the edge, far
         // (4 m) right, the block that straddles it in between.
-        let low_depth = Tensor::from_slice(&[2.0f32, 2.0, 2.5, 4.0, 2.0, 2.0, 2.5, 4.0]).view([1, 1, 2, 4]);
+        let low_depth =
+            Tensor::from_slice(&[2.0f32, 2.0, 2.5, 4.0, 2.0, 2.0, 2.5, 4.0]).view([1, 1, 2, 4]);
         let guided = guided_upsample(&low_depth, &low_rgb, &full, 1, 1e-4);
         let bilinear = low_depth.upsample_bilinear2d([h, w], false, None, None);
         let row = |t: &Tensor| Vec::<f32>::try_from(t.get(0).get(0).get(4)).unwrap();
@@ -297,10 +333,16 @@ mod tests {
         // bilinear bleeds the far depth into the near side and ramps across the edge (by
         // hand: columns 6 and 7 sample the low-resolution row at 1.125 and 1.375, 2.0625 and
         // 2.1875 m).
-        assert!(g[..7].iter().all(|v| (v - 2.0).abs() < 0.01), "guided {g:?}");
+        assert!(
+            g[..7].iter().all(|v| (v - 2.0).abs() < 0.01),
+            "guided {g:?}"
+        );
         let jump = g[7] - g[6];
         assert!(jump > 0.5, "guided {g:?}");
-        assert!((b[6] - 2.0625).abs() < 1e-5 && (b[7] - 2.1875).abs() < 1e-5, "bilinear {b:?}");
+        assert!(
+            (b[6] - 2.0625).abs() < 1e-5 && (b[7] - 2.1875).abs() < 1e-5,
+            "bilinear {b:?}"
+        );
         assert!(jump > 4.0 * (b[7] - b[6]), "guided {g:?} bilinear {b:?}");
         assert!(g.iter().all(|v| (2.0..=4.0).contains(v)), "{g:?}");
     }

@@ -429,12 +429,16 @@ pub fn step_loss(
             let dims: &[i64] = &[1, 2, 3];
             let pixels = valid.sum_dim_intlist(dims, false, Kind::Float);
             let prior = crate::model::prior::nearest_fill(sparse);
-            let prior_err = ((&prior - gt).abs() * &valid).sum_dim_intlist(dims, false, Kind::Float)
-                / pixels.clamp_min(1.0);
+            let prior_err =
+                ((&prior - gt).abs() * &valid).sum_dim_intlist(dims, false, Kind::Float)
+                    / pixels.clamp_min(1.0);
             let err = abs.sum_dim_intlist(dims, false, Kind::Float) / pixels.clamp_min(1.0);
             let ratio = err / prior_err.clamp_min(PRIOR_ERROR_FLOOR).detach();
             // Frames without valid ground truth count for nothing.
-            (ratio.sum(Kind::Float), pixels.gt(0.0).to_kind(Kind::Float).sum(Kind::Float))
+            (
+                ratio.sum(Kind::Float),
+                pixels.gt(0.0).to_kind(Kind::Float).sum(Kind::Float),
+            )
         }
     };
     if let Some(g) = group {

@@ -152,13 +152,18 @@ fn training_lowers_the_loss_writes_loadable_checkpoints_and_resumes_at_the_right
     assert_eq!(summary["steps"].as_u64().unwrap(), full.last().unwrap().0);
     // The checkpoint records the pixel scale it trained at: the 48x64 synthetic frames, whose
     // camera is the Kinect's scaled by 0.1 (fx 51.886).
-    let config: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("full/last/config.json")).unwrap(),
-    )
-    .unwrap();
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("full/last/config.json")).unwrap())
+            .unwrap();
     let camera = &config["camera"];
-    assert_eq!((camera["height"].as_u64(), camera["width"].as_u64()), (Some(48), Some(64)));
-    assert!((camera["focal_px"].as_f64().unwrap() - 51.886).abs() < 1e-3, "{camera}");
+    assert_eq!(
+        (camera["height"].as_u64(), camera["width"].as_u64()),
+        (Some(48), Some(64))
+    );
+    assert!(
+        (camera["focal_px"].as_f64().unwrap() - 51.886).abs() < 1e-3,
+        "{camera}"
+    );
 
     // Killed after 3 steps, then resumed: the same steps, the same losses.
     let stopped = tiny_train(dir.path(), "resumed", &["--max-steps", "3"]);
@@ -1546,20 +1551,45 @@ fn a_large_frame_runs_at_the_training_scale_with_its_intrinsics() {
     ok(
         d,
         &[
-            "synth", "--kind", "indoor", "--count", "1", "--seed", "9", "--size", "480x640",
-            "--val-fraction", "1", "--out", "vga",
+            "synth",
+            "--kind",
+            "indoor",
+            "--count",
+            "1",
+            "--seed",
+            "9",
+            "--size",
+            "480x640",
+            "--val-fraction",
+            "1",
+            "--out",
+            "vga",
         ],
     );
     let find = |sub: &str| {
         let dir = d.join("vga/val").join(sub);
-        let f = std::fs::read_dir(&dir).unwrap().next().unwrap().unwrap().path();
+        let f = std::fs::read_dir(&dir)
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path();
         f.to_string_lossy().into_owned()
     };
     let (rgb, sparse, k) = (find("image"), find("velodyne_raw"), find("intrinsics"));
     let complete = |out: &str, extra: &[&str]| {
         let mut args = vec![
-            "complete", "--checkpoint", "indoor", "--rgb", &rgb, "--sparse", &sparse, "--out", out,
-            "--precision", "fp32",
+            "complete",
+            "--checkpoint",
+            "indoor",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            out,
+            "--precision",
+            "fp32",
         ];
         args.extend(extra);
         ok(d, &args);
@@ -1573,7 +1603,10 @@ fn a_large_frame_runs_at_the_training_scale_with_its_intrinsics() {
     let native = complete("native.png", &["--scale", "native"]);
     let no_intrinsics = complete("assumed.png", &[]);
     assert_eq!(auto, fifth, "auto with NYU intrinsics runs at 0.2");
-    assert_eq!(auto, no_intrinsics, "the assumed field of view is the training one here");
+    assert_eq!(
+        auto, no_intrinsics,
+        "the assumed field of view is the training one here"
+    );
     assert_ne!(auto, native);
     // Measured depths come back exactly where they were measured (at full resolution).
     let measured = image::open(&sparse).unwrap().into_luma16().into_raw();
@@ -1585,7 +1618,9 @@ fn a_large_frame_runs_at_the_training_scale_with_its_intrinsics() {
     assert!(kept && measured.iter().any(|m| *m > 0));
     let err = fails(
         d,
-        &["complete", "--rgb", &rgb, "--sparse", &sparse, "--out", "x.png", "--scale", "huge"],
+        &[
+            "complete", "--rgb", &rgb, "--sparse", &sparse, "--out", "x.png", "--scale", "huge",
+        ],
     );
     assert!(err.contains("--scale") && err.contains("huge"), "{err}");
 }
@@ -1599,7 +1634,11 @@ fn listening_addresses(pid: u32) -> Vec<String> {
                 .filter_map(|fd| {
                     let link = std::fs::read_link(fd.path()).ok()?;
                     let link = link.to_str()?;
-                    Some(link.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+                    Some(
+                        link.strip_prefix("socket:[")?
+                            .strip_suffix(']')?
+                            .to_string(),
+                    )
                 })
                 .collect()
         })
@@ -1620,7 +1659,10 @@ fn listening_addresses(pid: u32) -> Vec<String> {
 
 /// True for 0.0.0.0 or :: (every interface).
 fn is_wildcard(address: &str) -> bool {
-    address.split(':').next().is_some_and(|ip| ip.chars().all(|c| c == '0'))
+    address
+        .split(':')
+        .next()
+        .is_some_and(|ip| ip.chars().all(|c| c == '0'))
 }
 
 /// Polls the listening sockets of the processes `pids()` gives until one listens on `port`
@@ -1644,7 +1686,11 @@ fn group_listeners(pids: impl Fn() -> Vec<u32>, port: Option<u16>) -> Vec<String
 fn a_local_group_listens_on_loopback_only() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let args = train_args(&DEPTH, "run", &["--epochs", "40", "--batch", "2", "--nproc", "2"]);
+    let args = train_args(
+        &DEPTH,
+        "run",
+        &["--epochs", "40", "--batch", "2", "--nproc", "2"],
+    );
     let mut launcher = Command::new(bin())
         .args(args)
         .current_dir(d)
@@ -1658,11 +1704,17 @@ fn a_local_group_listens_on_loopback_only() {
         assert!(t0.elapsed().as_secs() < 120, "the group did not start");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
-    let seen = group_listeners(|| (0..2).filter_map(|r| rank_pid(parent, r)).collect(), None);
+    let seen = group_listeners(
+        || (0..2).filter_map(|r| rank_pid(parent, r)).collect(),
+        None,
+    );
     launcher.kill().unwrap();
     launcher.wait().unwrap();
     assert!(!seen.is_empty(), "no listening socket found for the ranks");
-    assert!(!seen.iter().any(|a| is_wildcard(a)), "listening on every interface: {seen:?}");
+    assert!(
+        !seen.iter().any(|a| is_wildcard(a)),
+        "listening on every interface: {seen:?}"
+    );
 }
 
 #[test]
@@ -1677,7 +1729,11 @@ fn an_env_launched_pair_listens_where_master_addr_says() {
     let mut ranks: Vec<std::process::Child> = (0..2)
         .map(|rank| {
             Command::new(bin())
-                .args(train_args(&DEPTH, &format!("run{rank}"), &["--epochs", "40", "--batch", "2"]))
+                .args(train_args(
+                    &DEPTH,
+                    &format!("run{rank}"),
+                    &["--epochs", "40", "--batch", "2"],
+                ))
                 .env("WORLD_SIZE", "2")
                 .env("RANK", rank.to_string())
                 .env("MASTER_ADDR", "127.0.0.1")
@@ -1695,8 +1751,14 @@ fn an_env_launched_pair_listens_where_master_addr_says() {
         r.wait().unwrap();
     }
     let store = format!("0100007F:{port:04X}");
-    assert!(seen.contains(&store), "the store is not on 127.0.0.1:{port}: {seen:?}");
-    assert!(!seen.iter().any(|a| is_wildcard(a)), "listening on every interface: {seen:?}");
+    assert!(
+        seen.contains(&store),
+        "the store is not on 127.0.0.1:{port}: {seen:?}"
+    );
+    assert!(
+        !seen.iter().any(|a| is_wildcard(a)),
+        "listening on every interface: {seen:?}"
+    );
 }
 
 #[test]
@@ -1705,7 +1767,20 @@ fn a_recorded_sequence_projects_and_completes_and_unpaired_frames_are_reported()
     let d = dir.path();
     ok(
         d,
-        &["synth", "--kind", "indoor", "--count", "3", "--seed", "4", "--size", "120x160", "--sequence", "--out", "seq"],
+        &[
+            "synth",
+            "--kind",
+            "indoor",
+            "--count",
+            "3",
+            "--seed",
+            "4",
+            "--size",
+            "120x160",
+            "--sequence",
+            "--out",
+            "seq",
+        ],
     );
     for f in ["scans.jsonl", "camera_info.yaml", "laser_to_camera.yaml"] {
         assert!(d.join("seq").join(f).is_file(), "{f}");
@@ -1713,8 +1788,17 @@ fn a_recorded_sequence_projects_and_completes_and_unpaired_frames_are_reported()
     let out = ok(
         d,
         &[
-            "project", "--scans", "seq/scans.jsonl", "--stamp", "1000.04", "--camera-info",
-            "seq/camera_info.yaml", "--transform", "seq/laser_to_camera.yaml", "--out", "sparse.png",
+            "project",
+            "--scans",
+            "seq/scans.jsonl",
+            "--stamp",
+            "1000.04",
+            "--camera-info",
+            "seq/camera_info.yaml",
+            "--transform",
+            "seq/laser_to_camera.yaml",
+            "--out",
+            "sparse.png",
         ],
     );
     assert!(out.contains("returns") && out.contains("pixels"), "{out}");
@@ -1725,24 +1809,50 @@ fn a_recorded_sequence_projects_and_completes_and_unpaired_frames_are_reported()
     let err = fails(
         d,
         &[
-            "project", "--scans", "seq/scans.jsonl", "--stamp", "1005", "--camera-info",
-            "seq/camera_info.yaml", "--transform", "seq/laser_to_camera.yaml", "--out", "x.png",
+            "project",
+            "--scans",
+            "seq/scans.jsonl",
+            "--stamp",
+            "1005",
+            "--camera-info",
+            "seq/camera_info.yaml",
+            "--transform",
+            "seq/laser_to_camera.yaml",
+            "--out",
+            "x.png",
         ],
     );
     assert!(err.contains("no scan within 50 ms"), "{err}");
     // One more image with no scan near it: completed frames are kept, it is reported.
-    std::fs::copy(d.join("seq/images/1000.000.png"), d.join("seq/images/1009.000.png")).unwrap();
+    std::fs::copy(
+        d.join("seq/images/1000.000.png"),
+        d.join("seq/images/1009.000.png"),
+    )
+    .unwrap();
     let out = run(
         d,
-        &["complete", "--sequence", "seq", "--out", "dense", "--checkpoint", "indoor"],
+        &[
+            "complete",
+            "--sequence",
+            "seq",
+            "--out",
+            "dense",
+            "--checkpoint",
+            "indoor",
+        ],
     );
     assert!(!out.status.success());
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("dense/complete.json")).unwrap()).unwrap();
     assert_eq!(summary["completed"].as_u64(), Some(3), "{summary}");
     let skipped = summary["skipped"].to_string();
-    assert!(skipped.contains("1009.000") && skipped.contains("no scan within 50 ms"), "{skipped}");
-    let dense = image::open(d.join("dense/1000.033.png")).unwrap().into_luma16();
+    assert!(
+        skipped.contains("1009.000") && skipped.contains("no scan within 50 ms"),
+        "{skipped}"
+    );
+    let dense = image::open(d.join("dense/1000.033.png"))
+        .unwrap()
+        .into_luma16();
     assert_eq!(dense.dimensions(), (160, 120));
     assert!(dense.pixels().all(|p| p.0[0] > 0));
 }

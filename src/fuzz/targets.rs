@@ -561,8 +561,14 @@ fn check_scans(dir: &Path) -> Check {
         Ok(s) => s,
         Err(e) => return rejected(e, dir),
     };
-    let camera = CameraModel::new(32, 24, &[20.0, 0.0, 15.5, 0.0, 20.0, 11.5, 0.0, 0.0, 1.0], "", &[])
-        .map_err(|e| e.to_string())?;
+    let camera = CameraModel::new(
+        32,
+        24,
+        &[20.0, 0.0, 15.5, 0.0, 20.0, 11.5, 0.0, 0.0, 1.0],
+        "",
+        &[],
+    )
+    .map_err(|e| e.to_string())?;
     let tf = Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5]).map_err(|e| e.to_string())?;
     for scan in &scans {
         if let Ok((d, _)) = project_scan(scan, &camera, &tf, Occlusion::default())
@@ -609,7 +615,8 @@ fn check_transform(dir: &Path) -> Check {
     match depthfuse_core::robot::Transform::read_yaml(&dir.join("input.txt")) {
         Ok(t) => {
             let norm: f64 = t.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if (norm - 1.0).abs() > 1e-9 || t.apply([1.0, 2.0, 3.0]).iter().any(|v| !v.is_finite()) {
+            if (norm - 1.0).abs() > 1e-9 || t.apply([1.0, 2.0, 3.0]).iter().any(|v| !v.is_finite())
+            {
                 return Err(format!("transform {t:?} is not a rigid motion"));
             }
             Ok(Verdict::Accepted)

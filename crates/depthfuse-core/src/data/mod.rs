@@ -190,7 +190,9 @@ pub fn resolve(spec: &str) -> Result<(PathBuf, Format)> {
 /// errors otherwise.
 pub fn open(spec: &str, split: Split) -> Result<Box<dyn Dataset>> {
     if crate::synth::dataset::SynthSpec::is_synth(spec) {
-        return Ok(Box::new(crate::synth::dataset::SynthDataset::open(spec, split)?));
+        return Ok(Box::new(crate::synth::dataset::SynthDataset::open(
+            spec, split,
+        )?));
     }
     let (root, format) = resolve(spec)?;
     Ok(match format {

@@ -60,9 +60,16 @@ impl LaserScan {
     /// # Errors
     /// [`Error::Invalid`] naming the field.
     pub fn validate(&self) -> Result<()> {
-        let bad = |why: String| Err(Error::Invalid(format!("laser scan at {}: {why}", self.stamp)));
+        let bad = |why: String| {
+            Err(Error::Invalid(format!(
+                "laser scan at {}: {why}",
+                self.stamp
+            )))
+        };
         if !self.stamp.is_finite() {
-            return Err(Error::Invalid("laser scan: stamp is not a finite number".into()));
+            return Err(Error::Invalid(
+                "laser scan: stamp is not a finite number".into(),
+            ));
         }
         if !(self.angle_min.is_finite() && self.angle_increment.is_finite()) {
             return bad("angle_min and angle_increment must be finite".into());
@@ -96,7 +103,8 @@ pub fn read_scans(path: &Path) -> Result<Vec<LaserScan>> {
             continue;
         }
         let bad = |why: String| Error::format(path, format!("line {}: {why}", n + 1));
-        let mut v: serde_json::Value = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
+        let mut v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
         // No return: null or a string; the network of a scan never uses the value.
         if let Some(ranges) = v.get_mut("ranges").and_then(|r| r.as_array_mut()) {
             for r in ranges.iter_mut().filter(|r| !r.is_number()) {
@@ -157,7 +165,10 @@ impl CameraModel {
             if (1.0..=crate::image::MAX_SIDE as f64).contains(&v) && v.fract() == 0.0 {
                 Ok(v as usize)
             } else {
-                Err(Error::format(path, format!("`{key}` {v} is not an image size")))
+                Err(Error::format(
+                    path,
+                    format!("`{key}` {v} is not an image size"),
+                ))
             }
         };
         let (width, height) = (size("image_width")?, size("image_height")?);
@@ -188,10 +199,14 @@ impl CameraModel {
         crate::image::check_declared_size(width, height, Path::new("camera"))?;
         let intrinsics = Intrinsics::from_matrix(&k.iter().map(|v| *v as f32).collect::<Vec<_>>())
             .ok_or_else(|| {
-                Error::Invalid(format!("camera matrix {k:?}: fx, fy must be > 0 and all finite"))
+                Error::Invalid(format!(
+                    "camera matrix {k:?}: fx, fy must be > 0 and all finite"
+                ))
             })?;
         if d.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Invalid(format!("distortion coefficients {d:?} must be finite")));
+            return Err(Error::Invalid(format!(
+                "distortion coefficients {d:?} must be finite"
+            )));
         }
         let coeff = |i: usize| d.get(i).copied().unwrap_or(0.0);
         let distortion = if d.iter().all(|v| *v == 0.0) {
@@ -308,7 +323,10 @@ impl Transform {
             if d.has(key) {
                 d.numbers(key, Some(names.len()))
             } else {
-                names.iter().map(|n| d.number(&format!("{key}.{n}"))).collect()
+                names
+                    .iter()
+                    .map(|n| d.number(&format!("{key}.{n}")))
+                    .collect()
             }
         };
         let t = vector("translation", &["x", "y", "z"])?;
@@ -499,7 +517,11 @@ mod tests {
     fn a_beam_lands_where_the_pinhole_puts_it_and_the_nearer_return_wins() {
         // Beam 0 straight ahead at 2 m: camera point (0, 0.1, 2) -> column 31.5 + 0.5 -> 32,
         // row 23.5 + 50 * 0.05 + 0.5 = 26.5 -> 26. Beam 1 at +10 deg (left) at 4 m.
-        let s = scan(vec![2.0, 4.0, f32::INFINITY, f32::NAN, 0.05], 0.0, 10f64.to_radians());
+        let s = scan(
+            vec![2.0, 4.0, f32::INFINITY, f32::NAN, 0.05],
+            0.0,
+            10f64.to_radians(),
+        );
         let (d, stats) = project_scan(&s, &camera(), &below(), Occlusion::default()).unwrap();
         assert_eq!(d.get(32, 26), 2.0);
         let a = 10f64.to_radians();
@@ -507,11 +529,22 @@ mod tests {
         let u = (50.0 * xc / zc + 31.5 + 0.5).floor() as usize;
         let v = (50.0 * 0.1 / zc + 23.5 + 0.5).floor() as usize;
         assert!((d.get(u, v) as f64 - zc).abs() < 1e-5);
-        assert_eq!(stats, ProjectionStats { returns: 2, outside: 0, occluded: 0, pixels: 2 });
+        assert_eq!(
+            stats,
+            ProjectionStats {
+                returns: 2,
+                outside: 0,
+                occluded: 0,
+                pixels: 2
+            }
+        );
         // Two returns on one pixel: the nearer is kept (no occlusion window, so both count).
         // Rows: 23.5 + 50 * 0.1 / z + 0.5 is 25.67 and 25.72: row 25 both.
         let two = scan(vec![3.0, 2.9], 0.0, -1e-5);
-        let off = Occlusion { radius: 0, ..Occlusion::default() };
+        let off = Occlusion {
+            radius: 0,
+            ..Occlusion::default()
+        };
         let (d, _) = project_scan(&two, &camera(), &below(), off).unwrap();
         assert_eq!((d.get(32, 25), d.count_valid()), (2.9, 1));
     }
@@ -523,7 +556,10 @@ mod tests {
         let e = project_scan(&s, &camera(), &below(), Occlusion::default())
             .unwrap_err()
             .to_string();
-        assert!(e.contains("none of its 2 returns") && e.contains("transform"), "{e}");
+        assert!(
+            e.contains("none of its 2 returns") && e.contains("transform"),
+            "{e}"
+        );
         let inf = scan(vec![f32::INFINITY; 5], 0.0, 0.01);
         let e = project_scan(&inf, &camera(), &below(), Occlusion::default())
             .unwrap_err()
@@ -539,8 +575,17 @@ mod tests {
         let s = scan(vec![2.0, 2.6], 0.0, step);
         let (d, stats) = project_scan(&s, &camera(), &below(), Occlusion::default()).unwrap();
         assert_eq!((stats.occluded, d.count_valid()), (1, 1));
-        let off = Occlusion { radius: 0, ..Occlusion::default() };
-        assert_eq!(project_scan(&s, &camera(), &below(), off).unwrap().0.count_valid(), 2);
+        let off = Occlusion {
+            radius: 0,
+            ..Occlusion::default()
+        };
+        assert_eq!(
+            project_scan(&s, &camera(), &below(), off)
+                .unwrap()
+                .0
+                .count_valid(),
+            2
+        );
     }
 
     #[test]
@@ -585,9 +630,16 @@ mod tests {
         .unwrap();
         let c = CameraModel::read_yaml(&cam).unwrap();
         assert_eq!((c.width, c.height, c.intrinsics.fx), (640, 480, 525.0));
-        assert_eq!(c.distortion, Distortion::PlumbBob([0.1, 0.0, 0.0, 0.0, 0.0]));
+        assert_eq!(
+            c.distortion,
+            Distortion::PlumbBob([0.1, 0.0, 0.0, 0.0, 0.0])
+        );
         let tf = dir.path().join("tf.yaml");
-        std::fs::write(&tf, "translation:\n  x: 0\n  y: 0.1\n  z: 0\nrotation: [0.5, -0.5, 0.5, 0.5]\n").unwrap();
+        std::fs::write(
+            &tf,
+            "translation:\n  x: 0\n  y: 0.1\n  z: 0\nrotation: [0.5, -0.5, 0.5, 0.5]\n",
+        )
+        .unwrap();
         assert_eq!(Transform::read_yaml(&tf).unwrap(), below());
         std::fs::write(&tf, "translation: [0, 0.1]\nrotation: [0, 0, 0, 1]\n").unwrap();
         let e = Transform::read_yaml(&tf).unwrap_err().to_string();
@@ -607,14 +659,30 @@ mod tests {
         for i in 0..4 {
             let s = try_render(&SynthConfig::new(SceneKind::Indoor, 160, 120, 4), i).unwrap();
             let (w, h, k) = (s.depth.width, s.depth.height, s.intrinsics);
-            let points = lidar::scan(&spec, &DepthMapCaster::new(&s.depth, &k).unwrap(), &mut crate::Rng::new(1));
-            let sim = lidar::project(&points, &k, w, h, Some(&s.depth), Tolerance::for_spec(&spec)).unwrap();
+            let points = lidar::scan(
+                &spec,
+                &DepthMapCaster::new(&s.depth, &k).unwrap(),
+                &mut crate::Rng::new(1),
+            );
+            let sim = lidar::project(
+                &points,
+                &k,
+                w,
+                h,
+                Some(&s.depth),
+                Tolerance::for_spec(&spec),
+            )
+            .unwrap();
             // Beam a (deg, + = right in the camera) is laser angle -a: angle_min 180 deg,
             // increment -0.5 deg.
             let n = plane.beam_count();
             let mut ranges = vec![f32::INFINITY; n];
             for p in &points {
-                let d = [p[0] - plane.offset[0], p[1] - plane.offset[1], p[2] - plane.offset[2]];
+                let d = [
+                    p[0] - plane.offset[0],
+                    p[1] - plane.offset[1],
+                    p[2] - plane.offset[2],
+                ];
                 let a = f64::from(d[0]).atan2(f64::from(d[2])).to_degrees();
                 let beam = (((a + 180.0) / 0.5).round() as usize) % n;
                 ranges[beam] = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();

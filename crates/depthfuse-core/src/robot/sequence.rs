@@ -56,9 +56,16 @@ impl Sequence {
                 continue;
             }
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-            let stamp = stem.parse::<f64>().ok().filter(|t| t.is_finite()).ok_or_else(|| {
-                Error::format(&path, "the name is not a time in seconds (e.g. 1702650000.033.png)")
-            })?;
+            let stamp = stem
+                .parse::<f64>()
+                .ok()
+                .filter(|t| t.is_finite())
+                .ok_or_else(|| {
+                    Error::format(
+                        &path,
+                        "the name is not a time in seconds (e.g. 1702650000.033.png)",
+                    )
+                })?;
             images.push((stamp, path));
         }
         if images.is_empty() {
@@ -76,7 +83,10 @@ impl Sequence {
 
     /// The index of the scan nearest in time to `stamp` and the time between them, seconds.
     pub fn nearest_scan(&self, stamp: f64) -> (usize, f64) {
-        nearest(&self.scans.iter().map(|s| s.stamp).collect::<Vec<_>>(), stamp)
+        nearest(
+            &self.scans.iter().map(|s| s.stamp).collect::<Vec<_>>(),
+            stamp,
+        )
     }
 }
 
@@ -102,7 +112,9 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
     use crate::lidar::{self, DepthMapCaster};
     cfg.validate()?;
     let [plane] = &cfg.lidar.planes[..] else {
-        return Err(Error::Invalid("a synthetic sequence needs a LIDAR of one plane".into()));
+        return Err(Error::Invalid(
+            "a synthetic sequence needs a LIDAR of one plane".into(),
+        ));
     };
     let n = plane.beam_count();
     let res = f64::from(plane.resolution_deg);
@@ -131,14 +143,20 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
         let stamp = 1000.0 + i as f64 / 30.0;
         s.rgb.write_png(&images.join(format!("{stamp:.3}.png")))?;
         let caster = DepthMapCaster::new(&s.depth, &s.intrinsics)?;
-        let points = lidar::scan(&cfg.lidar, &caster, &mut crate::Rng::fork(cfg.seed, i as u64));
+        let points = lidar::scan(
+            &cfg.lidar,
+            &caster,
+            &mut crate::Rng::fork(cfg.seed, i as u64),
+        );
         let mut ranges = vec![f32::INFINITY; n];
         let beams: Vec<[f64; 3]> = (0..n).map(dir).collect();
         for p in &points {
             let d: [f64; 3] = std::array::from_fn(|k| f64::from(p[k] - plane.offset[k]));
             let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             let dot = |b: &[f64; 3]| b[0] * d[0] + b[1] * d[1] + b[2] * d[2];
-            let j = (0..n).max_by(|a, b| dot(&beams[*a]).total_cmp(&dot(&beams[*b]))).unwrap_or(0);
+            let j = (0..n)
+                .max_by(|a, b| dot(&beams[*a]).total_cmp(&dot(&beams[*b])))
+                .unwrap_or(0);
             ranges[j] = r as f32;
         }
         let scan = LaserScan {
@@ -153,7 +171,10 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
         let mut line = serde_json::to_value(&scan).expect("a scan serialises");
         // JSON has no infinity: no return is null.
         if let Some(r) = line.get_mut("ranges").and_then(|r| r.as_array_mut()) {
-            for v in r.iter_mut().filter(|v| v.as_f64().is_none_or(|x| !x.is_finite())) {
+            for v in r
+                .iter_mut()
+                .filter(|v| v.as_f64().is_none_or(|x| !x.is_finite()))
+            {
                 *v = serde_json::Value::Null;
             }
         }
@@ -161,7 +182,8 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
         scans.push('\n');
         intrinsics = Some(s.intrinsics);
     }
-    let k = intrinsics.ok_or_else(|| Error::Invalid("a sequence needs at least one frame".into()))?;
+    let k =
+        intrinsics.ok_or_else(|| Error::Invalid("a sequence needs at least one frame".into()))?;
     crate::image::write_atomic(&out.join(SCANS), scans.as_bytes())?;
     let camera_info = format!(
         "image_width: {}\nimage_height: {}\ncamera_name: depthfuse_synthetic\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}, 0, {}, 0, {}, {}, 0, 0, 1]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n",
@@ -183,16 +205,36 @@ fn quaternion_of(columns: [[f64; 3]; 3]) -> [f64; 4] {
     let trace = m(0, 0) + m(1, 1) + m(2, 2);
     if trace > 0.0 {
         let s = (trace + 1.0).sqrt() * 2.0;
-        [(m(2, 1) - m(1, 2)) / s, (m(0, 2) - m(2, 0)) / s, (m(1, 0) - m(0, 1)) / s, 0.25 * s]
+        [
+            (m(2, 1) - m(1, 2)) / s,
+            (m(0, 2) - m(2, 0)) / s,
+            (m(1, 0) - m(0, 1)) / s,
+            0.25 * s,
+        ]
     } else if m(0, 0) > m(1, 1) && m(0, 0) > m(2, 2) {
         let s = (1.0 + m(0, 0) - m(1, 1) - m(2, 2)).sqrt() * 2.0;
-        [0.25 * s, (m(0, 1) + m(1, 0)) / s, (m(0, 2) + m(2, 0)) / s, (m(2, 1) - m(1, 2)) / s]
+        [
+            0.25 * s,
+            (m(0, 1) + m(1, 0)) / s,
+            (m(0, 2) + m(2, 0)) / s,
+            (m(2, 1) - m(1, 2)) / s,
+        ]
     } else if m(1, 1) > m(2, 2) {
         let s = (1.0 + m(1, 1) - m(0, 0) - m(2, 2)).sqrt() * 2.0;
-        [(m(0, 1) + m(1, 0)) / s, 0.25 * s, (m(1, 2) + m(2, 1)) / s, (m(0, 2) - m(2, 0)) / s]
+        [
+            (m(0, 1) + m(1, 0)) / s,
+            0.25 * s,
+            (m(1, 2) + m(2, 1)) / s,
+            (m(0, 2) - m(2, 0)) / s,
+        ]
     } else {
         let s = (1.0 + m(2, 2) - m(0, 0) - m(1, 1)).sqrt() * 2.0;
-        [(m(0, 2) + m(2, 0)) / s, (m(1, 2) + m(2, 1)) / s, 0.25 * s, (m(1, 0) - m(0, 1)) / s]
+        [
+            (m(0, 2) + m(2, 0)) / s,
+            (m(1, 2) + m(2, 1)) / s,
+            0.25 * s,
+            (m(1, 0) - m(0, 1)) / s,
+        ]
     }
 }
 
@@ -220,7 +262,11 @@ mod tests {
             "image_width: 4\nimage_height: 3\ncamera_matrix:\n  data: [2, 0, 1.5, 0, 2, 1, 0, 0, 1]\n",
         )
         .unwrap();
-        std::fs::write(dir.path().join(LASER_TO_CAMERA), "translation: [0, 0, 0]\nrotation: [0.5, -0.5, 0.5, 0.5]\n").unwrap();
+        std::fs::write(
+            dir.path().join(LASER_TO_CAMERA),
+            "translation: [0, 0, 0]\nrotation: [0.5, -0.5, 0.5, 0.5]\n",
+        )
+        .unwrap();
         std::fs::write(
             dir.path().join(SCANS),
             "{\"stamp\": 2.0, \"angle_min\": 0, \"angle_increment\": 0.1, \"range_min\": 0, \"range_max\": 5, \"ranges\": [1]}\n{\"stamp\": 1.0, \"angle_min\": 0, \"angle_increment\": 0.1, \"range_min\": 0, \"range_max\": 5, \"ranges\": [1]}\n",
@@ -230,7 +276,11 @@ mod tests {
         std::fs::write(dir.path().join(IMAGES).join("frame.png"), b"").unwrap();
         let e = Sequence::open(dir.path()).err().unwrap().to_string();
         assert!(e.contains("frame.png") && e.contains("time"), "{e}");
-        std::fs::rename(dir.path().join(IMAGES).join("frame.png"), dir.path().join(IMAGES).join("1.9.png")).unwrap();
+        std::fs::rename(
+            dir.path().join(IMAGES).join("frame.png"),
+            dir.path().join(IMAGES).join("1.9.png"),
+        )
+        .unwrap();
         let s = Sequence::open(dir.path()).unwrap();
         assert_eq!(s.scans[0].stamp, 1.0, "scans sorted by time");
         let (i, dt) = s.nearest_scan(1.9);

@@ -53,7 +53,11 @@ impl Doc {
             let Some((key, value)) = line.trim().split_once(':') else {
                 return Err(Error::format(
                     path,
-                    format!("line {}: expected `key: value`, got `{}`", n + 1, line.trim()),
+                    format!(
+                        "line {}: expected `key: value`, got `{}`",
+                        n + 1,
+                        line.trim()
+                    ),
                 ));
             };
             while stack.last().is_some_and(|(i, _)| *i >= indent) {
@@ -167,7 +171,11 @@ impl Doc {
 fn strip_comment(line: &str) -> &str {
     // A `#` starts a comment at the line start or after a space (not inside a quoted scalar:
     // calibration files quote only names, which hold no `#`).
-    match line.find(" #").map(|i| i + 1).or_else(|| line.trim_start().starts_with('#').then_some(0)) {
+    match line
+        .find(" #")
+        .map(|i| i + 1)
+        .or_else(|| line.trim_start().starts_with('#').then_some(0))
+    {
         Some(i) => &line[..i],
         None => line,
     }
@@ -189,7 +197,10 @@ fn flow_items(path: &Path, text: &str, line: usize) -> Result<Vec<String>> {
         .strip_prefix('[')
         .and_then(|r| r.strip_suffix(']'))
         .ok_or_else(|| {
-            Error::format(path, format!("line {line}: `{t}` is not a `[a, b, ...]` sequence"))
+            Error::format(
+                path,
+                format!("line {line}: `{t}` is not a `[a, b, ...]` sequence"),
+            )
         })?;
     if inner.trim().is_empty() {
         return Ok(Vec::new());
@@ -215,22 +226,39 @@ mod tests {
             d.numbers("camera_matrix.data", Some(9)).unwrap(),
             vec![525.0, 0.0, 319.5, 0.0, 525.0, 239.5, 0.0, 0.0, 1.0]
         );
-        assert_eq!(d.numbers("distortion_coefficients.data", None).unwrap().len(), 5);
+        assert_eq!(
+            d.numbers("distortion_coefficients.data", None)
+                .unwrap()
+                .len(),
+            5
+        );
         assert_eq!(d.number("camera_matrix.rows").unwrap(), 3.0);
     }
 
     #[test]
     fn errors_name_the_file_and_the_key_or_line() {
         let p = Path::new("cam.yaml");
-        let e = Doc::parse(p, "a: 1\nnot a mapping\n").unwrap_err().to_string();
+        let e = Doc::parse(p, "a: 1\nnot a mapping\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("cam.yaml") && e.contains("line 2"), "{e}");
         let e = Doc::parse(p, "k: [1, 2\n").unwrap_err().to_string();
         assert!(e.contains("never closed"), "{e}");
         let d = Doc::parse(p, "k: [1, x]\nn: nan\n").unwrap();
         let e = d.numbers("k", None).unwrap_err().to_string();
         assert!(e.contains("`k`") && e.contains("`x`"), "{e}");
-        assert!(d.numbers("k", Some(3)).unwrap_err().to_string().contains("expected 3"));
+        assert!(
+            d.numbers("k", Some(3))
+                .unwrap_err()
+                .to_string()
+                .contains("expected 3")
+        );
         assert!(d.number("n").unwrap_err().to_string().contains("finite"));
-        assert!(d.number("missing").unwrap_err().to_string().contains("missing"));
+        assert!(
+            d.number("missing")
+                .unwrap_err()
+                .to_string()
+                .contains("missing")
+        );
     }
 }

@@ -87,7 +87,11 @@ impl SynthSpec {
             let count = |field: &str| -> Result<usize> {
                 match value.parse::<usize>() {
                     Ok(n) if (1..=100_000_000).contains(&n) => Ok(n),
-                    _ => Err(Error::spec(spec, field, "expected a count in 1..=100000000")),
+                    _ => Err(Error::spec(
+                        spec,
+                        field,
+                        "expected a count in 1..=100000000",
+                    )),
                 }
             };
             match key {
@@ -199,7 +203,9 @@ impl Dataset for SynthDataset {
 
     fn get_in_epoch(&self, epoch: usize, index: usize) -> Result<Sample> {
         match self.split {
-            Split::Train => self.frame(epoch.saturating_mul(self.spec.frames).saturating_add(index)),
+            Split::Train => {
+                self.frame(epoch.saturating_mul(self.spec.frames).saturating_add(index))
+            }
             Split::Val => self.frame(index),
         }
     }
@@ -296,7 +302,8 @@ fn binomial_blur(channel: &mut [f32], w: usize, h: usize) {
     for y in 0..h {
         let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
         for x in 0..w {
-            channel[y * w + x] = 0.25 * rows[u * w + x] + 0.5 * rows[y * w + x] + 0.25 * rows[d * w + x];
+            channel[y * w + x] =
+                0.25 * rows[u * w + x] + 0.5 * rows[y * w + x] + 0.25 * rows[d * w + x];
         }
     }
 }
@@ -308,12 +315,26 @@ mod tests {
     #[test]
     fn specs_parse_with_defaults_and_name_bad_fields() {
         let s = SynthSpec::parse("synth:indoor").unwrap();
-        assert_eq!((s.kind, s.height, s.width, s.seed), (SceneKind::Indoor, 96, 128, 1));
-        assert_eq!((s.frames, s.val, s.randomize), (DEFAULT_EPOCH_FRAMES, DEFAULT_VAL_FRAMES, true));
+        assert_eq!(
+            (s.kind, s.height, s.width, s.seed),
+            (SceneKind::Indoor, 96, 128, 1)
+        );
+        assert_eq!(
+            (s.frames, s.val, s.randomize),
+            (DEFAULT_EPOCH_FRAMES, DEFAULT_VAL_FRAMES, true)
+        );
         let s = SynthSpec::parse("synth:outdoor,size=40x120,seed=7,frames=16,val=4,randomize=0")
             .unwrap();
         assert_eq!(
-            (s.kind, s.height, s.width, s.seed, s.frames, s.val, s.randomize),
+            (
+                s.kind,
+                s.height,
+                s.width,
+                s.seed,
+                s.frames,
+                s.val,
+                s.randomize
+            ),
             (SceneKind::Outdoor, 40, 120, 7, 16, 4, false)
         );
         for (bad, field) in [
@@ -338,8 +359,15 @@ mod tests {
         assert_eq!((train.len(), val.len()), (3, 2));
         let a = train.get_in_epoch(0, 1).unwrap();
         assert_eq!(a.rgb, train.get(1).unwrap().rgb, "epoch 0 is frames 0..3");
-        let again = SynthDataset::open(spec, Split::Train).unwrap().get_in_epoch(0, 1).unwrap();
-        assert_eq!((a.rgb.clone(), a.depth.clone()), (again.rgb, again.depth), "deterministic");
+        let again = SynthDataset::open(spec, Split::Train)
+            .unwrap()
+            .get_in_epoch(0, 1)
+            .unwrap();
+        assert_eq!(
+            (a.rgb.clone(), a.depth.clone()),
+            (again.rgb, again.depth),
+            "deterministic"
+        );
         // Epoch 1, index 1 is stream frame 4: another scene (frames 0-3 share one).
         let b = train.get_in_epoch(1, 1).unwrap();
         assert_ne!(a.depth, b.depth);
@@ -383,6 +411,10 @@ mod tests {
         c[4] = 1.0;
         binomial_blur(&mut c, 3, 3);
         // Centre 0.5 * 0.5, edge neighbours 0.25 * 0.5, corners 0.25 * 0.25.
-        assert!((c[4] - 0.25).abs() < 1e-6 && (c[1] - 0.125).abs() < 1e-6 && (c[0] - 0.0625).abs() < 1e-6);
+        assert!(
+            (c[4] - 0.25).abs() < 1e-6
+                && (c[1] - 0.125).abs() < 1e-6
+                && (c[0] - 0.0625).abs() < 1e-6
+        );
     }
 }
