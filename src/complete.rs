@@ -261,6 +261,7 @@ pub fn complete_many(
 ) -> Result<BatchSummary> {
     let started = Instant::now();
     let (ids, read) = frames.open()?;
+    let projected = matches!(frames, Frames::Sequence { .. });
     if ids.is_empty() {
         return Err(Error::Invalid("no frames to complete".into()));
     }
@@ -298,10 +299,14 @@ pub fn complete_many(
             _ => frames.iter().map(one_by_one).collect(),
         };
         let mut done = 0;
-        for ((id, _), result) in pending.iter().zip(results) {
+        for ((id, (_, sparse, _)), result) in pending.iter().zip(results) {
             match result {
                 Ok(dense) => {
                     write_outputs(out, id, &dense, color)?;
+                    if projected {
+                        // A sequence's sparse input was projected here: keep it for checking.
+                        sparse.write_png16(&out.join(format!("{id}_sparse.png")))?;
+                    }
                     done += 1;
                 }
                 Err(e) => skipped.push((id.clone(), e)),
