@@ -105,7 +105,8 @@ enum Stage {
 
 #[derive(Args)]
 struct TrainArgs {
-    /// Dataset: DIR (format detected) or DIR:nyu|kitti|folder.
+    /// Dataset: DIR (format detected), DIR:nyu|kitti|folder, or frames rendered on the fly,
+    /// fresh every epoch: synth:indoor|outdoor[,size=HxW,seed=S,frames=N,val=N,randomize=0|1].
     #[arg(long)]
     data: String,
     /// Network variant [default: the config's, else inductive].
