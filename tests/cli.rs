@@ -1785,43 +1785,30 @@ fn a_recorded_sequence_projects_and_completes_and_unpaired_frames_are_reported()
     for f in ["scans.jsonl", "camera_info.yaml", "laser_to_camera.yaml"] {
         assert!(d.join("seq").join(f).is_file(), "{f}");
     }
-    let out = ok(
-        d,
-        &[
+    let project = |stamp: &str, out: &str| -> Vec<String> {
+        [
             "project",
             "--scans",
             "seq/scans.jsonl",
             "--stamp",
-            "1000.04",
+            stamp,
             "--camera-info",
             "seq/camera_info.yaml",
             "--transform",
             "seq/laser_to_camera.yaml",
             "--out",
-            "sparse.png",
-        ],
-    );
+            out,
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let out = ok(d, &project("1000.04", "sparse.png"));
     assert!(out.contains("returns") && out.contains("pixels"), "{out}");
     let sparse = image::open(d.join("sparse.png")).unwrap().into_luma16();
     assert_eq!(sparse.dimensions(), (160, 120));
     assert!(sparse.pixels().filter(|p| p.0[0] > 0).count() > 20);
     // A scan too far in time is refused, naming the gap.
-    let err = fails(
-        d,
-        &[
-            "project",
-            "--scans",
-            "seq/scans.jsonl",
-            "--stamp",
-            "1005",
-            "--camera-info",
-            "seq/camera_info.yaml",
-            "--transform",
-            "seq/laser_to_camera.yaml",
-            "--out",
-            "x.png",
-        ],
-    );
+    let err = fails(d, &project("1005", "x.png"));
     assert!(err.contains("no scan within 50 ms"), "{err}");
     // One more image with no scan near it: completed frames are kept, it is reported.
     std::fs::copy(
