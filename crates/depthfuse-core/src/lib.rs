@@ -17,6 +17,7 @@ pub mod report;
 pub mod rng;
 pub mod robot;
 pub mod synth;
+pub mod uncertainty;
 pub mod viz;
 
 pub use error::{Error, Result};

@@ -28,6 +28,31 @@ pub fn fill(sparse: &DepthMap) -> Result<DepthMap> {
     DepthMap::new(sparse.width, sparse.height, data)
 }
 
+/// The Euclidean distance in pixels from every pixel of `sparse` to the nearest observed (finite,
+/// > 0) pixel, row-major (0 at observed pixels); `None` when no pixel is observed. The same
+/// distance transform as [`fill`], so the distance is that of the depth [`fill`] copies.
+pub fn distances(sparse: &DepthMap) -> Option<Vec<f32>> {
+    let observed: Vec<bool> = sparse
+        .data
+        .iter()
+        .map(|&d| d.is_finite() && d > 0.0)
+        .collect();
+    let w = sparse.width;
+    let src = nearest_sources(w, sparse.height, &observed)?;
+    Some(
+        src.iter()
+            .enumerate()
+            .map(|(i, &s)| {
+                let (dx, dy) = (
+                    (i % w) as f64 - (s as usize % w) as f64,
+                    (i / w) as f64 - (s as usize / w) as f64,
+                );
+                dx.hypot(dy) as f32
+            })
+            .collect(),
+    )
+}
+
 pub(crate) fn no_points(sparse: &DepthMap) -> Error {
     Error::Invalid(format!(
         "no valid depth points in the {}x{} sparse map",
@@ -167,11 +192,13 @@ mod tests {
                         .to_string()
                         .contains("no valid depth points")
                 );
+                assert!(distances(&sparse).is_none());
                 continue;
             }
             let obs: Vec<bool> = sparse.data.iter().map(|&d| d > 0.0).collect();
             let src = nearest_sources(w, h, &obs).unwrap();
             let dense = fill(&sparse).unwrap();
+            let dist = distances(&sparse).unwrap();
             for i in 0..w * h {
                 let j = src[i] as usize;
                 assert!(
@@ -188,6 +215,11 @@ mod tests {
                     "trial {trial} {w}x{h} pixel {i}"
                 );
                 assert_eq!(dense.data[i], sparse.data[j]);
+                let brute = (brute_min_d2(w, &obs, i) as f64).sqrt();
+                assert!(
+                    (dist[i] as f64 - brute).abs() < 1e-5,
+                    "trial {trial} pixel {i}"
+                );
                 if obs[i] {
                     assert_eq!(j, i);
                 }
