@@ -22,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         [rgb, sparse, out] => {
             let rgb = Rgb::read_png(Path::new(rgb))?;
             let sparse = DepthMap::read_png16(Path::new(sparse))?;
-            let dense = completer.predict(&rgb, &sparse)?;
+            let dense = completer.predict(&rgb, &sparse)?.depth;
             dense.write_png16(Path::new(out))?;
             println!("{}x{} -> {out}", dense.width, dense.height);
         }
@@ -32,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .sparse
                 .as_ref()
                 .expect("synthetic frames carry their LIDAR");
-            let dense = completer.predict(&frame.rgb, lidar)?;
+            let dense = completer.predict(&frame.rgb, lidar)?.depth;
             let m = Metrics::compute(&dense, &frame.depth)?.expect("ground truth is valid");
             println!(
                 "{} LIDAR points -> {}x{} dense depth, RMSE {:.3} m",

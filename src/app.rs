@@ -192,7 +192,7 @@ pub fn open_dataset(
 }
 
 /// Checks that a sparsifier can run on a dataset (e.g. `dataset` needs a sparse channel).
-fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
+pub fn check_sparsifier(s: &Sparsifier, ds: &dyn Dataset) -> Result<()> {
     if matches!(s, Sparsifier::Dataset) && !ds.has_sparse() {
         return Err(Error::Invalid(format!(
             "sparsifier `dataset`: {} has no sparse channel; choose e.g. uniform:200 or lidar",
@@ -330,9 +330,81 @@ pub fn print_results(results: &[EvalResult]) {
             r.images
         );
     }
+    // The uncertainty scores, when the model has them: the network's, then the heuristic's.
+    use depthfuse_core::uncertainty::UNCERTAINTY_METRIC_NAMES;
+    if results.iter().any(|r| r.uncertainty.is_some()) {
+        let mut header = format!("{:<22} {:<10}", "uncertainty", "of");
+        for n in UNCERTAINTY_METRIC_NAMES {
+            header.push_str(&format!(" {n:>10}"));
+        }
+        println!("{header}");
+        for r in results {
+            let Some(u) = &r.uncertainty else { continue };
+            let rows = std::iter::once(("network", Some(&u.network)))
+                .chain(std::iter::once(("heuristic", u.heuristic.as_ref())));
+            for (who, m) in rows {
+                let Some(m) = m else { continue };
+                let mut line = format!("{:<22} {:<10}", r.sparsifier, who);
+                for v in m.values() {
+                    line.push_str(&format!(" {v:>10.4}"));
+                }
+                println!("{line}");
+            }
+        }
+    }
+}
+
+/// What `complete` writes besides the depth: the standard deviation, and a threshold on it.
+#[derive(Clone, Debug, Default)]
+pub struct UncertaintyOutputs {
+    /// `--uncertainty OUT.png`: the standard deviation (PNG16, value/256 m).
+    pub std: Option<PathBuf>,
+    /// `--max-std M`: depth 0 wherever the standard deviation exceeds M metres.
+    pub max_std: Option<f64>,
+}
+
+impl UncertaintyOutputs {
+    /// Checks the threshold and that the model can give a standard deviation.
+    ///
+    /// # Errors
+    /// A threshold that is not finite and > 0, or outputs asked of a model without uncertainty.
+    pub fn check(&self, predictor: &Predictor) -> Result<()> {
+        if let Some(m) = self.max_std {
+            if !(m.is_finite() && m > 0.0) {
+                return Err(Error::Invalid(format!(
+                    "--max-std {m}: must be a finite number of metres > 0"
+                )));
+            }
+        }
+        let has = matches!(predictor, Predictor::Network(c) if c.model.has_uncertainty());
+        if (self.std.is_some() || self.max_std.is_some()) && !has {
+            return Err(Error::Invalid(format!(
+                "--uncertainty / --max-std: {} has no uncertainty head",
+                predictor.name()
+            )));
+        }
+        Ok(())
+    }
+
+    /// The depth to write: thresholded under `--max-std`.
+    pub fn depth(&self, c: &crate::checkpoint::Completion) -> DepthMap {
+        match self.max_std.and_then(|m| c.trusted(m)) {
+            Some(d) => d,
+            None => c.depth.clone(),
+        }
+    }
+}
+
+/// The colourised copy of a PNG output: `NAME_color.png` beside `NAME.png`.
+pub fn color_path(png: &Path) -> PathBuf {
+    let stem = png
+        .file_stem()
+        .map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());
+    png.with_file_name(format!("{stem}_color.png"))
 }
 
 /// `depthfuse complete`: one frame of any size. Returns a one-line description.
+#[allow(clippy::too_many_arguments)]
 pub fn complete_command(
     source: &PredictorSource,
     rgb_path: &Path,
@@ -343,6 +415,7 @@ pub fn complete_command(
     device: Device,
     precision: Precision,
     scale: ScaleRule,
+    extra: &UncertaintyOutputs,
 ) -> Result<String> {
     let rgb = Rgb::read_png(rgb_path)?;
     let sparse = DepthMap::read_png16(sparse_path)?;
@@ -367,12 +440,17 @@ pub fn complete_command(
     let intrinsics = intrinsics.map(data::read_intrinsics_txt).transpose()?;
     let loaded = source.load(device, precision, scale, Some(&sparse))?;
     let predictor = loaded.predictor();
-    let dense = predictor.predict_frame(&FrameRef {
+    extra.check(&predictor)?;
+    let completion = predictor.predict_frame(&FrameRef {
         rgb: &rgb,
         sparse: &sparse,
         intrinsics: intrinsics.as_ref(),
     })?;
+    let dense = extra.depth(&completion);
     dense.write_png16(out)?;
+    if let Some(path) = &extra.std {
+        completion.write_std(path, color.is_some().then(|| color_path(path)).as_deref())?;
+    }
     if let Some(c) = color {
         let (lo, hi) = depth_range(&[&dense]);
         depthfuse_core::image::write_png_rgb8(
@@ -402,6 +480,8 @@ pub enum StageKind {
     Fusion,
     /// The three in order.
     All,
+    /// The uncertainty head alone, on a trained network that stays fixed.
+    Uncertainty,
 }
 
 /// The data side of a training invocation.
@@ -435,6 +515,7 @@ pub fn train_command(
     stage: Option<StageKind>,
     init_context: Option<&Path>,
     init_depth: Option<&Path>,
+    init_model: Option<&Path>,
     out: &Path,
 ) -> Result<TrainSummary> {
     let (train_ds, format, native) = open_dataset(&job.data, Split::Train)?;
@@ -447,6 +528,23 @@ pub fn train_command(
         job.sparsifier.clone(),
         cfg,
     )?;
+    let run_with = |c: &TrainConfig,
+                    run: &Path,
+                    init: Vec<(PathBuf, Vec<&str>)>,
+                    allow_partial_init: bool|
+     -> Result<TrainSummary> {
+        let opts = RunOptions {
+            device: job.device,
+            resume: job.resume,
+            init,
+            allow_partial_init,
+            pretrained: None,
+            progress: job.progress,
+            max_steps: job.max_steps,
+            group: job.group.as_deref(),
+        };
+        train(c, &data, &RunDir(run.to_path_buf()), &opts)
+    };
     let run_one =
         |variant: Variant, run: &Path, init: Vec<(PathBuf, Vec<&str>)>| -> Result<TrainSummary> {
             let mut c = cfg.clone();
@@ -485,6 +583,32 @@ pub fn train_command(
         None => run_one(cfg.model.variant, out, vec![]),
         Some(StageKind::Context) => run_one(Variant::Rgb, out, vec![]),
         Some(StageKind::Depth) => run_one(Variant::Sparse, out, vec![]),
+        Some(StageKind::Uncertainty) => {
+            let Some(model) = init_model else {
+                return Err(Error::Invalid(
+                    "--stage uncertainty needs --init MODEL (a shipped name, run or checkpoint)"
+                        .into(),
+                ));
+            };
+            let dir = resolve_checkpoint(model)?;
+            let mut c = cfg.clone();
+            // The trained network as it is, with a head; its calibration is fitted afresh after.
+            c.model = Completer::read_config(&dir)?;
+            c.model.uncertainty = true;
+            c.model.calibration = None;
+            c.train_only = Some(format!("{}.", prefix::UNCERTAINTY));
+            if job.progress {
+                eprintln!(
+                    "training the uncertainty head of {} on {} -> {}",
+                    dir.display(),
+                    data.train.dataset.describe(),
+                    out.display()
+                );
+            }
+            // Every variable but the new head's comes from the model (the partial load lists
+            // the head as left initialised).
+            run_with(&c, out, vec![(dir, vec![""])], true)
+        }
         Some(StageKind::Fusion) => {
             let (Some(c), Some(d)) = (init_context, init_depth) else {
                 return Err(Error::Invalid(

@@ -402,7 +402,7 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
                             sparse: &sparse,
                             intrinsics: Some(&frame.intrinsics),
                         };
-                        c.complete(&[f])?.remove(0).write_png16(&out)?;
+                        c.complete(&[f])?.remove(0).depth.write_png16(&out)?;
                         Ok(())
                     };
                     if let Err(e) = run() {

@@ -8,6 +8,7 @@ use crate::optim::Optimizer;
 use crate::precision::Precision;
 use crate::scale::{self, ScaleRule};
 use depthfuse_core::image::{Intrinsics, write_atomic};
+use depthfuse_core::uncertainty::Calibration;
 use depthfuse_core::{DepthMap, Rgb};
 use std::path::{Path, PathBuf};
 use tch::{Device, Tensor, nn};
@@ -46,6 +47,61 @@ pub struct FrameRef<'a> {
     pub intrinsics: Option<&'a Intrinsics>,
 }
 
+/// A completed frame: dense depth in metres and, from a network with an uncertainty head, the
+/// standard deviation of each pixel's depth (metres, calibrated when the model carries a
+/// calibration, [`ModelConfig::calibration`]).
+#[derive(Clone, Debug)]
+pub struct Completion {
+    /// Dense depth, metres.
+    pub depth: DepthMap,
+    /// Standard deviation of the depth, metres (None: the network has no uncertainty head).
+    pub std: Option<DepthMap>,
+}
+
+impl Completion {
+    /// The depth with 0 (no depth) wherever the standard deviation exceeds `max_std` metres;
+    /// `None` without a standard deviation.
+    pub fn trusted(&self, max_std: f64) -> Option<DepthMap> {
+        let std = self.std.as_ref()?;
+        let mut d = self.depth.clone();
+        for (v, s) in d.data.iter_mut().zip(&std.data) {
+            if !(*s as f64 <= max_std) {
+                *v = 0.0;
+            }
+        }
+        Some(d)
+    }
+
+    /// Writes the standard deviation as a PNG16 at value/256 m, and with `color` a colourised
+    /// copy (viridis, 0 to the map's 99th percentile).
+    ///
+    /// # Errors
+    /// No standard deviation, or a failed write.
+    pub fn write_std(&self, path: &Path, color: Option<&Path>) -> Result<()> {
+        let Some(std) = &self.std else {
+            return Err(Error::Invalid(
+                "this model has no uncertainty head: no standard deviation to write".into(),
+            ));
+        };
+        std.write_png16(path)?;
+        if let Some(c) = color {
+            let (_, hi) = depthfuse_core::viz::depth_range(&[std]);
+            depthfuse_core::image::write_png_rgb8(
+                c,
+                std.width,
+                std.height,
+                &depthfuse_core::viz::colorize(
+                    std,
+                    0.0,
+                    hi,
+                    depthfuse_core::viz::Colormap::Viridis,
+                ),
+            )?;
+        }
+        Ok(())
+    }
+}
+
 impl Completer {
     /// A freshly initialised network on `device`. Initialisation is deterministic after
     /// `tch::manual_seed`.
@@ -78,6 +134,29 @@ impl Completer {
         self.precision.run(self.vs.device(), || {
             self.model.forward_t(rgb, sparse, train)
         })
+    }
+
+    /// As [`Completer::forward`], with the Laplace scale of the depth's error (metres) when the
+    /// network has an uncertainty head ([`DepthModel::forward_dist_t`]).
+    pub fn forward_dist(
+        &self,
+        rgb: &Tensor,
+        sparse: &Tensor,
+        train: bool,
+    ) -> (Tensor, Option<Tensor>) {
+        self.precision.run(self.vs.device(), || {
+            self.model.forward_dist_t(rgb, sparse, train)
+        })
+    }
+
+    /// How the network's raw Laplace scale becomes a standard deviation and intervals: the
+    /// model's calibration, or the plain Laplace without one.
+    pub fn calibration(&self) -> Calibration {
+        self.model
+            .config
+            .calibration
+            .as_ref()
+            .map_or_else(Calibration::laplace, |c| c.network.clone())
     }
 
     /// Writes `dir/model.safetensors` and `dir/config.json` (temp file + rename each).
@@ -264,7 +343,7 @@ impl Completer {
     ///
     /// # Errors
     /// Frames of different sizes, or an rgb and sparse pair of different sizes.
-    pub fn predict_batch(&self, frames: &[(&Rgb, &DepthMap)]) -> Result<Vec<DepthMap>> {
+    pub fn predict_batch(&self, frames: &[(&Rgb, &DepthMap)]) -> Result<Vec<Completion>> {
         let frames: Vec<FrameRef> = frames
             .iter()
             .map(|(rgb, sparse)| FrameRef {
@@ -276,12 +355,13 @@ impl Completer {
         self.complete(&frames)
     }
 
-    /// Completes one frame: dense depth of the input's size, under [`Completer::scale`] with
-    /// the training field of view assumed. Runs in eval mode without gradients.
+    /// Completes one frame: dense depth of the input's size and, with an uncertainty head, its
+    /// standard deviation, under [`Completer::scale`] with the training field of view assumed.
+    /// Runs in eval mode without gradients.
     ///
     /// # Errors
     /// rgb and sparse of different sizes.
-    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<DepthMap> {
+    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<Completion> {
         let frame = FrameRef {
             rgb,
             sparse,
@@ -293,11 +373,12 @@ impl Completer {
     /// Completes frames of one size and camera as one batch, in order: dense depth of the
     /// input's size. The network runs them at the size [`crate::scale::network_size`] gives for
     /// [`Completer::scale`]; at another size than the frames', its depth comes back through the
-    /// guided filter and the measured depths are kept where they were measured.
+    /// guided filter and the measured depths are kept where they were measured; the standard
+    /// deviation, smooth, comes back bilinearly.
     ///
     /// # Errors
     /// Frames of different sizes or cameras, or an rgb and sparse pair of different sizes.
-    pub fn complete(&self, frames: &[FrameRef]) -> Result<Vec<DepthMap>> {
+    pub fn complete(&self, frames: &[FrameRef]) -> Result<Vec<Completion>> {
         let Some(first) = frames.first() else {
             return Ok(Vec::new());
         };
@@ -329,27 +410,39 @@ impl Completer {
                 .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.0, size.1)))
                 .collect(),
         );
-        let out = crate::precision::inference_mode(|| {
+        let (out, spread) = crate::precision::inference_mode(|| {
             if native {
-                return self.forward(&rgb, &sparse, false);
+                return self.forward_dist(&rgb, &sparse, false);
             }
             let rgb_low = scale::resample_images(&rgb, size.0, size.1);
-            let low = self.forward(&rgb_low, &sparse, false);
-            if size.0 < h || size.1 < w {
+            let (low, spread) = self.forward_dist(&rgb_low, &sparse, false);
+            let depth = if size.0 < h || size.1 < w {
                 scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS)
             } else {
                 scale::resample_images(&low, h, w)
-            }
+            };
+            (depth, spread.map(|b| scale::resample_images(&b, h, w)))
         });
+        let calibration = self.calibration();
         frames
             .iter()
             .enumerate()
             .map(|(i, f)| {
-                let mut d = tensor_to_depth(&out.get(i as i64))?;
+                let mut depth = tensor_to_depth(&out.get(i as i64))?;
                 if !native {
-                    scale::keep_measured(&mut d, f.sparse);
+                    scale::keep_measured(&mut depth, f.sparse);
                 }
-                Ok(d)
+                let std = match &spread {
+                    Some(b) => {
+                        let mut m = tensor_to_depth(&b.get(i as i64))?;
+                        for v in &mut m.data {
+                            *v = calibration.std(*v as f64) as f32;
+                        }
+                        Some(m)
+                    }
+                    None => None,
+                };
+                Ok(Completion { depth, std })
             })
             .collect()
     }

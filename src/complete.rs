@@ -4,7 +4,8 @@
 //! completed is skipped and reported; the others go on.
 
 use crate::app::PredictorSource;
-use crate::checkpoint::FrameRef;
+use crate::app::UncertaintyOutputs;
+use crate::checkpoint::{Completion, FrameRef};
 use crate::error::{Error, Result};
 use crate::precision::Precision;
 use crate::scale::ScaleRule;
@@ -257,6 +258,7 @@ pub fn complete_many(
     device: Device,
     precision: Precision,
     scale: ScaleRule,
+    max_std: Option<f64>,
     progress: bool,
 ) -> Result<BatchSummary> {
     let started = Instant::now();
@@ -290,7 +292,7 @@ pub fn complete_many(
                 .predict_frame(f)
                 .map_err(|e| e.to_string())
         };
-        let results: Vec<std::result::Result<DepthMap, String>> = match loaded.network() {
+        let results: Vec<std::result::Result<Completion, String>> = match loaded.network() {
             Some(c) if frames.len() > 1 => match c.complete(&frames) {
                 Ok(v) => v.into_iter().map(Ok).collect(),
                 // Frames of one size but other cameras: one at a time.
@@ -301,8 +303,8 @@ pub fn complete_many(
         let mut done = 0;
         for ((id, (_, sparse, _)), result) in pending.iter().zip(results) {
             match result {
-                Ok(dense) => {
-                    write_outputs(out, id, &dense, color)?;
+                Ok(completion) => {
+                    write_outputs(out, id, &completion, color, max_std)?;
                     if projected {
                         // A sequence's sparse input was projected here: keep it for checking.
                         sparse.write_png16(&out.join(format!("{id}_sparse.png")))?;
@@ -331,6 +333,7 @@ pub fn complete_many(
         };
         if loaded.is_none() {
             let l = source.load(device, precision, scale, Some(&sparse))?;
+            UncertaintyOutputs { std: None, max_std }.check(&l.predictor())?;
             bar.println(format!("model: {}", l.predictor().name()));
             loaded = Some(l);
         }
@@ -374,16 +377,30 @@ pub fn complete_many(
     Ok(summary)
 }
 
-fn write_outputs(out: &Path, id: &str, dense: &DepthMap, color: bool) -> Result<()> {
+/// `ID.png` (thresholded under `max_std`), `ID_std.png` from a model with uncertainty, and
+/// with `color` a `_color.png` of each.
+fn write_outputs(
+    out: &Path,
+    id: &str,
+    completion: &Completion,
+    color: bool,
+    max_std: Option<f64>,
+) -> Result<()> {
+    let dense = UncertaintyOutputs { std: None, max_std }.depth(completion);
     dense.write_png16(&out.join(format!("{id}.png")))?;
     if color {
-        let (lo, hi) = depth_range(&[dense]);
+        let (lo, hi) = depth_range(&[&dense]);
         depthfuse_core::image::write_png_rgb8(
             &out.join(format!("{id}_color.png")),
             dense.width,
             dense.height,
-            &colorize(dense, lo, hi, Colormap::Turbo),
+            &colorize(&dense, lo, hi, Colormap::Turbo),
         )?;
+    }
+    if completion.std.is_some() {
+        let path = out.join(format!("{id}_std.png"));
+        let color_path = color.then(|| crate::app::color_path(&path));
+        completion.write_std(&path, color_path.as_deref())?;
     }
     Ok(())
 }

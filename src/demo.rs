@@ -412,7 +412,7 @@ fn train_networks(
             i + 1,
             plan.epochs
         );
-        let summary = app::train_command(&cfg, &job, None, None, None, &run)?;
+        let summary = app::train_command(&cfg, &job, None, None, None, None, &run)?;
         eprintln!(
             "      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s",
             summary.best_rmse, summary.steps, summary.seconds
@@ -488,7 +488,9 @@ pub fn examples_panel(
             rgb8,
             label: label.to_string(),
         };
-        let classical = Predictor::Classical(baseline).predict(&p.sample.rgb, &p.sparse)?;
+        let classical = Predictor::Classical(baseline)
+            .predict(&p.sample.rgb, &p.sparse)?
+            .depth;
         let mut row = vec![
             tile(
                 overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?,
@@ -502,7 +504,7 @@ pub fn examples_panel(
         ];
         let mut inductive = None;
         for (name, c) in &nets {
-            let pred = c.predict(&p.sample.rgb, &p.sparse)?;
+            let pred = c.predict(&p.sample.rgb, &p.sparse)?.depth;
             row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), name));
             if *name == "inductive" {
                 inductive = Some(pred);

@@ -3,12 +3,16 @@
 //! `metrics.json`, `per_image.csv` and, for several sparsifiers, the density sweep
 //! (`density.csv`, `density.json`, `density.png`).
 
-use crate::checkpoint::{Completer, FrameRef};
+use crate::checkpoint::{Completer, Completion, FrameRef};
 use crate::error::Result;
 use crate::loader::{Pipeline, Prepared};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
+use depthfuse_core::uncertainty::{
+    self, Calibration, CalibrationSet, UNCERTAINTY_METRIC_NAMES, UncertaintyMetrics,
+    UncertaintyScore,
+};
 use depthfuse_core::{DepthMap, Rgb};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -34,12 +38,15 @@ impl Predictor<'_> {
     ///
     /// # Errors
     /// Size mismatch, or no valid sparse point for a classical method.
-    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<DepthMap> {
+    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<Completion> {
         match self {
             Predictor::Network(c) => c.predict(rgb, sparse),
             Predictor::Classical(b) => {
                 sparse.check_size(rgb.width, rgb.height, "sparse depth")?;
-                Ok(b.complete_frame(sparse)?)
+                Ok(Completion {
+                    depth: b.complete_frame(sparse)?,
+                    std: None,
+                })
             }
         }
     }
@@ -49,7 +56,7 @@ impl Predictor<'_> {
     ///
     /// # Errors
     /// Size mismatch, or no valid sparse point for a classical method.
-    pub fn predict_frame(&self, frame: &FrameRef) -> Result<DepthMap> {
+    pub fn predict_frame(&self, frame: &FrameRef) -> Result<Completion> {
         match self {
             Predictor::Network(c) => Ok(c.complete(&[*frame])?.remove(0)),
             Predictor::Classical(_) => self.predict(frame.rgb, frame.sparse),
@@ -59,7 +66,7 @@ impl Predictor<'_> {
     /// Dense depth for prepared frames, in order, each with its own intrinsics (a network runs
     /// them at its training scale, [`crate::scale`]); a network runs them as one batch when their
     /// sizes and cameras agree.
-    pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<DepthMap>> {
+    pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<Completion>> {
         let frames: Vec<FrameRef> = items
             .iter()
             .map(|p| FrameRef {
@@ -89,6 +96,60 @@ pub struct ImageResult {
     pub points: usize,
     /// Its metrics.
     pub metrics: Metrics,
+    /// Its uncertainty scores (a network with an uncertainty head).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintyMetrics>,
+    /// The distance heuristic's on the same depth (a calibrated model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heuristic: Option<UncertaintyMetrics>,
+}
+
+/// The uncertainty scores of one predictor with one sparsifier, means over images.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct UncertaintyResult {
+    /// The standard deviation threshold of `kept_share` and `kept_rmse`, metres.
+    pub max_std: f64,
+    /// The network's.
+    pub network: UncertaintyMetrics,
+    /// The distance heuristic's (a calibrated model).
+    pub heuristic: Option<UncertaintyMetrics>,
+    /// Mean sparsification curve by the network's uncertainty (100 fractions).
+    pub sparsification: Vec<f64>,
+    /// Mean oracle curve (by the true error).
+    pub oracle: Vec<f64>,
+    /// Mean sparsification curve by the heuristic.
+    pub heuristic_sparsification: Option<Vec<f64>>,
+    /// Observed coverage at [`uncertainty::reliability_levels`], the network's.
+    pub reliability: Vec<f64>,
+    /// The same, the heuristic's.
+    pub heuristic_reliability: Option<Vec<f64>>,
+}
+
+/// The standard deviation threshold of the scores without a calibration that names one
+/// (metres; the value for rooms).
+pub const DEFAULT_MAX_STD: f64 = 0.5;
+
+/// Accumulates per-image uncertainty scores.
+#[derive(Default)]
+struct UncertaintySum {
+    network: Vec<UncertaintyScore>,
+    heuristic: Vec<UncertaintyScore>,
+}
+
+fn mean_curves(
+    scores: &[UncertaintyScore],
+    curve: impl Fn(&UncertaintyScore) -> &Vec<f64>,
+) -> Vec<f64> {
+    let Some(first) = scores.first() else {
+        return Vec::new();
+    };
+    let mut sum = vec![0.0; curve(first).len()];
+    for s in scores {
+        for (a, v) in sum.iter_mut().zip(curve(s)) {
+            *a += v;
+        }
+    }
+    sum.iter().map(|v| v / scores.len() as f64).collect()
 }
 
 /// The evaluation of one predictor with one sparsifier.
@@ -106,6 +167,9 @@ pub struct EvalResult {
     pub metrics: Metrics,
     /// Per frame.
     pub per_image: Vec<ImageResult>,
+    /// Uncertainty scores (a network with an uncertainty head).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintyResult>,
 }
 
 /// Runs `predictor` over the first `limit` frames of `pipeline` (epoch 0: fixed sparse samples),
@@ -120,21 +184,71 @@ pub fn evaluate(
     let n = limit.map_or(pipeline.dataset.len(), |l| l.min(pipeline.dataset.len()));
     let indices: Vec<usize> = (0..n).collect();
     let mut per_image = Vec::with_capacity(n);
+    let calibration: Option<&CalibrationSet> = match predictor {
+        Predictor::Network(c) => c.model.config.calibration.as_ref(),
+        Predictor::Classical(_) => None,
+    };
+    let network_cal = match predictor {
+        Predictor::Network(c) => c.calibration(),
+        Predictor::Classical(_) => Calibration::laplace(),
+    };
+    let max_std = calibration.map_or(DEFAULT_MAX_STD, |c| c.max_std);
+    let mut sums = UncertaintySum::default();
     for chunk in indices.chunks(batch.max(1)) {
         let items = pipeline.prepare_many(0, chunk)?;
         let preds = predictor.predict_many(&items)?;
         for (item, pred) in items.iter().zip(&preds) {
+            let gt = &item.sample.depth;
             // Frames without valid ground truth have no metrics; they are skipped, as in the field.
-            if let Some(metrics) = Metrics::compute(pred, &item.sample.depth)? {
-                per_image.push(ImageResult {
-                    id: item.sample.id.clone(),
-                    points: item.sparse.count_valid(),
-                    metrics,
+            let Some(metrics) = Metrics::compute(&pred.depth, gt)? else {
+                continue;
+            };
+            let mut result = ImageResult {
+                id: item.sample.id.clone(),
+                points: item.sparse.count_valid(),
+                metrics,
+                uncertainty: None,
+                heuristic: None,
+            };
+            if let Some(std) = &pred.std {
+                if let Some(s) = uncertainty::score(&pred.depth, std, gt, &network_cal, max_std)? {
+                    result.uncertainty = Some(s.metrics);
+                    sums.network.push(s);
+                }
+                let heuristic_std = calibration.and_then(|c| {
+                    c.heuristic
+                        .std_map(&pred.depth, &item.sparse, item.sample.intrinsics.fx as f64)
                 });
+                if let (Some(c), Some(h)) = (calibration, heuristic_std) {
+                    let cal = &c.heuristic.calibration;
+                    if let Some(s) = uncertainty::score(&pred.depth, &h, gt, cal, max_std)? {
+                        result.heuristic = Some(s.metrics);
+                        sums.heuristic.push(s);
+                    }
+                }
             }
+            per_image.push(result);
         }
         on_batch(chunk.len());
     }
+    let uncertainty = (!sums.network.is_empty()).then(|| {
+        let metrics = |v: &[UncertaintyScore]| {
+            UncertaintyMetrics::mean(&v.iter().map(|s| s.metrics).collect::<Vec<_>>())
+        };
+        let has_heuristic = !sums.heuristic.is_empty();
+        UncertaintyResult {
+            max_std,
+            network: metrics(&sums.network),
+            heuristic: has_heuristic.then(|| metrics(&sums.heuristic)),
+            sparsification: mean_curves(&sums.network, |s| &s.sparsification),
+            oracle: mean_curves(&sums.network, |s| &s.oracle),
+            heuristic_sparsification: has_heuristic
+                .then(|| mean_curves(&sums.heuristic, |s| &s.sparsification)),
+            reliability: mean_curves(&sums.network, |s| &s.reliability),
+            heuristic_reliability: has_heuristic
+                .then(|| mean_curves(&sums.heuristic, |s| &s.reliability)),
+        }
+    });
     let all: Vec<Metrics> = per_image.iter().map(|r| r.metrics).collect();
     let mean_points =
         per_image.iter().map(|r| r.points as f64).sum::<f64>() / per_image.len().max(1) as f64;
@@ -145,6 +259,7 @@ pub fn evaluate(
         mean_points,
         metrics: Metrics::mean(&all),
         per_image,
+        uncertainty,
     })
 }
 
@@ -162,6 +277,10 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
         mean_points: f64,
         #[serde(flatten)]
         metrics: Metrics,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        uncertainty: Option<serde_json::Value>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        uncertainty_heuristic: Option<serde_json::Value>,
     }
     let sweep: Vec<Sweep> = results
         .iter()
@@ -170,6 +289,14 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
             images: r.images,
             mean_points: r.mean_points,
             metrics: r.metrics,
+            uncertainty: r
+                .uncertainty
+                .as_ref()
+                .map(|u| uncertainty_json(&u.network, u.max_std)),
+            uncertainty_heuristic: r
+                .uncertainty
+                .as_ref()
+                .and_then(|u| u.heuristic.as_ref().map(|h| uncertainty_json(h, u.max_std))),
         })
         .collect();
     let mut top = serde_json::to_value(first.metrics).expect("metrics serialise");
@@ -177,6 +304,12 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
     obj.insert("model".into(), first.model.clone().into());
     obj.insert("sparsifier".into(), first.sparsifier.clone().into());
     obj.insert("images".into(), first.images.into());
+    if let Some(u) = &sweep[0].uncertainty {
+        obj.insert("uncertainty".into(), u.clone());
+    }
+    if let Some(u) = &sweep[0].uncertainty_heuristic {
+        obj.insert("uncertainty_heuristic".into(), u.clone());
+    }
     obj.insert(
         "sweep".into(),
         serde_json::to_value(&sweep).expect("sweep serialises"),
@@ -186,20 +319,48 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
         &serde_json::to_vec_pretty(&top).expect("json"),
     )?;
 
-    let mut csv = format!("model,sparsifier,id,points,{}\n", Metrics::csv_header());
+    // Uncertainty columns (the network's, then the heuristic's) when any result has them.
+    let with_uncertainty = results.iter().any(|r| r.uncertainty.is_some());
+    let mut header = format!("model,sparsifier,id,points,{}", Metrics::csv_header());
+    if with_uncertainty {
+        for prefix in ["", "heuristic_"] {
+            for n in UNCERTAINTY_METRIC_NAMES {
+                header.push_str(&format!(",{prefix}{n}"));
+            }
+        }
+    }
+    let mut csv = header + "\n";
+    let cells = |m: &Option<UncertaintyMetrics>| match m {
+        Some(m) => m
+            .values()
+            .iter()
+            .map(|v| format!(",{v}"))
+            .collect::<String>(),
+        None => ",".repeat(UNCERTAINTY_METRIC_NAMES.len()),
+    };
     for r in results {
         for i in &r.per_image {
             csv.push_str(&format!(
-                "{},{},{},{},{}\n",
+                "{},{},{},{},{}",
                 r.model,
                 r.sparsifier,
                 i.id,
                 i.points,
                 i.metrics.csv_row()
             ));
+            if with_uncertainty {
+                csv.push_str(&cells(&i.uncertainty));
+                csv.push_str(&cells(&i.heuristic));
+            }
+            csv.push('\n');
         }
     }
     write_atomic(&out.join("per_image.csv"), csv.as_bytes())?;
+    for r in results {
+        if let Some(u) = &r.uncertainty {
+            plot_uncertainty(out, r, u, results.len() > 1)?;
+        }
+    }
 
     if results.len() > 1 {
         let mut dcsv = format!(
@@ -235,6 +396,83 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
             &series,
         )?;
     }
+    Ok(())
+}
+
+/// An uncertainty result as JSON, under [`UNCERTAINTY_METRIC_NAMES`] with the threshold.
+fn uncertainty_json(m: &UncertaintyMetrics, max_std: f64) -> serde_json::Value {
+    let mut obj = serde_json::Map::new();
+    for (name, v) in UNCERTAINTY_METRIC_NAMES.iter().zip(m.values()) {
+        // NaN (no pixel kept) is not JSON: null.
+        obj.insert(
+            (*name).into(),
+            serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into),
+        );
+    }
+    obj.insert("max_std".into(), max_std.into());
+    serde_json::Value::Object(obj)
+}
+
+/// `sparsification.png` (the network's curve, the heuristic's and the oracle) and
+/// `reliability.png` (observed against nominal coverage, with the diagonal) for one result;
+/// with several sparsifiers the names end in the sparsifier's.
+fn plot_uncertainty(
+    out: &Path,
+    r: &EvalResult,
+    u: &UncertaintyResult,
+    suffixed: bool,
+) -> Result<()> {
+    let suffix = if suffixed {
+        let clean: String = r
+            .sparsifier
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+            .collect();
+        format!("_{clean}")
+    } else {
+        String::new()
+    };
+    let fractions = |curve: &[f64]| -> Vec<(f64, f64)> {
+        curve
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (k as f64 / uncertainty::SPARSIFICATION_STEPS as f64, v))
+            .collect()
+    };
+    let mut series = vec![(r.model.clone(), fractions(&u.sparsification))];
+    if let Some(h) = &u.heuristic_sparsification {
+        series.push(("distance heuristic".into(), fractions(h)));
+    }
+    series.push(("oracle (by true error)".into(), fractions(&u.oracle)));
+    depthfuse_core::viz::plot_lines(
+        &out.join(format!("sparsification{suffix}.png")),
+        &format!("Sparsification by predicted uncertainty ({})", r.sparsifier),
+        "fraction of pixels removed (most uncertain first)",
+        "RMSE of the rest / full RMSE",
+        &series,
+        false,
+    )?;
+    let levels = uncertainty::reliability_levels();
+    let pairs = |observed: &[f64]| -> Vec<(f64, f64)> {
+        levels
+            .iter()
+            .copied()
+            .zip(observed.iter().copied())
+            .collect()
+    };
+    let mut series = vec![(r.model.clone(), pairs(&u.reliability))];
+    if let Some(h) = &u.heuristic_reliability {
+        series.push(("distance heuristic".into(), pairs(h)));
+    }
+    series.push(("ideal".into(), levels.iter().map(|&p| (p, p)).collect()));
+    depthfuse_core::viz::plot_lines(
+        &out.join(format!("reliability{suffix}.png")),
+        &format!("Interval coverage ({})", r.sparsifier),
+        "nominal coverage of the central interval",
+        "observed coverage",
+        &series,
+        false,
+    )?;
     Ok(())
 }
 

@@ -52,6 +52,38 @@ enum Command {
     /// Project one laser scan (LaserScan fields, a JSONL file) into a sparse depth PNG for a
     /// camera (camera_info YAML) with the laser-to-camera transform (YAML).
     Project(ProjectArgs),
+    /// Fit a model's uncertainty calibration (and the distance-heuristic baseline) on a
+    /// calibration split; stored in its config.json.
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(Args)]
+struct CalibrateArgs {
+    /// The model (run or checkpoint folder, or shipped name), with an uncertainty head.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Calibration data (a dataset spec, e.g. synth:indoor,seed=5): never the data you report.
+    #[arg(long)]
+    data: String,
+    /// Its split.
+    #[arg(long, value_enum, default_value_t = SplitChoice::Val)]
+    split: SplitChoice,
+    /// Sparse inputs, comma-separated; the calibration is fitted on all of them together.
+    #[arg(long, default_value = "dataset")]
+    sparsifier: String,
+    /// Use at most N frames per sparsifier.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// The standard deviation (m) above which `eval` counts a pixel as untrustworthy
+    /// (kept_share, kept_rmse): 0.5 suits rooms, 2 streets.
+    #[arg(long, default_value_t = depthfuse::eval::DEFAULT_MAX_STD)]
+    max_std: f64,
+    /// Write the calibrated model here (weights copied) instead of into the model's folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 #[derive(Args)]
@@ -101,6 +133,8 @@ enum Stage {
     Fusion,
     /// context, depth, then fusion, in RUN/context, RUN/depth, RUN/fusion.
     All,
+    /// The uncertainty head of the trained network --init, which stays fixed (Laplace NLL).
+    Uncertainty,
 }
 
 #[derive(Args)]
@@ -160,6 +194,10 @@ struct TrainArgs {
     /// Run (or checkpoint) whose depth network initialises --stage fusion.
     #[arg(long)]
     init_depth: Option<PathBuf>,
+    /// The trained model (shipped name, run or checkpoint) whose uncertainty head --stage
+    /// uncertainty trains.
+    #[arg(long)]
+    init: Option<PathBuf>,
     /// Let --init-context / --init-depth copy only the tensors that fit this network (names and
     /// shapes); without it any mismatch is an error naming the tensors.
     #[arg(long)]
@@ -296,6 +334,15 @@ struct CompleteArgs {
     /// ID_color.png beside each output (no value).
     #[arg(long, num_args = 0..=1)]
     color: Option<Option<PathBuf>>,
+    /// One frame: also write the per-pixel standard deviation of the depth here (PNG16,
+    /// value/256 m; with --color also NAME_color.png). Batch mode writes ID_std.png for a model
+    /// with uncertainty anyway.
+    #[arg(long, conflicts_with_all = ["input", "list", "sequence"])]
+    uncertainty: Option<PathBuf>,
+    /// Write 0 (no depth) wherever the standard deviation exceeds M metres: only depth you can
+    /// trust (a model with uncertainty).
+    #[arg(long, value_name = "M")]
+    max_std: Option<f64>,
     /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
     /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
     /// BatchNorm, loss and optimizer state in fp32).
@@ -589,6 +636,7 @@ fn run(cli: Cli) -> Result<()> {
                     device,
                     precision,
                     a.scale,
+                    a.max_std,
                     true,
                 )?;
                 println!(
@@ -630,6 +678,10 @@ fn run(cli: Cli) -> Result<()> {
                 device,
                 precision,
                 a.scale,
+                &app::UncertaintyOutputs {
+                    std: a.uncertainty.clone(),
+                    max_std: a.max_std,
+                },
             )?;
             println!("{stats}");
             Ok(())
@@ -714,6 +766,26 @@ fn run(cli: Cli) -> Result<()> {
                     .with_context(|| format!("cannot create {}", dir.display()))?;
             }
             bench::run(a.target, device, &precisions, &filter, a.profile.as_deref())
+        }
+        Command::Calibrate(a) => {
+            let job = depthfuse::cmd::calibrate::CalibrateJob {
+                model: a.checkpoint.clone(),
+                data: a.data.clone(),
+                split: match a.split {
+                    SplitChoice::Train => depthfuse::core::data::Split::Train,
+                    SplitChoice::Val => depthfuse::core::data::Split::Val,
+                },
+                sparsifiers: app::split_sparsifiers(&a.sparsifier)?,
+                limit: a.limit,
+                max_std: a.max_std,
+                out: a.out.clone(),
+                device: app::parse_device(&a.device)?,
+                progress: true,
+            };
+            let (set, out) = depthfuse::cmd::calibrate::calibrate(&job)?;
+            println!("{}", depthfuse::cmd::calibrate::describe(&set));
+            println!("calibrated model -> {}", out.display());
+            Ok(())
         }
         Command::Project(a) => {
             let pick = match (a.index, a.stamp) {
@@ -922,9 +994,13 @@ fn train(a: TrainArgs) -> Result<()> {
         Stage::Depth => app::StageKind::Depth,
         Stage::Fusion => app::StageKind::Fusion,
         Stage::All => app::StageKind::All,
+        Stage::Uncertainty => app::StageKind::Uncertainty,
     });
     if stage.is_none() && (a.init_context.is_some() || a.init_depth.is_some()) {
         bail!("--init-context / --init-depth only apply to --stage fusion");
+    }
+    if stage != Some(app::StageKind::Uncertainty) && a.init.is_some() {
+        bail!("--init only applies to --stage uncertainty");
     }
     let summary = app::train_command(
         &cfg,
@@ -932,6 +1008,7 @@ fn train(a: TrainArgs) -> Result<()> {
         stage,
         a.init_context.as_deref(),
         a.init_depth.as_deref(),
+        a.init.as_deref(),
         &a.out,
     )?;
     if !lead {

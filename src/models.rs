@@ -181,7 +181,7 @@ mod tests {
             let s = try_render(&cfg, i).unwrap();
             let sparse = s.sparse.as_ref().unwrap();
             let rmse = |c: &Completer| {
-                let pred = c.predict(&s.rgb, sparse).unwrap();
+                let pred = c.predict(&s.rgb, sparse).unwrap().depth;
                 Metrics::compute(&pred, &s.depth).unwrap().unwrap().rmse
             };
             a += rmse(&fp32);
@@ -203,11 +203,11 @@ mod tests {
         let batch = c.predict_batch(&pairs).unwrap();
         assert_eq!(batch.len(), 3);
         for ((rgb, sparse), b) in pairs.iter().zip(&batch) {
-            let one = c.predict(rgb, sparse).unwrap();
+            let one = c.predict(rgb, sparse).unwrap().depth;
             let diff = one
                 .data
                 .iter()
-                .zip(&b.data)
+                .zip(&b.depth.data)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0f32, f32::max);
             assert!(diff < 1e-3, "{diff}");
@@ -245,8 +245,8 @@ mod tests {
                 sparse,
                 intrinsics: Some(&s.intrinsics),
             };
-            let pa = auto.complete(&[frame]).unwrap().remove(0);
-            let pn = native.complete(&[frame]).unwrap().remove(0);
+            let pa = auto.complete(&[frame]).unwrap().remove(0).depth;
+            let pn = native.complete(&[frame]).unwrap().remove(0).depth;
             assert_eq!((pa.width, pa.height), (640, 480));
             for (p, m) in pa.data.iter().zip(&sparse.data) {
                 assert!(*m == 0.0 || p == m, "measured depth kept");
@@ -260,8 +260,8 @@ mod tests {
         let s = try_render(&SynthConfig::new(SceneKind::Indoor, 128, 96, 99), 0).unwrap();
         let sparse = s.sparse.as_ref().unwrap();
         assert_eq!(
-            auto.predict(&s.rgb, sparse).unwrap(),
-            native.predict(&s.rgb, sparse).unwrap()
+            auto.predict(&s.rgb, sparse).unwrap().depth,
+            native.predict(&s.rgb, sparse).unwrap().depth
         );
     }
 

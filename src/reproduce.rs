@@ -410,13 +410,14 @@ fn train_method(
         group: None,
     };
     match m.training {
-        Training::Scratch(_) => app::train_command(&cfg, &job, None, None, None, run),
+        Training::Scratch(_) => app::train_command(&cfg, &job, None, None, None, None, run),
         Training::Fusion => app::train_command(
             &cfg,
             &job,
             Some(StageKind::Fusion),
             Some(&runs.join("rgb").join("last")),
             Some(&runs.join("sparse").join("last")),
+            None,
             run,
         ),
     }

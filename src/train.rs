@@ -56,6 +56,12 @@ pub struct TrainConfig {
     /// Also keep the weights of every epoch end in `RUN/epochs/NNN/` (learning curves on other
     /// data, after the run).
     pub keep_epochs: bool,
+    /// Train only the variables whose names start with this (e.g. `uncertainty.` for the
+    /// uncertainty stage); the rest is frozen and runs in eval mode (BatchNorm statistics
+    /// fixed), so the depth cannot change. The step then minimises the uncertainty head's
+    /// Laplace NLL alone, and `best` is the epoch of the lowest val NLL. None: all train.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub train_only: Option<String>,
 }
 
 /// The training objective.
@@ -87,6 +93,7 @@ impl Default for TrainConfig {
             precision: Precision::Fp32,
             loss: Loss::L1,
             keep_epochs: false,
+            train_only: None,
         }
     }
 }
@@ -351,8 +358,11 @@ pub struct TrainState {
     pub batch_in_epoch: usize,
     /// Optimizer steps done in all.
     pub step: usize,
-    /// Best validation RMSE so far.
+    /// Validation RMSE of `best`.
     pub best_rmse: Option<f64>,
+    /// Validation NLL of `best` in a run that chooses it by NLL ([`TrainConfig::train_only`]).
+    #[serde(default)]
+    pub best_nll: Option<f64>,
     /// The epoch (0-based) that gave `best`.
     pub best_epoch: Option<usize>,
     /// Sum of this epoch's training losses so far (a resumed epoch reports the whole epoch's mean).
@@ -445,6 +455,30 @@ pub fn step_loss(
         g.all_reduce_sum(std::slice::from_ref(&count))?;
     }
     let loss = numerator / count.clamp_min(1.0);
+    let total = loss.detach().copy();
+    if let Some(g) = group {
+        g.all_reduce_sum(std::slice::from_ref(&total))?;
+    }
+    Ok((loss, total.double_value(&[])))
+}
+
+/// The uncertainty head's Laplace NLL for one step ([`crate::model::uncertainty::laplace_nll`]),
+/// normalised over the valid pixels of every rank of `group` as [`step_loss`]; its value for
+/// the log.
+///
+/// # Errors
+/// A failed all-reduce.
+pub fn step_nll(
+    pred: &Tensor,
+    scale: &Tensor,
+    gt: &Tensor,
+    group: Option<&ProcessGroup>,
+) -> Result<(Tensor, f64)> {
+    let (sum, count) = crate::model::uncertainty::laplace_nll(pred, scale, gt);
+    if let Some(g) = group {
+        g.all_reduce_sum(std::slice::from_ref(&count))?;
+    }
+    let loss = sum / count.clamp_min(1.0);
     let total = loss.detach().copy();
     if let Some(g) = group {
         g.all_reduce_sum(std::slice::from_ref(&total))?;
@@ -643,6 +677,29 @@ pub fn train(
     tch::manual_seed(cfg.seed as i64);
     let mut completer = Completer::new(&cfg.model, opts.device)?.with_precision(cfg.precision);
     completer.model.config.camera = Some(training_camera(&data.val)?);
+    if let Some(prefix) = &cfg.train_only {
+        if prefix.starts_with(crate::model::prefix::UNCERTAINTY)
+            && !completer.model.has_uncertainty()
+        {
+            return Err(Error::Config(format!(
+                "train_only = \"{prefix}\": the network has no uncertainty head (model.uncertainty = true)"
+            )));
+        }
+        let mut trained = 0;
+        for (name, t) in completer.vs.variables() {
+            let keep = name.starts_with(prefix.as_str());
+            trained += keep as usize;
+            let _ = t.shallow_clone().set_requires_grad(keep);
+        }
+        if trained == 0 {
+            return Err(Error::Config(format!(
+                "train_only = \"{prefix}\": no variable of the network starts with it"
+            )));
+        }
+    }
+    // Frozen parts run in eval mode: their BatchNorm statistics must not move either.
+    let train_mode = cfg.train_only.is_none();
+    let select_by_nll = cfg.train_only.is_some() && completer.model.has_uncertainty();
     let mut opt = Optimizer::new(&completer.vs, cfg.optimizer.clone());
     match (opts.resume, resumable(run)) {
         (true, Some(dir)) => {
@@ -751,8 +808,18 @@ pub fn train(
             shard,
         ) {
             let b = batch?.to_device(opts.device);
-            let pred = completer.forward(&b.rgb, &b.sparse, true);
-            let (loss, l) = step_loss(cfg.loss, &pred, &b.depth, &b.sparse, group)?;
+            let (pred, spread) = completer.forward_dist(&b.rgb, &b.sparse, train_mode);
+            let (loss, l) = match (&spread, train_mode) {
+                // Only a part trains, with the depth fixed: the uncertainty head's NLL alone.
+                (Some(scale), false) => step_nll(&pred, scale, &b.depth, group)?,
+                (Some(scale), true) => {
+                    let (mean, l) = step_loss(cfg.loss, &pred, &b.depth, &b.sparse, group)?;
+                    // The head's inputs are detached: the NLL's gradient reaches it alone.
+                    let (nll, n) = step_nll(&pred, scale, &b.depth, group)?;
+                    (mean + nll, l + n)
+                }
+                (None, _) => step_loss(cfg.loss, &pred, &b.depth, &b.sparse, group)?,
+            };
             // A non-finite loss or gradient stops the run before it reaches a checkpoint: the
             // ones on disk stay the last good ones. The loss is checked every step; a NaN
             // gradient that slips into the weights makes the next loss NaN, so the gradients
@@ -850,13 +917,18 @@ pub fn train(
         )?;
         state.last_val = Some(val.metrics);
         state.last_train_loss = Some(epoch_loss);
-        let improved = state.best_rmse.is_none_or(|b| val.metrics.rmse < b);
+        let val_nll = val.uncertainty.as_ref().map(|u| u.network.nll);
+        let improved = match (select_by_nll, val_nll) {
+            (true, Some(nll)) => state.best_nll.is_none_or(|b| nll < b),
+            _ => state.best_rmse.is_none_or(|b| val.metrics.rmse < b),
+        };
         state.epoch += 1;
         state.batch_in_epoch = 0;
         state.epoch_loss_sum = 0.0;
         state.epoch_loss_count = 0;
         if improved {
             state.best_rmse = Some(val.metrics.rmse);
+            state.best_nll = val_nll.filter(|_| select_by_nll);
             state.best_epoch = Some(epoch);
         }
         // The log first, then `best`, then `last`: a kill anywhere in between resumes from the
@@ -864,7 +936,7 @@ pub fn train(
         // (`best` is only ever ahead of `last`, never missing the epoch that `last` claims).
         append_log(
             &run.log(),
-            serde_json::json!({"event": "epoch", "epoch": epoch, "train_loss": epoch_loss, "lr": lr, "val": val.metrics, "seconds": t0.elapsed().as_secs_f64(), "best": improved}),
+            serde_json::json!({"event": "epoch", "epoch": epoch, "train_loss": epoch_loss, "lr": lr, "val": val.metrics, "val_uncertainty": val.uncertainty.as_ref().map(|u| u.network), "seconds": t0.elapsed().as_secs_f64(), "best": improved}),
         )?;
         if improved {
             checkpoint::save_training(&run.best(), &completer, None, &state)?;
@@ -878,13 +950,17 @@ pub fn train(
         }
         if opts.progress {
             eprintln!(
-                "epoch {}/{}: train loss {:.4}  val RMSE {:.4} MAE {:.4} delta1 {:.3}{}",
+                "epoch {}/{}: train loss {:.4}  val RMSE {:.4} MAE {:.4} delta1 {:.3}{}{}",
                 epoch + 1,
                 cfg.epochs,
                 epoch_loss,
                 val.metrics.rmse,
                 val.metrics.mae,
                 val.metrics.delta1,
+                val.uncertainty.as_ref().map_or(String::new(), |u| format!(
+                    "  NLL {:.4} AUSE {:.4} cov90 {:.3}",
+                    u.network.nll, u.network.ause_rmse, u.network.cov90
+                )),
                 if improved { "  (best)" } else { "" }
             );
         }

@@ -821,7 +821,8 @@ fn check_checkpoint(dir: &Path) -> Check {
     let sample = spec_sample();
     let out = c
         .predict(&sample.rgb, sample.sparse.as_ref().expect("lidar"))
-        .map_err(|e| format!("a loaded checkpoint does not complete a frame: {e}"))?;
+        .map_err(|e| format!("a loaded checkpoint does not complete a frame: {e}"))?
+        .depth;
     if (out.width, out.height) != (sample.rgb.width, sample.rgb.height) {
         return Err(format!("prediction is {}x{}", out.width, out.height));
     }

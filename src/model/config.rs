@@ -176,6 +176,15 @@ pub struct ModelConfig {
     /// ([`crate::scale`]) runs frames at this scale.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub camera: Option<TrainingCamera>,
+    /// An uncertainty head beside the depth ([`super::uncertainty`]): a per-pixel Laplace scale
+    /// read from the network's last features, which never changes the depth. Off by default,
+    /// so older configs keep their network; early-ma has none.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub uncertainty: bool,
+    /// Its calibration, fitted after training (`depthfuse calibrate`); without one the raw
+    /// Laplace scale is reported.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<depthfuse_core::uncertainty::CalibrationSet>,
 }
 
 /// The camera of a network's training frames, as the network saw them (after the val transform).
@@ -255,6 +264,8 @@ impl ModelConfig {
             fusion: FusionConfig::default(),
             prior: Prior::None,
             camera: None,
+            uncertainty: false,
+            calibration: None,
         }
     }
 
@@ -307,6 +318,22 @@ impl ModelConfig {
     /// [`Error::Config`] naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, why: String| Err(Error::Config(format!("{field}: {why}")));
+        if self.uncertainty && self.variant == Variant::EarlyMa {
+            return bad(
+                "uncertainty",
+                "early-ma has no uncertainty head (inductive, late, early-fu, rgb and sparse do)"
+                    .into(),
+            );
+        }
+        if let Some(c) = &self.calibration {
+            if !self.uncertainty {
+                return bad(
+                    "calibration",
+                    "a calibration without an uncertainty head".into(),
+                );
+            }
+            c.validate().map_err(|e| Error::Config(e.to_string()))?;
+        }
         if let Some(c) = &self.camera {
             if !(c.focal_px.is_finite() && c.focal_px > 0.0 && c.focal_px <= 1e5) {
                 return bad(

@@ -96,14 +96,15 @@ impl InductiveFusion {
     }
 
     /// One-channel pre-activation depth from context features, depth features, the observation
-    /// mask (N, 1, H, W) and the dense input with the prior when the block was built for one.
+    /// mask (N, 1, H, W) and the dense input with the prior when the block was built for one;
+    /// with the prediction net's features under the head (for the uncertainty head).
     pub fn forward(
         &self,
         ctx: &Tensor,
         depth: &Tensor,
         mask: &Tensor,
         prior: Option<&Tensor>,
-    ) -> Tensor {
+    ) -> (Tensor, Option<Tensor>) {
         let x = cat_channels(&[ctx * mask, depth.shallow_clone()]);
         let r = self.demonstration.forward(&x);
         let mut parts = vec![
@@ -117,7 +118,7 @@ impl InductiveFusion {
             parts.push(p.shallow_clone());
         }
         let y = self.prediction.forward(&cat_channels(&parts));
-        self.head.forward(&y)
+        (self.head.forward(&y), Some(y))
     }
 }
 
@@ -150,13 +151,19 @@ impl LateFusion {
         }
     }
 
-    /// One-channel pre-activation depth (with the dense input with a prior when built for one).
-    pub fn forward(&self, ctx: &Tensor, depth: &Tensor, prior: Option<&Tensor>) -> Tensor {
+    /// One-channel pre-activation depth (with the dense input with a prior when built for one),
+    /// with the features under the head.
+    pub fn forward(
+        &self,
+        ctx: &Tensor,
+        depth: &Tensor,
+        prior: Option<&Tensor>,
+    ) -> (Tensor, Option<Tensor>) {
         let mut parts = vec![ctx.shallow_clone(), depth.shallow_clone()];
         if let Some(p) = prior {
             parts.push(p.shallow_clone());
         }
-        self.head
-            .forward(&self.blocks.forward(&cat_channels(&parts)))
+        let y = self.blocks.forward(&cat_channels(&parts));
+        (self.head.forward(&y), Some(y))
     }
 }

@@ -14,6 +14,7 @@ pub mod layers;
 pub mod ma;
 pub mod prior;
 pub mod resnet;
+pub mod uncertainty;
 
 use crate::error::Result;
 pub use config::*;
@@ -23,6 +24,7 @@ use fusion::{InductiveFusion, LateFusion};
 use layers::Conv;
 use ma::MaNet;
 use tch::{Device, Kind, Tensor, nn};
+use uncertainty::UncertaintyHead;
 
 /// The late-fusion block of a two-branch network: the paper's, or the plain ablation.
 enum Fusion {
@@ -68,6 +70,8 @@ pub mod prefix {
     pub const FUSION: &str = "fusion";
     /// Ma et al.'s early-fusion network.
     pub const MA: &str = "ma";
+    /// The uncertainty head.
+    pub const UNCERTAINTY: &str = "uncertainty";
 
     /// The names of the context network's variables start with this.
     pub const CONTEXT_VARS: &str = "context.";
@@ -89,6 +93,7 @@ pub struct DepthModel {
     /// The configuration it was built from.
     pub config: ModelConfig,
     net: Net,
+    uncertainty: Option<UncertaintyHead>,
 }
 
 /// Channels of the dense input with a prior: sparse depth, mask, prior.
@@ -180,9 +185,23 @@ impl DepthModel {
                 Net::Sparse { depth, head }
             }
         };
+        // The head reads the features under each variant's output head and the dense inputs.
+        let c_features = match &net {
+            Net::TwoBranch { .. } => config.fusion.channels,
+            Net::EarlyFu { context, .. } | Net::Rgb { context, .. } => context.out_channels,
+            Net::Sparse { depth, .. } => depth.out_channels,
+            Net::EarlyMa { .. } => 0,
+        };
+        let uncertainty = config.uncertainty.then(|| {
+            UncertaintyHead::new(
+                &(p / prefix::UNCERTAINTY),
+                c_features + c_prior + uncertainty::EXTRA_CHANNELS,
+            )
+        });
         Ok(DepthModel {
             config: config.clone(),
             net,
+            uncertainty,
         })
     }
 
@@ -190,6 +209,22 @@ impl DepthModel {
     /// `sparse` (N, 1, H, W) in metres with 0 where nothing was observed. `train` selects
     /// BatchNorm's training behaviour.
     pub fn forward_t(&self, rgb: &Tensor, sparse: &Tensor, train: bool) -> Tensor {
+        self.forward_dist_t(rgb, sparse, train).0
+    }
+
+    /// Whether the network has an uncertainty head ([`ModelConfig::uncertainty`]).
+    pub fn has_uncertainty(&self) -> bool {
+        self.uncertainty.is_some()
+    }
+
+    /// As [`DepthModel::forward_t`], with the Laplace scale of each pixel's depth error in metres
+    /// (N, 1, H, W) when the network has an uncertainty head ([`uncertainty`]).
+    pub fn forward_dist_t(
+        &self,
+        rgb: &Tensor,
+        sparse: &Tensor,
+        train: bool,
+    ) -> (Tensor, Option<Tensor>) {
         let mask = sparse.gt(0.0).to_kind(Kind::Float);
         let scale = match self.config.depth_norm {
             DepthNorm::Fixed => Tensor::full(
@@ -232,7 +267,8 @@ impl DepthModel {
             Some(x) => layers::cat_channels(&[image.shallow_clone(), x.shallow_clone()]),
             None => layers::cat_channels(&[image.shallow_clone(), d.shallow_clone()]),
         };
-        let raw = match &self.net {
+        // The pre-activation output and the features under the output head.
+        let (raw, features) = match &self.net {
             Net::TwoBranch {
                 context,
                 depth,
@@ -245,32 +281,49 @@ impl DepthModel {
                     Fusion::Late(f) => f.forward(&ctx, &feat, dense.as_ref()),
                 }
             }
-            Net::EarlyMa { net } => net.forward_t(&rgbd(), train),
+            Net::EarlyMa { net } => (net.forward_t(&rgbd(), train), None),
             Net::EarlyFu { context, head } => {
-                head.forward(&context.forward_t(&rgbd(), train).relu())
+                let f = context.forward_t(&rgbd(), train).relu();
+                (head.forward(&f), Some(f))
             }
-            Net::Rgb { context, head } => head.forward(&context.forward_t(&image, train).relu()),
+            Net::Rgb { context, head } => {
+                let f = context.forward_t(&image, train).relu();
+                (head.forward(&f), Some(f))
+            }
             Net::Sparse { depth, head } => {
                 let feat = depth.forward(&d, &mask).0;
-                head.forward(&match &dense {
-                    Some(x) => layers::cat_channels(&[feat, x.shallow_clone()]),
-                    None => feat,
-                })
+                let out = head.forward(&match &dense {
+                    Some(x) => layers::cat_channels(&[feat.shallow_clone(), x.shallow_clone()]),
+                    None => feat.shallow_clone(),
+                });
+                (out, Some(feat))
             }
         };
         // fp32 from here whatever the precision of the layers: the output and the log-ratio on the
         // prior need more than bf16's 8 significant bits (0.4%, 2 cm at 5 m).
         let raw = raw.to_kind(Kind::Float);
-        match prior {
+        let depth = match prior {
             // softplus keeps depth positive with a useful gradient everywhere.
-            None => raw.softplus() * scale,
+            None => raw.softplus() * &scale,
             // A log-ratio on the prior rather than an additive correction: positive by
             // construction, scale-free (an error of 10% costs the same at 1 m and at 50 m, and
             // DepthNorm::Observed's invariance holds), and exactly the prior for raw = 0, which
             // the zero-initialised heads give at init. tanh bounds the ratio to e^+-4 so an early
             // large step cannot overflow, with a gradient everywhere (a clamp would have none).
-            Some(p) => p * scale * ((raw / RESIDUAL_LOG_LIMIT).tanh() * RESIDUAL_LOG_LIMIT).exp(),
-        }
+            Some(p) => p * &scale * ((raw / RESIDUAL_LOG_LIMIT).tanh() * RESIDUAL_LOG_LIMIT).exp(),
+        };
+        let spread = match (&self.uncertainty, features) {
+            (Some(head), Some(f)) => {
+                let mut inputs = vec![f];
+                if let Some(x) = &dense {
+                    inputs.push(x.shallow_clone());
+                }
+                let distance = prior::nearest_distance(sparse);
+                Some(head.forward(&inputs, &depth, &distance, &scale))
+            }
+            _ => None,
+        };
+        (depth, spread)
     }
 
     /// Multiply-accumulates of one forward pass at `height` x `width` (batch 1; FLOPs = 2 x MACs).

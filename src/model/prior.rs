@@ -19,6 +19,21 @@ use tch::{Device, Kind, Tensor};
 /// # Panics
 /// When `sparse` is not 4-d with one channel (a programming error: the model builds it).
 pub fn nearest_fill(sparse: &Tensor) -> Tensor {
+    per_image(sparse, |map| nearest::fill(map).ok().map(|d| d.data))
+}
+
+/// The distance in pixels from every pixel of `sparse` (N, 1, H, W) to its nearest observed
+/// pixel (0 at observed pixels; 0 everywhere in an image without any observation), as
+/// [`nearest_fill`]: (N, 1, H, W) float on `sparse`'s device, without gradient.
+///
+/// # Panics
+/// As [`nearest_fill`].
+pub fn nearest_distance(sparse: &Tensor) -> Tensor {
+    per_image(sparse, nearest::distances)
+}
+
+/// `f` of every image of `sparse` on the CPU, 0 for an image where it gives `None`.
+fn per_image(sparse: &Tensor, f: impl Fn(&DepthMap) -> Option<Vec<f32>>) -> Tensor {
     let (n, c, h, w) = sparse.size4().expect("(N, 1, H, W) sparse depth");
     assert_eq!(c, 1, "sparse depth has one channel, got {c}");
     let cpu = sparse
@@ -31,10 +46,10 @@ pub fn nearest_fill(sparse: &Tensor) -> Tensor {
     let mut out = Vec::with_capacity(values.len());
     for image in values.chunks(hu * wu) {
         let map = DepthMap::new(wu, hu, image.to_vec()).expect("size matches the chunk");
-        match nearest::fill(&map) {
-            Ok(dense) => out.extend_from_slice(&dense.data),
+        match f(&map) {
+            Some(v) => out.extend_from_slice(&v),
             // No observed pixel (or an empty image): nothing to fill from.
-            Err(_) => out.extend(std::iter::repeat_n(0.0f32, hu * wu)),
+            None => out.extend(std::iter::repeat_n(0.0f32, hu * wu)),
         }
     }
     Tensor::from_slice(&out)

@@ -720,13 +720,13 @@ fn a_prior_network_predicts_frames_trains_and_keeps_the_lidar_scale_invariance()
     for (x, y, d) in [(3, 4, 2.0), (20, 5, 3.5), (11, 19, 6.0), (27, 22, 1.5)] {
         sparse.set(x, y, d);
     }
-    let dense = c.predict(&rgb, &sparse).unwrap();
+    let dense = c.predict(&rgb, &sparse).unwrap().depth;
     let want = nearest::fill(&sparse).unwrap();
     for (a, b) in dense.data.iter().zip(&want.data) {
         assert!((a - b).abs() <= 1e-5 * b, "{a} vs {b}");
     }
     // An image without observations gets the unit depth, finite.
-    let none = c.predict(&rgb, &DepthMap::zeros(w, h)).unwrap();
+    let none = c.predict(&rgb, &DepthMap::zeros(w, h)).unwrap().depth;
     assert!(none.data.iter().all(|&v| (v - 10.0).abs() < 1e-4));
 
     // Training path: a step moves the prediction off the prior and then every parameter learns.
@@ -1002,4 +1002,131 @@ fn bf16_depth_features_stay_bf16_and_match_fp32() {
         .double_value(&[]);
     let scale = f32_feat.abs().max().double_value(&[]);
     assert!(err <= 0.03 * scale, "bf16 off by {err} (scale {scale})");
+}
+
+/// The tiny network of `variant` with the nearest prior (where it has one) and an uncertainty
+/// head.
+fn with_uncertainty(variant: Variant) -> ModelConfig {
+    let mut cfg = if variant == Variant::Rgb {
+        ModelConfig::preset(Preset::Tiny, variant)
+    } else {
+        with_prior(variant)
+    };
+    cfg.uncertainty = true;
+    cfg
+}
+
+#[test]
+fn the_uncertainty_head_starts_at_a_tenth_of_the_depth_and_never_moves_the_depth() {
+    for variant in Variant::ALL {
+        let cfg = with_uncertainty(variant);
+        if variant == Variant::EarlyMa {
+            let err = cfg.validate().unwrap_err().to_string();
+            assert!(
+                err.contains("uncertainty") && err.contains("early-ma"),
+                "{err}"
+            );
+            continue;
+        }
+        tch::manual_seed(4);
+        let with = Completer::new(&cfg, Device::Cpu).unwrap();
+        // The same trunk without the head: its variables copied by name.
+        let mut plain_cfg = cfg.clone();
+        plain_cfg.uncertainty = false;
+        let mut without = Completer::new(&plain_cfg, Device::Cpu).unwrap();
+        let src = with.vs.variables();
+        tch::no_grad(|| {
+            for (name, mut t) in without.vs.variables() {
+                t.copy_(&src[&name]);
+            }
+        });
+        without.model.config.uncertainty = false;
+        let (rgb, sparse) = inputs(2, 37, 53, 8);
+        let (depth, scale) = tch::no_grad(|| with.model.forward_dist_t(&rgb, &sparse, false));
+        let scale = scale.expect("a head");
+        assert_eq!(scale.size(), vec![2, 1, 37, 53], "{variant}");
+        let reference = tch::no_grad(|| without.model.forward_t(&rgb, &sparse, false));
+        assert!(
+            depth.equal(&reference),
+            "{variant}: the head changed the depth"
+        );
+        assert!(
+            tch::no_grad(|| without.model.forward_dist_t(&rgb, &sparse, false))
+                .1
+                .is_none()
+        );
+        // Zero-initialised last layer: b = 0.1 x depth.
+        assert!(
+            scale.allclose(&(&depth * 0.1), 1e-4, 1e-6, false),
+            "{variant}: {}",
+            (&scale - &depth * 0.1).abs().max().double_value(&[])
+        );
+
+        // The NLL's gradient reaches the head alone, however the rest is set to train (at
+        // init its last layer, as the zero-initialised output heads of the depth).
+        let (depth, scale) = with.model.forward_dist_t(&rgb, &sparse, true);
+        let gt = sparse.ones_like() * 3.0;
+        let (sum, n) = uncertainty::laplace_nll(&depth, &scale.unwrap(), &gt);
+        (sum / n).backward();
+        for (name, t) in with.vs.variables() {
+            if !t.requires_grad() {
+                continue;
+            }
+            let g = t.grad();
+            let moved = g.defined() && g.abs().sum(Kind::Float).double_value(&[]) > 0.0;
+            if name.starts_with("uncertainty.out") {
+                assert!(moved, "{variant}: {name} has no gradient");
+            } else if !name.starts_with("uncertainty.") {
+                assert!(!moved, "{variant}: the NLL reached {name}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_laplace_nll_matches_its_formula_by_hand() {
+    // Errors 1 and 3 m at scales 0.5 and 2; a pixel without ground truth is left out.
+    let pred = Tensor::from_slice(&[4.0f32, 0.0, 10.0]).view([1, 1, 1, 3]);
+    let gt = Tensor::from_slice(&[3.0f32, 0.0, 7.0]).view([1, 1, 1, 3]);
+    let scale = Tensor::from_slice(&[0.5f32, 1.0, 2.0]).view([1, 1, 1, 3]);
+    let (sum, n) = uncertainty::laplace_nll(&pred, &scale, &gt);
+    let want = (1.0f64.ln() + 1.0 / 0.5) + (4.0f64.ln() + 3.0 / 2.0);
+    assert!((sum.double_value(&[]) - want).abs() < 1e-5);
+    assert_eq!(n.double_value(&[]), 2.0);
+    // The likeliest scale of a Laplace is the mean absolute error: the gradient vanishes there.
+    let b = Tensor::from_slice(&[2.0f32])
+        .view([1, 1, 1, 1])
+        .set_requires_grad(true);
+    let p = Tensor::from_slice(&[5.0f32]).view([1, 1, 1, 1]);
+    let g = Tensor::from_slice(&[3.0f32]).view([1, 1, 1, 1]);
+    uncertainty::laplace_nll(&p, &b, &g).0.backward();
+    assert!(b.grad().abs().double_value(&[0, 0, 0, 0]) < 1e-6);
+}
+
+#[test]
+fn a_calibration_needs_an_uncertainty_head() {
+    use depthfuse_core::uncertainty::{Calibration, CalibrationSet, DistanceHeuristic};
+    let set = CalibrationSet {
+        network: Calibration::laplace(),
+        heuristic: DistanceHeuristic {
+            a: 0.1,
+            c: 1.0,
+            relative: true,
+            calibration: Calibration::laplace(),
+        },
+        max_std: 0.5,
+        fitted_on: "test".into(),
+    };
+    let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+    cfg.calibration = Some(set.clone());
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(err.contains("without an uncertainty head"), "{err}");
+    cfg.uncertainty = true;
+    cfg.validate().unwrap();
+    // And it round-trips through config.json.
+    let json = serde_json::to_string(&cfg).unwrap();
+    let back: ModelConfig = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, cfg);
+    cfg.calibration.as_mut().unwrap().max_std = -1.0;
+    assert!(cfg.validate().unwrap_err().to_string().contains("max_std"));
 }
