@@ -750,7 +750,17 @@ pub fn train(
                     loaded.copied,
                     dir.display()
                 );
-                for s in &loaded.skipped {
+                // A new uncertainty head is expected to be missing from the file.
+                let head = format!("`{}.", crate::model::prefix::UNCERTAINTY);
+                let (fresh, other): (Vec<&String>, Vec<&String>) =
+                    loaded.skipped.iter().partition(|s| s.starts_with(&head));
+                if !fresh.is_empty() {
+                    eprintln!(
+                        "the uncertainty head starts afresh ({} tensors)",
+                        fresh.len()
+                    );
+                }
+                for s in other {
                     eprintln!("warning: partial init, left as initialised: {s}");
                 }
             }

@@ -1843,3 +1843,186 @@ fn a_recorded_sequence_projects_and_completes_and_unpaired_frames_are_reported()
     assert_eq!(dense.dimensions(), (160, 120));
     assert!(dense.pixels().all(|p| p.0[0] > 0));
 }
+
+#[test]
+fn the_uncertainty_stage_trains_the_head_alone_then_calibrates_evaluates_and_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = dataset().to_string_lossy().into_owned();
+    assert!(
+        tiny_train(d, "base", &["--prior", "nearest"])
+            .status
+            .success()
+    );
+    let e = fails(d, &["calibrate", "--checkpoint", "base", "--data", &data]);
+    assert!(e.contains("no uncertainty head"), "{e}");
+    let e = fails(d, &train_args(&["--stage", "uncertainty"], "x", &[]));
+    assert!(e.contains("--init MODEL"), "{e}");
+
+    let mut recipe = TINY.to_vec();
+    recipe.extend(["--epochs", "2", "--stage", "uncertainty", "--init", "base"]);
+    ok(d, &train_args(&recipe, "unc", &[]));
+    // The trunk is the base model's, bit for bit; the head is new and has learned.
+    let before = weights(&d.join("base/best/model.safetensors"));
+    let after: std::collections::HashMap<String, depthfuse::tch::Tensor> =
+        weights(&d.join("unc/best/model.safetensors"))
+            .into_iter()
+            .collect();
+    for (name, t) in &before {
+        assert!(after[name].equal(t), "{name} changed");
+    }
+    assert_eq!(after.len(), before.len() + 8, "the head's 4 convolutions");
+    let out_weight = &after["uncertainty.out.weight"];
+    assert!(
+        out_weight
+            .abs()
+            .sum(depthfuse::tch::Kind::Float)
+            .double_value(&[])
+            > 0.0
+    );
+    let log = std::fs::read_to_string(d.join("unc/log.jsonl")).unwrap();
+    let epoch: serde_json::Value = log
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|v| v["event"] == "epoch")
+        .unwrap();
+    assert!(
+        epoch["val_uncertainty"]["nll"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+
+    ok(
+        d,
+        &[
+            "calibrate",
+            "--checkpoint",
+            "unc",
+            "--data",
+            &data,
+            "--sparsifier",
+            "dataset,uniform:50",
+            "--max-std",
+            "0.7",
+            "--out",
+            "cal",
+        ],
+    );
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("cal/config.json")).unwrap()).unwrap();
+    let cal = &config["calibration"];
+    assert_eq!(cal["network"]["quantiles"].as_array().unwrap().len(), 99);
+    assert_eq!(cal["max_std"], 0.7);
+    assert!(cal["heuristic"]["a"].as_f64().unwrap() > 0.0);
+
+    let printed = ok(
+        d,
+        &[
+            "eval",
+            "--checkpoint",
+            "cal",
+            "--data",
+            &data,
+            "--sparsifier",
+            "dataset",
+            "--out",
+            "ev",
+        ],
+    );
+    assert!(
+        printed.contains("ause_rmse") && printed.contains("heuristic"),
+        "{printed}"
+    );
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("ev/metrics.json")).unwrap()).unwrap();
+    for key in ["uncertainty", "uncertainty_heuristic"] {
+        for name in depthfuse::core::uncertainty::UNCERTAINTY_METRIC_NAMES {
+            assert!(m[key].get(name).is_some(), "{key}.{name} in metrics.json");
+        }
+        let cov90 = m[key]["cov90"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&cov90));
+        assert_eq!(m[key]["max_std"], 0.7);
+    }
+    assert!(d.join("ev/sparsification.png").is_file() && d.join("ev/reliability.png").is_file());
+    let csv = std::fs::read_to_string(d.join("ev/per_image.csv")).unwrap();
+    assert!(
+        csv.lines().next().unwrap().ends_with("heuristic_kept_rmse"),
+        "{csv}"
+    );
+
+    // One frame: the depth, its standard deviation, and the depth kept under a threshold.
+    let (rgb, sparse) = odd_frame(d, 70, 45);
+    let complete = |out: &str, extra: &[&str]| {
+        let mut args = vec![
+            "complete",
+            "--checkpoint",
+            "cal",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+        ];
+        args.extend(["--out", out]);
+        args.extend(extra);
+        ok(d, &args)
+    };
+    complete(
+        "depth.png",
+        &["--uncertainty", "std.png", "--color", "depth_color.png"],
+    );
+    let read = |name: &str| depthfuse::core::DepthMap::read_png16(&d.join(name)).unwrap();
+    let (depth, std) = (read("depth.png"), read("std.png"));
+    assert_eq!((std.width, std.height), (70, 45));
+    assert!(std.data.iter().all(|&s| s > 0.0));
+    assert!(d.join("std_color.png").is_file());
+    complete("all.png", &["--max-std", "1000"]);
+    assert_eq!(read("all.png"), depth);
+    // Halfway up the map's standard deviations: the pixels above are 0, the others kept.
+    let mut sorted = std.data.clone();
+    sorted.sort_by(f32::total_cmp);
+    let mid = sorted[sorted.len() / 2];
+    complete("half.png", &["--max-std", &mid.to_string()]);
+    let half = read("half.png");
+    for ((h, d), s) in half.data.iter().zip(&depth.data).zip(&std.data) {
+        // PNG16 rounds to 1/256 m: compare with a margin of one step at the threshold.
+        if *s < mid - 1.0 / 256.0 {
+            assert_eq!(h, d);
+        } else if *s > mid + 1.0 / 256.0 {
+            assert_eq!(*h, 0.0);
+        }
+    }
+    let e = fails(
+        d,
+        &[
+            "complete",
+            "--checkpoint",
+            "base",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            "x.png",
+            "--uncertainty",
+            "s.png",
+        ],
+    );
+    assert!(e.contains("no uncertainty head"), "{e}");
+    let e = fails(
+        d,
+        &[
+            "complete",
+            "--checkpoint",
+            "cal",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            "x.png",
+            "--max-std=-1",
+        ],
+    );
+    assert!(e.contains("--max-std -1"), "{e}");
+}

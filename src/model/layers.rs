@@ -135,6 +135,22 @@ impl Conv {
         }
     }
 
+    /// A `k` x `k` convolution with dilation `dilation` (padding keeps the size), tch's default
+    /// init: a wider view at the same cost.
+    pub fn dilated(p: nn::Path, c_in: i64, c_out: i64, k: i64, dilation: i64) -> Self {
+        let cfg = nn::ConvConfig {
+            padding: dilation * (k / 2),
+            dilation,
+            ..Default::default()
+        };
+        Conv {
+            inner: nn::conv2d(p, c_in, c_out, k, cfg),
+            per_output: (c_in * k * k) as u64,
+            stride: 1,
+            padding: dilation * (k / 2),
+        }
+    }
+
     /// A convolution whose weight and bias start at 0: an output head whose output is exactly 0
     /// at initialisation.
     pub fn zeros(p: nn::Path, c_in: i64, c_out: i64, k: i64) -> Self {

@@ -187,7 +187,7 @@ impl DepthModel {
         };
         // The head reads the features under each variant's output head and the dense inputs.
         let c_features = match &net {
-            Net::TwoBranch { .. } => config.fusion.channels,
+            Net::TwoBranch { context, .. } => config.fusion.channels + context.out_channels,
             Net::EarlyFu { context, .. } | Net::Rgb { context, .. } => context.out_channels,
             Net::Sparse { depth, .. } => depth.out_channels,
             Net::EarlyMa { .. } => 0,
@@ -276,10 +276,16 @@ impl DepthModel {
             } => {
                 let ctx = context.forward_t(&image, train);
                 let (feat, _) = depth.forward(&d, &mask);
-                match fusion {
+                let (raw, y) = match fusion {
                     Fusion::Inductive(f) => f.forward(&ctx, &feat, &mask, dense.as_ref()),
                     Fusion::Late(f) => f.forward(&ctx, &feat, dense.as_ref()),
-                }
+                };
+                // The uncertainty head reads the context features beside the fusion's.
+                let features = match (&self.uncertainty, y) {
+                    (Some(_), Some(y)) => Some(layers::cat_channels(&[y, ctx])),
+                    _ => None,
+                };
+                (raw, features)
             }
             Net::EarlyMa { net } => (net.forward_t(&rgbd(), train), None),
             Net::EarlyFu { context, head } => {

@@ -1,8 +1,9 @@
 //! The uncertainty head (not in the paper): a per-pixel Laplace scale `b` beside the depth, the
 //! predictive distribution a conditional neural process is built to give.
 //!
-//! It reads the network's last features, the predicted depth, the dense prior inputs and the
-//! distance to the nearest measurement, all detached: its gradient never reaches the depth, so
+//! It reads the network's last features (for the two-branch networks also the context
+//! features), the predicted depth, the dense prior inputs and the distance to the nearest
+//! measurement, all detached: its gradient never reaches the depth, so
 //! training it (with the Laplace negative log-likelihood, [`laplace_nll`]) leaves the mean
 //! exactly as good as without it. The scale is relative to the predicted depth, as depth
 //! errors are: `b = depth x exp(s)`, with `s` bounded by tanh around ln 0.1 (a 10% error), where
@@ -12,7 +13,7 @@ use super::layers::{Conv, cat_channels};
 use tch::{Kind, Tensor, nn};
 
 /// Hidden channels of the head.
-const WIDTH: i64 = 16;
+const WIDTH: i64 = 32;
 
 /// The relative scale at initialisation, ln 0.1.
 const LOG_SCALE_AT_INIT: f64 = -2.302_585_092_994_046;
@@ -23,10 +24,11 @@ const LOG_SCALE_LIMIT: f64 = 5.0;
 /// Laplace scales are at least this (metres): the NLL divides by them.
 pub const MIN_SCALE: f64 = 1e-4;
 
-/// Three convolutions (3x3, 3x3, 1x1) from the head's inputs to one log-scale channel.
+/// Four convolutions (3x3 at dilations 1, 2 and 4: a 15-pixel view; then 1x1) from the head's
+/// inputs to one log-scale channel.
 #[derive(Debug)]
 pub struct UncertaintyHead {
-    hidden: [Conv; 2],
+    hidden: [Conv; 3],
     out: Conv,
 }
 
@@ -40,8 +42,9 @@ impl UncertaintyHead {
     pub fn new(p: &nn::Path, c_in: i64) -> Self {
         UncertaintyHead {
             hidden: [
-                Conv::new(p / "conv1", c_in, WIDTH, 3, 1, true),
-                Conv::new(p / "conv2", WIDTH, WIDTH, 3, 1, true),
+                Conv::dilated(p / "conv1", c_in, WIDTH, 3, 1),
+                Conv::dilated(p / "conv2", WIDTH, WIDTH, 3, 2),
+                Conv::dilated(p / "conv3", WIDTH, WIDTH, 3, 4),
             ],
             out: Conv::zeros(p / "out", WIDTH, 1, 1),
         }
