@@ -288,6 +288,11 @@ pub fn run(
         ],
     };
     let mut report = report;
+    // A model's uncertainty at the planar LIDAR and at 200 points: its scores beside the
+    // distance heuristic's, and the two plots of each.
+    for (name, rs) in &all_results {
+        report.sections.extend(uncertainty_sections(name, rs));
+    }
     if let Some((frames, planar, uniform)) = outdoor {
         report.sections.extend([
             Section::Text { heading: "Streets".into(), body: format!("{frames} synthetic street scenes at {OUTDOOR_HEIGHT}x{OUTDOOR_WIDTH} (seed {DEMO_SEED}, new to every shipped model) with the shipped outdoor model: {}", reading(&planar)) },
@@ -307,6 +312,59 @@ const OUTDOOR_WIDTH: usize = 256;
 
 /// The demo's street part: fresh outdoor frames, the shipped outdoor model `model` and the
 /// classical baselines at the planar LIDAR and at 200 uniform points. Writes `data_outdoor/`,
+/// The report's uncertainty table and plots for the first two results (planar LIDAR, 200
+/// points) of model `name`, in `eval/NAME/`; none without an uncertainty head.
+fn uncertainty_sections(name: &str, results: &[EvalResult]) -> Vec<Section> {
+    use depthfuse_core::uncertainty::UNCERTAINTY_METRIC_NAMES;
+    let scored: Vec<&EvalResult> = results
+        .iter()
+        .take(2)
+        .filter(|r| r.uncertainty.is_some())
+        .collect();
+    if scored.is_empty() {
+        return Vec::new();
+    }
+    let mut header = vec!["input".to_string(), "of".to_string()];
+    header.extend(UNCERTAINTY_METRIC_NAMES.iter().map(|n| n.to_string()));
+    let mut rows = Vec::new();
+    for r in &scored {
+        let u = r.uncertainty.as_ref().expect("filtered");
+        for (who, m) in [
+            ("network", Some(&u.network)),
+            ("distance heuristic", u.heuristic.as_ref()),
+        ] {
+            if let Some(m) = m {
+                let mut row = vec![r.sparsifier.clone(), who.to_string()];
+                row.extend(m.values().iter().map(|v| format!("{v:.3}")));
+                rows.push(row);
+            }
+        }
+    }
+    let mut sections = vec![Section::Table {
+        heading: format!(
+            "Uncertainty of {name} (kept_*: pixels with standard deviation <= {} m)",
+            scored[0].uncertainty.as_ref().map_or(0.0, |u| u.max_std)
+        ),
+        header,
+        rows,
+    }];
+    for r in &scored {
+        let (sparsification, reliability) =
+            crate::eval::uncertainty_plot_names(&r.sparsifier, results.len() > 1);
+        sections.push(Section::Image {
+            heading: format!("{name}: sparsification curve, {}", r.sparsifier),
+            path: format!("eval/{name}/{sparsification}"),
+            caption: "RMSE of the pixels left after removing the most uncertain, over the full map's; the oracle removes the largest errors first".into(),
+        });
+        sections.push(Section::Image {
+            heading: format!("{name}: reliability diagram, {}", r.sparsifier),
+            path: format!("eval/{name}/{reliability}"),
+            caption: "observed against nominal coverage of the central intervals".into(),
+        });
+    }
+    sections
+}
+
 /// `eval_outdoor/`, `summary_outdoor.json` and `examples_outdoor.png`; returns the frame count
 /// and the two summaries.
 #[allow(clippy::type_complexity)]

@@ -399,6 +399,24 @@ pub fn write_results(out: &Path, results: &[EvalResult]) -> Result<()> {
     Ok(())
 }
 
+/// The file names of the sparsification and reliability plots of `sparsifier`'s result in an
+/// eval folder: suffixed with the sparsifier when the folder holds several.
+pub fn uncertainty_plot_names(sparsifier: &str, suffixed: bool) -> (String, String) {
+    let suffix = if suffixed {
+        let clean: String = sparsifier
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+            .collect();
+        format!("_{clean}")
+    } else {
+        String::new()
+    };
+    (
+        format!("sparsification{suffix}.png"),
+        format!("reliability{suffix}.png"),
+    )
+}
+
 /// An uncertainty result as JSON, under [`UNCERTAINTY_METRIC_NAMES`] with the threshold.
 fn uncertainty_json(m: &UncertaintyMetrics, max_std: f64) -> serde_json::Value {
     let mut obj = serde_json::Map::new();
@@ -422,16 +440,7 @@ fn plot_uncertainty(
     u: &UncertaintyResult,
     suffixed: bool,
 ) -> Result<()> {
-    let suffix = if suffixed {
-        let clean: String = r
-            .sparsifier
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-            .collect();
-        format!("_{clean}")
-    } else {
-        String::new()
-    };
+    let (sparsification, reliability) = uncertainty_plot_names(&r.sparsifier, suffixed);
     let fractions = |curve: &[f64]| -> Vec<(f64, f64)> {
         curve
             .iter()
@@ -445,7 +454,7 @@ fn plot_uncertainty(
     }
     series.push(("oracle (by true error)".into(), fractions(&u.oracle)));
     depthfuse_core::viz::plot_lines(
-        &out.join(format!("sparsification{suffix}.png")),
+        &out.join(sparsification),
         &format!("Sparsification by predicted uncertainty ({})", r.sparsifier),
         "fraction of pixels removed (most uncertain first)",
         "RMSE of the rest / full RMSE",
@@ -466,7 +475,7 @@ fn plot_uncertainty(
     }
     series.push(("ideal".into(), levels.iter().map(|&p| (p, p)).collect()));
     depthfuse_core::viz::plot_lines(
-        &out.join(format!("reliability{suffix}.png")),
+        &out.join(reliability),
         &format!("Interval coverage ({})", r.sparsifier),
         "nominal coverage of the central interval",
         "observed coverage",

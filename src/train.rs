@@ -388,6 +388,9 @@ pub struct TrainSummary {
     pub final_train_loss: f64,
     /// Best validation RMSE and its epoch.
     pub best_rmse: f64,
+    /// Val NLL of the best epoch when chosen by it ([`TrainConfig::train_only`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_nll: Option<f64>,
     /// Epoch of the best checkpoint (0-based).
     pub best_epoch: usize,
     /// Validation metrics of the last epoch.
@@ -979,6 +982,7 @@ pub fn train(
         steps: state.step,
         final_train_loss: state.last_train_loss.unwrap_or(f64::NAN),
         best_rmse: state.best_rmse.unwrap_or(f64::NAN),
+        best_nll: state.best_nll,
         best_epoch: state.best_epoch.unwrap_or(0),
         last_val: state.last_val.unwrap_or_default(),
         seconds: started.elapsed().as_secs_f64(),

@@ -804,17 +804,18 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("net/complete.json")).unwrap()).unwrap();
     let n = summary["completed"].as_u64().unwrap();
-    let pngs = std::fs::read_dir(d.join("net"))
+    let names: Vec<String> = std::fs::read_dir(d.join("net"))
         .unwrap()
-        .filter(|e| {
-            e.as_ref()
-                .unwrap()
-                .path()
-                .extension()
-                .is_some_and(|x| x == "png")
-        })
-        .count();
-    assert!(n > 0 && pngs as u64 == n, "{n} frames, {pngs} pictures");
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".png"))
+        .collect();
+    // The shipped model has an uncertainty head: each depth comes with its ID_std.png.
+    let stds = names.iter().filter(|n| n.ends_with("_std.png")).count();
+    assert!(
+        n > 0 && names.len() as u64 == 2 * n,
+        "{n} frames: {names:?}"
+    );
+    assert_eq!(stds as u64, n, "{names:?}");
     // A malformed list is an error naming the file and line, before any work.
     std::fs::write(d.join("bad_list.txt"), "a.png\n").unwrap();
     let err = fails(
