@@ -1860,6 +1860,22 @@ fn the_uncertainty_stage_trains_the_head_alone_then_calibrates_evaluates_and_com
     let e = fails(d, &train_args(&["--stage", "uncertainty"], "x", &[]));
     assert!(e.contains("--init MODEL"), "{e}");
 
+    // A head can also train beside the depth in a normal run, from a config.
+    std::fs::write(
+        d.join("joint.toml"),
+        "[model]\nuncertainty = true\nprior = \"nearest\"\n",
+    )
+    .unwrap();
+    assert!(
+        tiny_train(d, "joint", &["--config", "joint.toml"])
+            .status
+            .success()
+    );
+    let joint = weights(&d.join("joint/last/model.safetensors"));
+    assert!(joint.iter().any(|(n, _)| n == "uncertainty.out.weight"));
+    let log = std::fs::read_to_string(d.join("joint/log.jsonl")).unwrap();
+    assert!(log.contains("\"val_uncertainty\":{"), "{log}");
+
     let mut recipe = TINY.to_vec();
     recipe.extend(["--epochs", "2", "--stage", "uncertainty", "--init", "base"]);
     ok(d, &train_args(&recipe, "unc", &[]));
