@@ -81,9 +81,29 @@ struct CalibrateArgs {
     /// Write the calibrated model here (weights copied) instead of into the model's folder.
     #[arg(long)]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    run: DeviceArgs,
+}
+
+/// Where and in what arithmetic a network runs: the flags every network command shares.
+#[derive(Args)]
+struct DeviceArgs {
+    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
+    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
+    /// BatchNorm, loss and optimizer state in fp32).
+    #[arg(long, default_value = DEFAULT_PRECISION)]
+    precision: String,
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+}
+
+impl DeviceArgs {
+    /// The device, and the precision resolved for it.
+    fn resolve(&self) -> Result<(depthfuse::tch::Device, Precision)> {
+        let device = app::parse_device(&self.device)?;
+        Ok((device, parse_precision(&self.precision, device)?))
+    }
 }
 
 #[derive(Args)]
@@ -171,14 +191,8 @@ struct TrainArgs {
     /// Training crop HxW (default: the dataset's convention).
     #[arg(long)]
     size: Option<String>,
-    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
-    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
-    /// BatchNorm, loss and optimizer state in fp32).
-    #[arg(long, default_value = DEFAULT_PRECISION)]
-    precision: String,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    run: DeviceArgs,
     /// Seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -258,14 +272,8 @@ struct EvalArgs {
     /// Evaluation crop HxW (default: the dataset's convention).
     #[arg(long)]
     size: Option<String>,
-    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
-    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
-    /// BatchNorm, loss and optimizer state in fp32).
-    #[arg(long, default_value = DEFAULT_PRECISION)]
-    precision: String,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    run: DeviceArgs,
     /// Seed of the sparse sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -343,14 +351,8 @@ struct CompleteArgs {
     /// trust (a model with uncertainty).
     #[arg(long, value_name = "M")]
     max_std: Option<f64>,
-    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
-    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
-    /// BatchNorm, loss and optimizer state in fp32).
-    #[arg(long, default_value = DEFAULT_PRECISION)]
-    precision: String,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    run: DeviceArgs,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -370,14 +372,8 @@ struct DemoArgs {
     /// Train the networks from scratch on the demo's scenes instead of using the shipped models.
     #[arg(long)]
     train: bool,
-    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
-    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
-    /// BatchNorm, loss and optimizer state in fp32).
-    #[arg(long, default_value = DEFAULT_PRECISION)]
-    precision: String,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    run: DeviceArgs,
 }
 
 #[derive(Args)]
@@ -441,14 +437,8 @@ struct ReproduceArgs {
     /// Continue a reproduction in --out (finished steps are kept, a started training resumes).
     #[arg(long)]
     resume: bool,
-    /// Arithmetic: auto (bf16 where the device computes it natively: a CUDA GPU or a CPU with
-    /// AVX512-BF16/AMX; else fp32), fp32, or bf16 (autocast: convolutions in bf16, weights,
-    /// BatchNorm, loss and optimizer state in fp32).
-    #[arg(long, default_value = DEFAULT_PRECISION)]
-    precision: String,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    run: DeviceArgs,
 }
 
 #[derive(Args)]
@@ -571,7 +561,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Train(a) => train(a),
         Command::Eval(a) => {
-            let device = app::parse_device(&a.device)?;
+            let (device, precision) = a.run.resolve()?;
             let predictor_source = match (&a.checkpoint, a.model) {
                 (Some(c), _) => app::PredictorSource::Checkpoint(c.clone()),
                 (None, Some(b)) => app::PredictorSource::Classical(b),
@@ -590,7 +580,7 @@ fn run(cli: Cli) -> Result<()> {
                 size,
                 a.seed,
                 device,
-                parse_precision(&a.precision, device)?,
+                precision,
                 a.scale,
                 &a.out,
                 true,
@@ -600,8 +590,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Complete(a) => {
-            let device = app::parse_device(&a.device)?;
-            let precision = parse_precision(&a.precision, device)?;
+            let (device, precision) = a.run.resolve()?;
             let source = match (&a.checkpoint, a.model) {
                 (Some(c), _) => app::PredictorSource::Checkpoint(c.clone()),
                 (None, Some(b)) => app::PredictorSource::Classical(b),
@@ -698,7 +687,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Reproduce(a) => {
-            let device = app::parse_device(&a.device)?;
+            let (device, precision) = a.run.resolve()?;
             let kinds = match a.kind {
                 KindChoice::Indoor => vec![SceneKind::Indoor],
                 KindChoice::Outdoor => vec![SceneKind::Outdoor],
@@ -711,19 +700,13 @@ fn run(cli: Cli) -> Result<()> {
                     a.out.display()
                 );
             }
-            for md in reproduce::run(
-                &kinds,
-                &a.out,
-                a.budget,
-                device,
-                parse_precision(&a.precision, device)?,
-            )? {
+            for md in reproduce::run(&kinds, &a.out, a.budget, device, precision)? {
                 println!("results: {}", md.display());
             }
             Ok(())
         }
         Command::Demo(a) => {
-            let device = app::parse_device(&a.device)?;
+            let (device, precision) = a.run.resolve()?;
             let report = demo::run(
                 &a.out,
                 if a.quick {
@@ -737,7 +720,7 @@ fn run(cli: Cli) -> Result<()> {
                     demo::Networks::Shipped
                 },
                 device,
-                parse_precision(&a.precision, device)?,
+                precision,
             )?;
             println!("report: {}", report.display());
             Ok(())
@@ -768,6 +751,7 @@ fn run(cli: Cli) -> Result<()> {
             bench::run(a.target, device, &precisions, &filter, a.profile.as_deref())
         }
         Command::Calibrate(a) => {
+            let (device, precision) = a.run.resolve()?;
             let job = depthfuse::cmd::calibrate::CalibrateJob {
                 model: a.checkpoint.clone(),
                 data: a.data.clone(),
@@ -779,7 +763,8 @@ fn run(cli: Cli) -> Result<()> {
                 limit: a.limit,
                 max_std: a.max_std,
                 out: a.out.clone(),
-                device: app::parse_device(&a.device)?,
+                device,
+                precision,
                 progress: true,
             };
             let (set, out) = depthfuse::cmd::calibrate::calibrate(&job)?;
@@ -948,7 +933,7 @@ fn train(a: TrainArgs) -> Result<()> {
             }
             l
         });
-    let mut device = app::parse_device(&a.device)?;
+    let mut device = app::parse_device(&a.run.device)?;
     if let (Some(l), true) = (&launch, device.is_cuda()) {
         // One GPU per local rank, as torchrun's LOCAL_RANK means.
         device = app::parse_device(&format!("cuda:{}", l.local_rank))?;
@@ -972,7 +957,7 @@ fn train(a: TrainArgs) -> Result<()> {
         lr: a.lr,
         train_limit: a.train_limit,
         val_limit: a.val_limit,
-        precision: Some(parse_precision(&a.precision, device)?),
+        precision: Some(parse_precision(&a.run.precision, device)?),
     };
     let cfg = depthfuse::train::resolve_config(a.config.as_deref(), &overrides)?;
     let size = a.size.as_deref().map(app::parse_size).transpose()?;

@@ -11,6 +11,7 @@ use crate::checkpoint::{CONFIG_FILE, Completer, resolve_checkpoint};
 use crate::error::{Error, Result};
 use crate::eval::Predictor;
 use crate::loader::Pipeline;
+use crate::precision::Precision;
 use crate::ui::progress_bar;
 use depthfuse_core::baselines::nearest;
 use depthfuse_core::data::Split;
@@ -40,6 +41,8 @@ pub struct CalibrateJob {
     pub out: Option<PathBuf>,
     /// Device.
     pub device: Device,
+    /// Arithmetic of the network.
+    pub precision: Precision,
     /// Show progress.
     pub progress: bool,
 }
@@ -60,7 +63,7 @@ struct Samples {
 /// write.
 pub fn calibrate(job: &CalibrateJob) -> Result<(CalibrationSet, PathBuf)> {
     let dir = resolve_checkpoint(&job.model)?;
-    let mut completer = Completer::load(&dir, job.device)?;
+    let mut completer = Completer::load(&dir, job.device)?.with_precision(job.precision);
     if !completer.model.has_uncertainty() {
         return Err(Error::Invalid(format!(
             "{}: this model has no uncertainty head (train one with `train --stage uncertainty --init {}`)",
