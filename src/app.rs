@@ -1,11 +1,12 @@
 //! What the command line does, as library functions (so tests and the demo call the same code):
 //! synthesising, staged training, evaluation, completing one frame, model info.
 
-use crate::checkpoint::{Completer, FrameRef, resolve_checkpoint};
+use crate::checkpoint::{Completer, FrameRef};
 use crate::error::{Error, Result};
 use crate::eval::{EvalResult, Predictor, evaluate, write_results};
 use crate::loader::Pipeline;
 use crate::model::{ModelConfig, Preset, Variant, parameter_count, prefix};
+use crate::models::resolve_checkpoint;
 use crate::precision::Precision;
 use crate::scale::ScaleRule;
 use crate::train::{RunDir, RunOptions, TrainConfig, TrainData, TrainSummary, train};

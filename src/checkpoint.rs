@@ -329,15 +329,6 @@ impl Completer {
         })
     }
 
-    /// Opens a shipped model by name (`indoor`, `outdoor`) or a run or checkpoint folder
-    /// ([`resolve_checkpoint`]) on `device`, in fp32 ([`Completer::with_precision`] changes it).
-    ///
-    /// # Errors
-    /// Nothing to load there, or an unreadable checkpoint, naming the path.
-    pub fn open(spec: impl AsRef<Path>, device: Device) -> Result<Self> {
-        Completer::load(&resolve_checkpoint(spec.as_ref())?, device)
-    }
-
     /// Completes frames of one size as one batch, in order, under [`Completer::scale`] with
     /// the training field of view assumed ([`Completer::complete`] takes intrinsics).
     ///
@@ -446,34 +437,6 @@ impl Completer {
             })
             .collect()
     }
-}
-
-/// The checkpoint folder inside a run: `RUN/best`, `RUN/last`, `RUN/fusion/best` (staged), or
-/// `RUN` itself when it holds `model.safetensors`.
-pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
-    let candidates = [
-        path.join("best"),
-        path.join("last"),
-        path.join("fusion").join("best"),
-        path.to_path_buf(),
-    ];
-    if let Some(dir) = candidates
-        .into_iter()
-        .find(|d| d.join(WEIGHTS_FILE).is_file())
-    {
-        return Ok(dir);
-    }
-    // A shipped model's name (`indoor`, `outdoor`), unless a checkpoint folder of that name is
-    // here (a data folder called `indoor` does not hide the model).
-    if let Some(name) = path.to_str()
-        && crate::models::SHIPPED.iter().any(|(n, _)| *n == name)
-    {
-        return crate::models::require(name);
-    }
-    Err(Error::Model(format!(
-        "{}: no checkpoint (expected best/, last/ or model.safetensors)",
-        path.display()
-    )))
 }
 
 /// What [`Completer::load_parts`] copied.

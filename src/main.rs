@@ -676,7 +676,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Export(a) => {
-            let from = depthfuse::checkpoint::resolve_checkpoint(&a.checkpoint)?;
+            let from = depthfuse::models::resolve_checkpoint(&a.checkpoint)?;
             let bytes = depthfuse::models::export_half(&from, &a.out)?;
             println!(
                 "{} -> {} (fp16 weights, {:.1} MB)",

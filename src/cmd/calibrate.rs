@@ -7,10 +7,11 @@
 //! [`DistanceHeuristic`] baseline, both by maximum likelihood on the same pixels.
 
 use crate::app::{check_sparsifier, open_dataset, transforms};
-use crate::checkpoint::{CONFIG_FILE, Completer, resolve_checkpoint};
+use crate::checkpoint::{CONFIG_FILE, Completer};
 use crate::error::{Error, Result};
 use crate::eval::Predictor;
 use crate::loader::Pipeline;
+use crate::models::resolve_checkpoint;
 use crate::precision::Precision;
 use crate::ui::progress_bar;
 use depthfuse_core::baselines::nearest;
