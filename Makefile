@@ -12,7 +12,7 @@ build: setup
 	cargo build --release
 
 test: setup
-	cargo test --workspace
+	cargo test --workspace --features fuzz
 
 demo: build
 	./target/release/depthfuse demo --out out/demo

@@ -44,6 +44,7 @@ pub mod demo;
 pub mod distributed;
 pub mod error;
 pub mod eval;
+#[cfg(feature = "fuzz")]
 pub mod fuzz;
 pub mod loader;
 pub mod model;
