@@ -470,18 +470,18 @@ pub fn complete_command(
     ))
 }
 
-/// Which part of the paper's staged training.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which part of the paper's staged training (`train --stage`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum StageKind {
-    /// The context network alone.
+    /// The context network alone (variant `rgb`).
     Context,
-    /// The depth network alone.
+    /// The depth network alone (variant `sparse`).
     Depth,
-    /// The whole network from the two.
+    /// The whole network from --init-context and --init-depth.
     Fusion,
-    /// The three in order.
+    /// context, depth, then fusion, in RUN/context, RUN/depth, RUN/fusion.
     All,
-    /// The uncertainty head alone, on a trained network that stays fixed.
+    /// The uncertainty head of the trained network --init, which stays fixed (Laplace NLL).
     Uncertainty,
 }
 

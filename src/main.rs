@@ -143,20 +143,6 @@ struct SynthArgs {
     sequence: bool,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Stage {
-    /// The context network alone (variant `rgb`).
-    Context,
-    /// The depth network alone (variant `sparse`).
-    Depth,
-    /// The whole network from --init-context and --init-depth.
-    Fusion,
-    /// context, depth, then fusion, in RUN/context, RUN/depth, RUN/fusion.
-    All,
-    /// The uncertainty head of the trained network --init, which stays fixed (Laplace NLL).
-    Uncertainty,
-}
-
 #[derive(Args)]
 struct TrainArgs {
     /// Dataset: DIR (format detected), DIR:nyu|kitti|folder, or frames rendered on the fly,
@@ -201,7 +187,7 @@ struct TrainArgs {
     resume: bool,
     /// Staged training as in the paper.
     #[arg(long, value_enum)]
-    stage: Option<Stage>,
+    stage: Option<app::StageKind>,
     /// Run (or checkpoint) whose context network initialises --stage fusion.
     #[arg(long)]
     init_context: Option<PathBuf>,
@@ -974,13 +960,7 @@ fn train(a: TrainArgs) -> Result<()> {
         progress: lead,
         group,
     };
-    let stage = a.stage.map(|s| match s {
-        Stage::Context => app::StageKind::Context,
-        Stage::Depth => app::StageKind::Depth,
-        Stage::Fusion => app::StageKind::Fusion,
-        Stage::All => app::StageKind::All,
-        Stage::Uncertainty => app::StageKind::Uncertainty,
-    });
+    let stage = a.stage;
     if stage.is_none() && (a.init_context.is_some() || a.init_depth.is_some()) {
         bail!("--init-context / --init-depth only apply to --stage fusion");
     }
