@@ -102,6 +102,12 @@ pub fn autocast_enabled(device: Device) -> bool {
     unsafe { depthfuse_autocast_is_enabled(i32::from(device.is_cuda())) != 0 }
 }
 
+/// Whether libtorch's autocast is on for this thread on the CPU or on CUDA devices (its state is
+/// per device type, not per device).
+pub fn autocast_enabled_anywhere() -> bool {
+    autocast_enabled(Device::Cpu) || autocast_enabled(Device::Cuda(0))
+}
+
 /// Whether this CPU has native bf16 arithmetic (AMX-BF16 or AVX512-BF16), which oneDNN uses for
 /// bf16 convolutions.
 pub fn cpu_has_bf16() -> bool {

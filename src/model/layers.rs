@@ -33,9 +33,7 @@ fn add_macs(n: u64) {
 /// between them (masks, sums, concatenations) in bf16 spares a cast before every convolution
 /// and another in the backward pass, where an fp32 operand would promote them back to fp32.
 pub fn activation_kind() -> Kind {
-    let autocast = crate::precision::autocast_enabled(tch::Device::Cpu)
-        || crate::precision::autocast_enabled(tch::Device::Cuda(0));
-    if autocast {
+    if crate::precision::autocast_enabled_anywhere() {
         Kind::BFloat16
     } else {
         Kind::Float
