@@ -439,7 +439,11 @@ pub fn complete_command(
         )));
     }
     let intrinsics = intrinsics.map(data::read_intrinsics_txt).transpose()?;
-    let loaded = source.load(device, precision, scale, Some(&sparse))?;
+    let mut loaded = source.load(device, precision, scale, Some(&sparse))?;
+    if let Loaded::Network(c) = &mut loaded {
+        // The uncertainty head runs only when its output is asked for.
+        c.computes_std = extra.std.is_some() || extra.max_std.is_some();
+    }
     let predictor = loaded.predictor();
     extra.check(&predictor)?;
     let completion = predictor.predict_frame(&FrameRef {

@@ -379,7 +379,8 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
         );
         frame.rgb.write_png(&rgb_path)?;
         sparse.write_png16(&sparse_path)?;
-        let mut c = Completer::open(name, device)?;
+        // As `complete` without --uncertainty: the depth alone.
+        let mut c = Completer::open(name, device)?.with_std(false);
         let camera = c.model.config.camera;
         let at = crate::scale::network_size(
             c.scale,

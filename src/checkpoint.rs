@@ -33,6 +33,9 @@ pub struct Completer {
     pub precision: Precision,
     /// The scale frames run at ([`crate::scale`]); [`ScaleRule::Auto`] unless set.
     pub scale: ScaleRule,
+    /// Whether [`Completer::complete`] runs the uncertainty head (when the network has one);
+    /// true unless set. Without it the depth is the same, sooner, and [`Completion::std`] None.
+    pub computes_std: bool,
 }
 
 /// One frame to complete: image, sparse depth of the same size, and the camera's intrinsics
@@ -113,12 +116,19 @@ impl Completer {
             model,
             precision: Precision::Fp32,
             scale: ScaleRule::Auto,
+            computes_std: true,
         })
     }
 
     /// This network at `precision`.
     pub fn with_precision(mut self, precision: Precision) -> Self {
         self.precision = precision;
+        self
+    }
+
+    /// This network with ([`Completer::computes_std`]) or without the standard deviation.
+    pub fn with_std(mut self, with_std: bool) -> Self {
+        self.computes_std = with_std;
         self
     }
 
@@ -401,12 +411,19 @@ impl Completer {
                 .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.0, size.1)))
                 .collect(),
         );
+        let run = |rgb: &Tensor| {
+            if self.computes_std {
+                self.forward_dist(rgb, &sparse, false)
+            } else {
+                (self.forward(rgb, &sparse, false), None)
+            }
+        };
         let (out, spread) = crate::precision::inference_mode(|| {
             if native {
-                return self.forward_dist(&rgb, &sparse, false);
+                return run(&rgb);
             }
             let rgb_low = scale::resample_images(&rgb, size.0, size.1);
-            let (low, spread) = self.forward_dist(&rgb_low, &sparse, false);
+            let (low, spread) = run(&rgb_low);
             let depth = if size.0 < h || size.1 < w {
                 scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS)
             } else {

@@ -209,7 +209,8 @@ impl DepthModel {
     /// `sparse` (N, 1, H, W) in metres with 0 where nothing was observed. `train` selects
     /// BatchNorm's training behaviour.
     pub fn forward_t(&self, rgb: &Tensor, sparse: &Tensor, train: bool) -> Tensor {
-        self.forward_dist_t(rgb, sparse, train).0
+        // The uncertainty head, when there is one, is not run: the depth is the same without it.
+        self.forward_parts(rgb, sparse, train, false).0
     }
 
     /// Whether the network has an uncertainty head ([`ModelConfig::uncertainty`]).
@@ -225,6 +226,18 @@ impl DepthModel {
         sparse: &Tensor,
         train: bool,
     ) -> (Tensor, Option<Tensor>) {
+        self.forward_parts(rgb, sparse, train, true)
+    }
+
+    /// The forward pass, running the uncertainty head only when `with_spread`.
+    fn forward_parts(
+        &self,
+        rgb: &Tensor,
+        sparse: &Tensor,
+        train: bool,
+        with_spread: bool,
+    ) -> (Tensor, Option<Tensor>) {
+        let head = self.uncertainty.as_ref().filter(|_| with_spread);
         let mask = sparse.gt(0.0).to_kind(Kind::Float);
         let scale = match self.config.depth_norm {
             DepthNorm::Fixed => Tensor::full(
@@ -281,7 +294,7 @@ impl DepthModel {
                     Fusion::Late(f) => f.forward(&ctx, &feat, dense.as_ref()),
                 };
                 // The uncertainty head reads the context features beside the fusion's.
-                let features = match (&self.uncertainty, y) {
+                let features = match (head, y) {
                     (Some(_), Some(y)) => Some(layers::cat_channels(&[y, ctx])),
                     _ => None,
                 };
@@ -318,7 +331,7 @@ impl DepthModel {
             // large step cannot overflow, with a gradient everywhere (a clamp would have none).
             Some(p) => p * &scale * ((raw / RESIDUAL_LOG_LIMIT).tanh() * RESIDUAL_LOG_LIMIT).exp(),
         };
-        let spread = match (&self.uncertainty, features) {
+        let spread = match (head, features) {
             (Some(head), Some(f)) => {
                 let mut inputs = vec![f];
                 if let Some(x) = &dense {
