@@ -454,6 +454,17 @@ pub fn step_loss(
             )
         }
     };
+    normalise_over_group(numerator, count, group)
+}
+
+/// `numerator / count` with `count` summed over every rank of `group`, so that the summed
+/// gradients of the ranks are those of one process on all their frames; with the value summed
+/// over the ranks for the log.
+fn normalise_over_group(
+    numerator: Tensor,
+    count: Tensor,
+    group: Option<&ProcessGroup>,
+) -> Result<(Tensor, f64)> {
     if let Some(g) = group {
         g.all_reduce_sum(std::slice::from_ref(&count))?;
     }
@@ -478,15 +489,7 @@ pub fn step_nll(
     group: Option<&ProcessGroup>,
 ) -> Result<(Tensor, f64)> {
     let (sum, count) = crate::model::uncertainty::laplace_nll(pred, scale, gt);
-    if let Some(g) = group {
-        g.all_reduce_sum(std::slice::from_ref(&count))?;
-    }
-    let loss = sum / count.clamp_min(1.0);
-    let total = loss.detach().copy();
-    if let Some(g) = group {
-        g.all_reduce_sum(std::slice::from_ref(&total))?;
-    }
-    Ok((loss, total.double_value(&[])))
+    normalise_over_group(sum, count, group)
 }
 
 /// Where a run keeps its files.
