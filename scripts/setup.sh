@@ -20,6 +20,12 @@ if ! .venv/bin/python -c "import torch, sys; sys.exit(torch.__version__.split('+
     .venv/bin/pip install --quiet --upgrade pip
     .venv/bin/pip install --quiet "torch==$TORCH_VERSION"
 fi
+# An independent MCAP / ROS 2 implementation for the bag tests (tests/bag.rs): Foxglove's
+# Python `mcap` and `mcap-ros2-support`, and PyYAML for camera_info files.
+if ! .venv/bin/python -c "import mcap_ros2.writer, mcap_ros2.reader, yaml" 2>/dev/null; then
+    echo "setup: installing mcap, mcap-ros2-support and pyyaml into .venv (bag tests)"
+    .venv/bin/pip install --quiet "mcap==1.6.0" "mcap-ros2-support==0.6.0" "pyyaml==6.*"
+fi
 # NCCL's c10d header includes CUDA's runtime headers, whose crt/ part is a package of its own.
 if [ ! -f .venv/lib/python*/site-packages/nvidia/cu13/include/crt/host_config.h ] 2>/dev/null \
     && CUDA_RT=$(.venv/bin/pip show nvidia-cuda-runtime 2>/dev/null | sed -n 's/^Version: //p') \

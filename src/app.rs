@@ -584,6 +584,33 @@ pub fn train_command(
             };
             train(&c, &data, &RunDir(run.to_path_buf()), &opts)
         };
+    if let (None, Some(model)) = (stage, init_model) {
+        // Longer training of a trained network: every tensor from it, a fresh optimizer.
+        let dir = resolve_checkpoint(model)?;
+        let mut c = cfg.clone();
+        let head = c.model.uncertainty;
+        c.model = Completer::read_config(&dir)?;
+        // Its head and calibration fitted the weights it had: the head is left out (train one
+        // afterwards with --stage uncertainty) unless the config asks for it.
+        c.model.calibration = None;
+        c.model.uncertainty = head;
+        if job.progress {
+            eprintln!(
+                "training on from {} on {} -> {}",
+                dir.display(),
+                data.train.dataset.describe(),
+                out.display()
+            );
+        }
+        // Every tensor of the network; a head in the file is left behind when this has none.
+        let trunk = [prefix::CONTEXT, prefix::DEPTH, prefix::FUSION, prefix::MA].map(|p| format!("{p}."));
+        let prefixes: Vec<&str> = if c.model.uncertainty {
+            vec![""]
+        } else {
+            trunk.iter().map(String::as_str).collect()
+        };
+        return run_with(&c, out, vec![(dir, prefixes)], job.allow_partial_init);
+    }
     match stage {
         None => run_one(cfg.model.variant, out, vec![]),
         Some(StageKind::Context) => run_one(Variant::Rgb, out, vec![]),

@@ -1,7 +1,10 @@
-//! Batch completion (`depthfuse complete --input` / `--list` / `--sequence`): every frame of a
-//! dataset, of a list of RGB + sparse PNG pairs, or of a recorded sequence of camera frames and
-//! laser scans, completed into a folder. A frame that cannot be read or
-//! completed is skipped and reported; the others go on.
+//! Batch completion (`depthfuse complete --input` / `--list` / `--sequence` / `--bag`): every
+//! frame of a dataset, of a list of RGB + sparse PNG pairs, of a recorded sequence of camera
+//! frames and laser scans, or of a ROS 2 bag, completed into a folder or (from a bag) into a
+//! bag. A frame that cannot be read or completed is skipped and reported; the others go on.
+//!
+//! It runs as a pipeline of three threads: one reads and decodes frames (and projects scans)
+//! ahead, one runs the network on batches, one encodes and writes the outputs.
 
 use crate::app::PredictorSource;
 use crate::app::UncertaintyOutputs;
@@ -15,6 +18,8 @@ use depthfuse_core::data::{self, Split};
 use depthfuse_core::image::Intrinsics;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::rng::Rng;
+use depthfuse_core::robot::bag::{BagFrames, BagItem, BagOptions, BagWriter, RawMessage};
+use depthfuse_core::robot::ros::{self, CameraInfo, Header, MsgType};
 use depthfuse_core::robot::sequence::{self, Sequence};
 use depthfuse_core::robot::{Occlusion, project_scan};
 use depthfuse_core::viz::{Colormap, colorize, depth_range};
@@ -46,12 +51,58 @@ pub enum Frames {
         /// The largest image-to-scan time difference, seconds.
         max_dt: f64,
     },
+    /// A ROS 2 bag in MCAP ([`depthfuse_core::robot::bag`]): each image with the scan nearest
+    /// in time, projected through the bag's CameraInfo and transforms.
+    Bag {
+        /// The bag.
+        path: PathBuf,
+        /// Topics, tolerance, occlusion test.
+        options: BagOptions,
+    },
+}
+
+/// The topics `complete --bag` writes (beside a copy of the camera's image and calibration and
+/// the bag's `/tf_static`, so a viewer shows the depth over the camera).
+pub mod bag_topics {
+    /// The completed depth, `sensor_msgs/msg/Image` `32FC1` in metres (0 = none).
+    pub const DEPTH: &str = "/depthfuse/depth";
+    /// The projected scan, `32FC1`.
+    pub const SPARSE: &str = "/depthfuse/sparse";
+    /// The standard deviation of the depth, `32FC1` (a model with uncertainty).
+    pub const STD: &str = "/depthfuse/depth_std";
+    /// The camera's calibration beside the depth.
+    pub const CAMERA_INFO: &str = "/depthfuse/camera_info";
 }
 
 /// One frame to complete, or why it could not be read.
 struct Input {
     id: String,
     frame: std::result::Result<Frame, String>,
+    /// From a bag: what its outputs are stamped with, and the messages copied beside them.
+    bag: Option<Box<BagMeta>>,
+}
+
+/// A bag frame's header, calibration and image message.
+struct BagMeta {
+    header: Header,
+    camera_info: CameraInfo,
+    image: RawMessage,
+}
+
+/// What the reader yields, in order.
+enum Item {
+    /// A frame.
+    Frame(Input),
+    /// A message to copy into the output bag as it is (`/tf_static`).
+    Copy(RawMessage),
+    /// The input ended early (a damaged bag): what was read before is completed.
+    Damaged(String),
+}
+
+/// Frames from a source, streamed, with their count when known.
+struct Stream<'a> {
+    total: Option<u64>,
+    items: Box<dyn Iterator<Item = Item> + Send + 'a>,
 }
 
 /// A frame read for completion: image, sparse depth, the camera's intrinsics when known.
@@ -70,12 +121,60 @@ pub struct BatchSummary {
     pub seconds: f64,
     /// Completed frames per second.
     pub frames_per_s: f64,
+    /// Where the input was damaged or ended early (a truncated bag), when it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_error: Option<String>,
 }
 
+/// A frame source read by index: the ids and a reader.
+type Indexed<'a> = (Vec<String>, Box<dyn Fn(usize) -> Input + Send + 'a>);
+
 impl Frames {
-    /// The frame ids and a reader for frame `i`.
-    fn open(&self) -> Result<(Vec<String>, Box<dyn Fn(usize) -> Input + '_>)> {
+    /// The frames, streamed.
+    fn open(&self) -> Result<Stream<'_>> {
+        if let Frames::Bag { path, options } = self {
+            let frames = BagFrames::open(path, options.clone())?;
+            let total = frames.image_count;
+            let items = frames.map(|item| match item {
+                Ok(BagItem::Frame(f)) => {
+                    let k = f.camera_info.camera().map(|c| c.intrinsics).ok();
+                    Item::Frame(Input {
+                        id: f.id,
+                        frame: Ok((f.rgb, f.sparse, k)),
+                        bag: Some(Box::new(BagMeta {
+                            header: f.header,
+                            camera_info: f.camera_info,
+                            image: f.image,
+                        })),
+                    })
+                }
+                Ok(BagItem::Skipped { id, why }) => Item::Frame(Input {
+                    id,
+                    frame: Err(why),
+                    bag: None,
+                }),
+                Ok(BagItem::Static(m)) => Item::Copy(m),
+                Err(e) => Item::Damaged(e.to_string()),
+            });
+            return Ok(Stream {
+                total,
+                items: Box::new(items),
+            });
+        }
+        let (ids, read) = self.open_indexed()?;
+        if ids.is_empty() {
+            return Err(Error::Invalid("no frames to complete".into()));
+        }
+        Ok(Stream {
+            total: Some(ids.len() as u64),
+            items: Box::new((0..ids.len()).map(move |i| Item::Frame(read(i)))),
+        })
+    }
+
+    /// The frame ids and a reader for frame `i` (every source but a bag).
+    fn open_indexed(&self) -> Result<Indexed<'_>> {
         match self {
+            Frames::Bag { .. } => unreachable!("a bag is streamed"),
             Frames::Dataset {
                 spec,
                 split,
@@ -103,10 +202,12 @@ impl Frames {
                             Ok((id, rgb, sparse, k)) => Input {
                                 id,
                                 frame: Ok((rgb, sparse, Some(k))),
+                                bag: None,
                             },
                             Err(e) => Input {
                                 id: format!("{i:06}"),
                                 frame: Err(e.to_string()),
+                                bag: None,
                             },
                         }
                     }),
@@ -161,6 +262,7 @@ impl Frames {
                         Input {
                             id: ids[i].clone(),
                             frame,
+                            bag: None,
                         }
                     }),
                 ))
@@ -210,6 +312,7 @@ impl Frames {
                         Input {
                             id: ids2[i].clone(),
                             frame,
+                            bag: None,
                         }
                     }),
                 ))
@@ -239,15 +342,80 @@ fn check(rgb: &Rgb, sparse: &DepthMap) -> std::result::Result<(), String> {
     Ok(())
 }
 
-/// Completes every frame of `frames` with `source` into `out` (`ID.png`, 16-bit at value/256
-/// m, and `ID_color.png` with `color`), `batch` frames of one size at a time for a network.
-/// Writes `out/complete.json` and returns it. A shipped model is chosen from the first
-/// readable frame.
+/// Where outputs go: a folder of PNGs, or (from a bag) a bag.
+enum Sink {
+    Folder {
+        dir: PathBuf,
+        color: bool,
+        /// Write `ID_sparse.png` (the input was projected here: kept for checking).
+        sparse: bool,
+    },
+    Bag(Box<BagWriter>),
+}
+
+/// A completed frame on its way to the sink.
+struct Done {
+    id: String,
+    completion: Completion,
+    sparse: DepthMap,
+    bag: Option<Box<BagMeta>>,
+}
+
+impl Sink {
+    fn write(&mut self, d: &Done, max_std: Option<f64>) -> Result<()> {
+        match self {
+            Sink::Folder { dir, color, sparse } => {
+                write_outputs(dir, &d.id, &d.completion, *color, max_std)?;
+                if *sparse {
+                    d.sparse.write_png16(&dir.join(format!("{}_sparse.png", d.id)))?;
+                }
+                Ok(())
+            }
+            Sink::Bag(bag) => {
+                let Some(meta) = &d.bag else {
+                    return Err(Error::Invalid(format!(
+                        "frame {}: only frames of a bag can be written to a bag",
+                        d.id
+                    )));
+                };
+                let ns = meta.header.stamp.nanos();
+                let depth = UncertaintyOutputs { std: None, max_std }.depth(&d.completion);
+                bag.copy(&meta.image)?;
+                let mut info = meta.camera_info.clone();
+                info.header = meta.header.clone();
+                let info = ros::encode_camera_info(&info);
+                bag.write(bag_topics::CAMERA_INFO, MsgType::CameraInfo, ns, &info)?;
+                let image = |m: &DepthMap| ros::encode_image(&ros::Image::from_depth(meta.header.clone(), m));
+                bag.write(bag_topics::DEPTH, MsgType::Image, ns, &image(&depth))?;
+                bag.write(bag_topics::SPARSE, MsgType::Image, ns, &image(&d.sparse))?;
+                if let Some(std) = &d.completion.std {
+                    bag.write(bag_topics::STD, MsgType::Image, ns, &image(std))?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn copy(&mut self, m: &RawMessage) -> Result<()> {
+        match self {
+            Sink::Bag(bag) => Ok(bag.copy(m)?),
+            Sink::Folder { .. } => Ok(()),
+        }
+    }
+}
+
+/// Completes every frame of `frames` with `source` into `out`: a folder (`ID.png`, 16-bit at
+/// value/256 m, `ID_color.png` with `color`, `ID_std.png` for a model with uncertainty,
+/// `ID_sparse.png` for projected scans, and `complete.json`), or for a bag an `OUT.mcap` (the
+/// topics of [`bag_topics`]; the summary in `OUT.json`). Frames of one size go `batch` at a
+/// time through a network. Reading, completing and writing run on three threads. A shipped
+/// model is chosen from the first readable frame.
 ///
 /// # Errors
-/// No frames, an unreadable list or dataset, no readable frame, or a failed write (which stops
-/// the run: a full disk would fail every frame). Frames that fail to read or complete are
-/// skipped and listed in the summary.
+/// No frames, an unreadable list, dataset or bag, no readable frame, or a failed write (which
+/// stops the run: a full disk would fail every frame). Frames that fail to read or complete
+/// are skipped and listed in the summary; a bag damaged part way is completed up to the
+/// damage, which the summary reports.
 #[allow(clippy::too_many_arguments)]
 pub fn complete_many(
     source: &PredictorSource,
@@ -262,104 +430,128 @@ pub fn complete_many(
     progress: bool,
 ) -> Result<BatchSummary> {
     let started = Instant::now();
-    let (ids, read) = frames.open()?;
-    let projected = matches!(frames, Frames::Sequence { .. });
-    if ids.is_empty() {
-        return Err(Error::Invalid("no frames to complete".into()));
-    }
-    std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
-    let bar = progress_bar(progress, ids.len() as u64, "complete");
-    let mut skipped = Vec::new();
-    let mut loaded = None;
-    let mut completed = 0;
-    let mut pending: Vec<(String, Frame)> = Vec::new();
-    let batch = batch.max(1);
-    let flush = |pending: &mut Vec<(String, Frame)>,
-                 loaded: &crate::app::Loaded,
-                 skipped: &mut Vec<(String, String)>|
-     -> Result<usize> {
-        let frames: Vec<FrameRef> = pending
-            .iter()
-            .map(|(_, (rgb, sparse, k))| FrameRef {
-                rgb,
-                sparse,
-                intrinsics: k.as_ref(),
-            })
-            .collect();
-        let one_by_one = |f: &FrameRef| {
-            loaded
-                .predictor()
-                .predict_frame(f)
-                .map_err(|e| e.to_string())
-        };
-        let results: Vec<std::result::Result<Completion, String>> = match loaded.network() {
-            Some(c) if frames.len() > 1 => match c.complete(&frames) {
-                Ok(v) => v.into_iter().map(Ok).collect(),
-                // Frames of one size but other cameras: one at a time.
-                Err(_) => frames.iter().map(one_by_one).collect(),
-            },
-            _ => frames.iter().map(one_by_one).collect(),
-        };
-        let mut done = 0;
-        for ((id, (_, sparse, _)), result) in pending.iter().zip(results) {
-            match result {
-                Ok(completion) => {
-                    write_outputs(out, id, &completion, color, max_std)?;
-                    if projected {
-                        // A sequence's sparse input was projected here: keep it for checking.
-                        sparse.write_png16(&out.join(format!("{id}_sparse.png")))?;
-                    }
-                    done += 1;
-                }
-                Err(e) => skipped.push((id.clone(), e)),
-            }
-        }
-        bar.inc(pending.len() as u64);
-        pending.clear();
-        Ok(done)
-    };
-    for i in 0..ids.len() {
-        let input = read(i);
-        let (rgb, sparse, k) = match input
-            .frame
-            .and_then(|(r, s, k)| check(&r, &s).map(|()| (r, s, k)))
-        {
-            Ok(f) => f,
-            Err(e) => {
-                skipped.push((input.id, e));
-                bar.inc(1);
-                continue;
-            }
-        };
-        if loaded.is_none() {
-            let l = source.load(device, precision, scale, Some(&sparse))?;
-            UncertaintyOutputs { std: None, max_std }.check(&l.predictor())?;
-            bar.println(format!("model: {}", l.predictor().name()));
-            loaded = Some(l);
-        }
-        let l = loaded.as_ref().expect("loaded above");
-        if pending
-            .first()
-            .is_some_and(|(_, (r, _, _))| (r.width, r.height) != (rgb.width, rgb.height))
-        {
-            completed += flush(&mut pending, l, &mut skipped)?;
-        }
-        pending.push((input.id, (rgb, sparse, k)));
-        if pending.len() == batch {
-            completed += flush(&mut pending, l, &mut skipped)?;
-        }
-    }
-    if let Some(l) = &loaded {
-        completed += flush(&mut pending, l, &mut skipped)?;
-    }
-    bar.finish_and_clear();
-    let Some(loaded) = loaded else {
+    let to_bag = out.extension().is_some_and(|e| e == "mcap");
+    if to_bag && !matches!(frames, Frames::Bag { .. }) {
         return Err(Error::Invalid(format!(
-            "none of the {} frames could be read: {}",
-            ids.len(),
-            skipped
-                .first()
-                .map_or(String::new(), |(id, e)| format!("{id}: {e}"))
+            "--out {}: only a bag (--bag) completes into a bag; give a folder",
+            out.display()
+        )));
+    }
+    let stream = frames.open()?;
+    if !to_bag {
+        std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
+    }
+    let summary_path = summary_path(out);
+    let mut sink = if to_bag {
+        Sink::Bag(Box::new(BagWriter::create(out)?))
+    } else {
+        Sink::Folder {
+            dir: out.to_path_buf(),
+            color,
+            sparse: matches!(frames, Frames::Sequence { .. } | Frames::Bag { .. }),
+        }
+    };
+    let bar = match stream.total {
+        Some(n) => progress_bar(progress, n, "complete"),
+        None => crate::ui::spinner(progress, "complete"),
+    };
+    let batch = batch.max(1);
+    let mut skipped = Vec::new();
+    let mut input_error = None;
+    let mut loaded: Option<crate::app::Loaded> = None;
+    let mut completed = 0;
+    // Reader -> here (network) -> writer, each a bounded queue: the reader decodes the next
+    // frames while the network runs, the writer encodes the last ones.
+    let (read_tx, read_rx) = std::sync::mpsc::sync_channel::<Item>(2 * batch);
+    let (write_tx, write_rx) = std::sync::mpsc::sync_channel::<WriteJob>(2 * batch);
+    let outcome: Result<()> = std::thread::scope(|scope| {
+        let items = stream.items;
+        scope.spawn(move || {
+            for item in items {
+                if read_tx.send(item).is_err() {
+                    break;
+                }
+            }
+        });
+        let writer = scope.spawn(move || -> Result<Sink> {
+            for job in write_rx {
+                match job {
+                    WriteJob::Frame(d) => sink.write(&d, max_std)?,
+                    WriteJob::Copy(m) => sink.copy(&m)?,
+                }
+            }
+            Ok(sink)
+        });
+        let mut pending: Vec<Input> = Vec::new();
+        let run = || -> Result<()> {
+            for item in read_rx {
+                let input = match item {
+                    Item::Frame(input) => input,
+                    Item::Copy(m) => {
+                        if write_tx.send(WriteJob::Copy(m)).is_err() {
+                            return Ok(());
+                        }
+                        continue;
+                    }
+                    Item::Damaged(e) => {
+                        input_error = Some(e);
+                        continue;
+                    }
+                };
+                let frame = input
+                    .frame
+                    .as_ref()
+                    .map_err(Clone::clone)
+                    .and_then(|(r, s, _)| check(r, s));
+                if let Err(e) = frame {
+                    skipped.push((input.id, e));
+                    bar.inc(1);
+                    continue;
+                }
+                if loaded.is_none() {
+                    let sparse = &input.frame.as_ref().expect("checked").1;
+                    let l = source.load(device, precision, scale, Some(sparse))?;
+                    UncertaintyOutputs { std: None, max_std }.check(&l.predictor())?;
+                    bar.println(format!("model: {}", l.predictor().name()));
+                    loaded = Some(l);
+                }
+                let l = loaded.as_ref().expect("loaded above");
+                let size = |i: &Input| i.frame.as_ref().map(|(r, _, _)| (r.width, r.height)).ok();
+                if pending.first().is_some_and(|p| size(p) != size(&input)) {
+                    completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar);
+                }
+                pending.push(input);
+                if pending.len() == batch {
+                    completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar);
+                }
+            }
+            if let Some(l) = &loaded {
+                completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar);
+            }
+            Ok(())
+        };
+        let ran = run();
+        drop(write_tx);
+        let sink = writer.join().expect("the writer thread does not panic")?;
+        ran?;
+        if let Sink::Bag(bag) = sink {
+            if completed > 0 {
+                bag.finish()?;
+            }
+        }
+        Ok(())
+    });
+    bar.finish_and_clear();
+    outcome?;
+    let Some(loaded) = loaded else {
+        let first = skipped
+            .first()
+            .map(|(id, e)| format!("{id}: {e}"))
+            .or(input_error.clone())
+            .unwrap_or_else(|| "no frames".into());
+        return Err(Error::Invalid(format!(
+            "none of the {} frames could be read: {first}",
+            skipped.len()
         )));
     };
     let seconds = started.elapsed().as_secs_f64();
@@ -369,12 +561,86 @@ pub fn complete_many(
         skipped,
         seconds,
         frames_per_s: completed as f64 / seconds.max(1e-9),
+        input_error,
     };
     write_atomic(
-        &out.join("complete.json"),
+        &summary_path,
         &serde_json::to_vec_pretty(&summary).expect("summary serialises"),
     )?;
     Ok(summary)
+}
+
+/// Where [`complete_many`] writes its summary: `OUT/complete.json`, or `OUT.json` beside an
+/// output bag `OUT.mcap`.
+pub fn summary_path(out: &Path) -> PathBuf {
+    if out.extension().is_some_and(|e| e == "mcap") {
+        out.with_extension("json")
+    } else {
+        out.join("complete.json")
+    }
+}
+
+/// Work for the writer thread.
+enum WriteJob {
+    Frame(Box<Done>),
+    Copy(RawMessage),
+}
+
+/// Completes the pending frames (one size) as one batch and hands them to the writer; frames
+/// that fail are listed in `skipped`. Returns how many were completed.
+fn flush(
+    pending: &mut Vec<Input>,
+    loaded: &crate::app::Loaded,
+    skipped: &mut Vec<(String, String)>,
+    write_tx: &std::sync::mpsc::SyncSender<WriteJob>,
+    bar: &indicatif::ProgressBar,
+) -> usize {
+    let inputs: Vec<Input> = std::mem::take(pending);
+    let frames: Vec<FrameRef> = inputs
+        .iter()
+        .filter_map(|i| i.frame.as_ref().ok())
+        .map(|(rgb, sparse, k)| FrameRef {
+            rgb,
+            sparse,
+            intrinsics: k.as_ref(),
+        })
+        .collect();
+    let one_by_one = |f: &FrameRef| {
+        loaded
+            .predictor()
+            .predict_frame(f)
+            .map_err(|e| e.to_string())
+    };
+    let results: Vec<std::result::Result<Completion, String>> = match loaded.network() {
+        Some(c) if frames.len() > 1 => match c.complete(&frames) {
+            Ok(v) => v.into_iter().map(Ok).collect(),
+            // Frames of one size but other cameras: one at a time.
+            Err(_) => frames.iter().map(one_by_one).collect(),
+        },
+        _ => frames.iter().map(one_by_one).collect(),
+    };
+    drop(frames);
+    let mut done = 0;
+    for (input, result) in inputs.into_iter().zip(results) {
+        bar.inc(1);
+        match (result, input.frame) {
+            (Ok(completion), Ok((_, sparse, _))) => {
+                let job = WriteJob::Frame(Box::new(Done {
+                    id: input.id,
+                    completion,
+                    sparse,
+                    bag: input.bag,
+                }));
+                if write_tx.send(job).is_err() {
+                    // The writer stopped on an error, which the caller reports.
+                    break;
+                }
+                done += 1;
+            }
+            (Err(e), _) | (_, Err(e)) => skipped.push((input.id, e)),
+        }
+    }
+    done
 }
 
 /// `ID.png` (thresholded under `max_std`), `ID_std.png` from a model with uncertainty, and

@@ -141,6 +141,14 @@ struct SynthArgs {
     /// OUT/laser_to_camera.yaml (the input of `complete --sequence` and `project`).
     #[arg(long, conflicts_with = "stats")]
     sequence: bool,
+    /// Write a ROS 2 bag (MCAP) to OUT instead: a camera panning in one scene, --count frames
+    /// at 30 Hz on /camera/image_raw with /camera/camera_info, the planar LIDAR on /scan at
+    /// --lidar-hz on its own clock, the mounts on /tf_static, the true depth on /synth/depth.
+    #[arg(long, conflicts_with_all = ["stats", "sequence"])]
+    bag: bool,
+    /// With --bag: the LIDAR's rate, Hz.
+    #[arg(long, default_value_t = 15.0, requires = "bag")]
+    lidar_hz: f64,
 }
 
 #[derive(Args)]
@@ -194,8 +202,9 @@ struct TrainArgs {
     /// Run (or checkpoint) whose depth network initialises --stage fusion.
     #[arg(long)]
     init_depth: Option<PathBuf>,
-    /// The trained model (shipped name, run or checkpoint) whose uncertainty head --stage
-    /// uncertainty trains.
+    /// A trained model (shipped name, run or checkpoint): without --stage, training goes on
+    /// from all its weights (its network config; a fresh optimizer); with --stage uncertainty,
+    /// its head trains alone.
     #[arg(long)]
     init: Option<PathBuf>,
     /// Let --init-context / --init-depth copy only the tensors that fit this network (names and
@@ -281,7 +290,7 @@ struct CompleteArgs {
     #[arg(long, value_parser = parse_baseline)]
     model: Option<Baseline>,
     /// Camera image (PNG) of the one frame to complete.
-    #[arg(long, required_unless_present_any = ["input", "list", "sequence"], conflicts_with_all = ["input", "list", "sequence"], requires = "sparse")]
+    #[arg(long, required_unless_present_any = ["input", "list", "sequence", "bag"], conflicts_with_all = ["input", "list", "sequence", "bag"], requires = "sparse")]
     rgb: Option<PathBuf>,
     /// Sparse depth of that frame, 16-bit PNG at value/256 m, 0 = none.
     #[arg(long, requires = "rgb")]
@@ -298,7 +307,23 @@ struct CompleteArgs {
     /// laser_to_camera.yaml): each image with the scan nearest in time (--max-dt), projected.
     #[arg(long, conflicts_with_all = ["input", "list"])]
     sequence: Option<PathBuf>,
-    /// With --sequence: the largest image-to-scan time difference, seconds.
+    /// Batch mode: a ROS 2 bag (MCAP): each image with the scan nearest in time (--max-dt),
+    /// projected through the bag's CameraInfo and /tf_static; into a bag (--out OUT.mcap: the
+    /// depth as sensor_msgs/Image 32FC1 on /depthfuse/depth, with /depthfuse/sparse,
+    /// /depthfuse/depth_std and /depthfuse/camera_info) or a folder of PNGs.
+    #[arg(long, conflicts_with_all = ["input", "list", "sequence"])]
+    bag: Option<PathBuf>,
+    /// With --bag: the camera topic (sensor_msgs/Image or CompressedImage) [default: the bag's
+    /// one colour image topic].
+    #[arg(long, requires = "bag")]
+    image_topic: Option<String>,
+    /// With --bag: the sensor_msgs/LaserScan topic [default: the bag's one].
+    #[arg(long, requires = "bag")]
+    scan_topic: Option<String>,
+    /// With --bag: the sensor_msgs/CameraInfo topic [default: the one beside the image topic].
+    #[arg(long, requires = "bag")]
+    camera_info_topic: Option<String>,
+    /// With --sequence or --bag: the largest image-to-scan time difference, seconds.
     #[arg(long, default_value_t = 0.05)]
     max_dt: f64,
     /// With --input: the split.
@@ -331,7 +356,7 @@ struct CompleteArgs {
     /// One frame: also write the per-pixel standard deviation of the depth here (PNG16,
     /// value/256 m; with --color also NAME_color.png). Batch mode writes ID_std.png for a model
     /// with uncertainty anyway.
-    #[arg(long, conflicts_with_all = ["input", "list", "sequence"])]
+    #[arg(long, conflicts_with_all = ["input", "list", "sequence", "bag"])]
     uncertainty: Option<PathBuf>,
     /// Write 0 (no depth) wherever the standard deviation exceeds M metres: only depth you can
     /// trust (a model with uncertainty).
@@ -513,6 +538,22 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(spec) = &a.lidar {
                 cfg.lidar = depthfuse::core::lidar::LidarSpec::parse(spec).context("--lidar")?;
             }
+            if a.bag {
+                let b = depthfuse::core::robot::bag::write_synthetic(
+                    &cfg,
+                    a.count as f64 / 30.0,
+                    a.lidar_hz,
+                    &a.out,
+                )?;
+                println!(
+                    "wrote a ROS 2 bag of {} frames ({h}x{w}, 30 Hz) and {} scans ({} Hz) to {}",
+                    b.images,
+                    b.scans,
+                    a.lidar_hz,
+                    a.out.display()
+                );
+                return Ok(());
+            }
             if a.sequence {
                 let n = depthfuse::core::robot::sequence::write_synthetic(&cfg, a.count, &a.out)?;
                 println!(
@@ -583,6 +624,18 @@ fn run(cli: Cli) -> Result<()> {
                 (None, None) => app::PredictorSource::Shipped,
             };
             let frames = match (&a.input, &a.list) {
+                _ if a.bag.is_some() => Some(depthfuse::complete::Frames::Bag {
+                    path: a.bag.clone().expect("checked"),
+                    options: depthfuse::core::robot::bag::BagOptions {
+                        topics: depthfuse::core::robot::bag::TopicRequest {
+                            image: a.image_topic.clone(),
+                            scan: a.scan_topic.clone(),
+                            camera_info: a.camera_info_topic.clone(),
+                        },
+                        max_dt: a.max_dt,
+                        ..Default::default()
+                    },
+                }),
                 _ if a.sequence.is_some() => Some(depthfuse::complete::Frames::Sequence {
                     dir: a.sequence.clone().expect("checked"),
                     max_dt: a.max_dt,
@@ -625,12 +678,15 @@ fn run(cli: Cli) -> Result<()> {
                 for (id, why) in &s.skipped {
                     eprintln!("skipped {id}: {why}");
                 }
+                if let Some(e) = &s.input_error {
+                    bail!("{e} ({} frames read before it were completed)", s.completed);
+                }
                 if !s.skipped.is_empty() {
                     bail!(
                         "{} of {} frames skipped (listed in {})",
                         s.skipped.len(),
                         s.skipped.len() + s.completed,
-                        a.out.join("complete.json").display()
+                        depthfuse::complete::summary_path(&a.out).display()
                     );
                 }
                 return Ok(());
@@ -964,8 +1020,8 @@ fn train(a: TrainArgs) -> Result<()> {
     if stage.is_none() && (a.init_context.is_some() || a.init_depth.is_some()) {
         bail!("--init-context / --init-depth only apply to --stage fusion");
     }
-    if stage != Some(app::StageKind::Uncertainty) && a.init.is_some() {
-        bail!("--init only applies to --stage uncertainty");
+    if stage.is_some() && stage != Some(app::StageKind::Uncertainty) && a.init.is_some() {
+        bail!("--init applies to a plain run (training on from a model) or --stage uncertainty");
     }
     let summary = app::train_command(
         &cfg,

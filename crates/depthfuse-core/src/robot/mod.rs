@@ -8,6 +8,8 @@
 //! transform maps laser points into the optical frame: `p_camera = R p_laser + t` (what ROS's
 //! tf gives for parent = the camera's optical frame, child = the laser).
 
+pub mod bag;
+pub mod ros;
 pub mod sequence;
 pub mod yaml;
 
@@ -333,6 +335,37 @@ impl Transform {
         let q = vector("rotation", &["x", "y", "z", "w"])?;
         Transform::new([t[0], t[1], t[2]], [q[0], q[1], q[2], q[3]])
             .map_err(|e| Error::format(path, e.to_string()))
+    }
+
+    /// `self` after `other`: the transform `p -> self.apply(other.apply(p))` (for poses,
+    /// `A_in_B.compose(C_in_A)` is `C_in_B`).
+    pub fn compose(&self, other: &Transform) -> Transform {
+        let [x1, y1, z1, w1] = self.rotation;
+        let [x2, y2, z2, w2] = other.rotation;
+        let q = [
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ];
+        Transform {
+            translation: self.apply(other.translation),
+            rotation: q,
+        }
+    }
+
+    /// The inverse: `p_child = R^T (p_parent - t)`.
+    pub fn inverse(&self) -> Transform {
+        let [x, y, z, w] = self.rotation;
+        let r = Transform {
+            translation: [0.0; 3],
+            rotation: [-x, -y, -z, w],
+        };
+        let t = r.apply(self.translation);
+        Transform {
+            translation: [-t[0], -t[1], -t[2]],
+            rotation: r.rotation,
+        }
     }
 
     /// `R p + t`.

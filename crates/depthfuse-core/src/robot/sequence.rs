@@ -110,30 +110,7 @@ pub fn nearest(stamps: &[f64], t: f64) -> (usize, f64) {
 /// An invalid config, a LIDAR that is not one full-turn plane, or a failed write.
 pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path) -> Result<usize> {
     use crate::lidar::{self, DepthMapCaster};
-    cfg.validate()?;
-    let [plane] = &cfg.lidar.planes[..] else {
-        return Err(Error::Invalid(
-            "a synthetic sequence needs a LIDAR of one plane".into(),
-        ));
-    };
-    let n = plane.beam_count();
-    let res = f64::from(plane.resolution_deg);
-    if plane.fov_deg < 360.0 || (90.0 / res).fract() != 0.0 {
-        return Err(Error::Invalid(format!(
-            "a synthetic sequence needs a full-turn plane with a step dividing 90 deg (fov {}, res {res})",
-            plane.fov_deg
-        )));
-    }
-    // Simulator beam j points at -180 + j res degrees (+ = right); as a LaserScan (+ = left)
-    // that is angle 180 - j res: angle_min = pi, increment = -res.
-    let dir = |j: usize| plane.beam_direction(j % n).map(f64::from);
-    let (fwd, left) = (dir((180.0 / res) as usize), dir((90.0 / res) as usize));
-    let up = [
-        fwd[1] * left[2] - fwd[2] * left[1],
-        fwd[2] * left[0] - fwd[0] * left[2],
-        fwd[0] * left[1] - fwd[1] * left[0],
-    ];
-    let rotation = quaternion_of([fwd, left, up]);
+    let mount = LaserMount::of(cfg)?;
     let images = out.join(IMAGES);
     std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
     let mut scans = String::new();
@@ -148,26 +125,7 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
             &caster,
             &mut crate::Rng::fork(cfg.seed, i as u64),
         );
-        let mut ranges = vec![f32::INFINITY; n];
-        let beams: Vec<[f64; 3]> = (0..n).map(dir).collect();
-        for p in &points {
-            let d: [f64; 3] = std::array::from_fn(|k| f64::from(p[k] - plane.offset[k]));
-            let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            let dot = |b: &[f64; 3]| b[0] * d[0] + b[1] * d[1] + b[2] * d[2];
-            let j = (0..n)
-                .max_by(|a, b| dot(&beams[*a]).total_cmp(&dot(&beams[*b])))
-                .unwrap_or(0);
-            ranges[j] = r as f32;
-        }
-        let scan = LaserScan {
-            stamp: ((stamp + 0.013) * 1e3).round() / 1e3,
-            angle_min: std::f64::consts::PI,
-            angle_increment: -res.to_radians(),
-            range_min: 0.05,
-            range_max: f64::from(plane.max_range),
-            ranges,
-            intensities: Vec::new(),
-        };
+        let scan = mount.scan(&points, ((stamp + 0.013) * 1e3).round() / 1e3);
         let mut line = serde_json::to_value(&scan).expect("a scan serialises");
         // JSON has no infinity: no return is null.
         if let Some(r) = line.get_mut("ranges").and_then(|r| r.as_array_mut()) {
@@ -190,13 +148,81 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
         cfg.width, cfg.height, k.fx, k.cx, k.fy, k.cy
     );
     crate::image::write_atomic(&out.join(CAMERA_INFO), camera_info.as_bytes())?;
-    let o = plane.offset;
+    let (o, rotation) = (mount.pose.translation, mount.pose.rotation);
     let tf = format!(
         "# p_camera = R p_laser + t: the laser's pose in the camera's optical frame\ntranslation: [{}, {}, {}]\nrotation: [{}, {}, {}, {}]\n",
         o[0], o[1], o[2], rotation[0], rotation[1], rotation[2], rotation[3]
     );
     crate::image::write_atomic(&out.join(LASER_TO_CAMERA), tf.as_bytes())?;
     Ok(count)
+}
+
+/// A simulated planar LIDAR as a ROS laser: its pose in the camera's optical frame and its
+/// beams, so the simulator's points become `LaserScan` ranges.
+pub(crate) struct LaserMount {
+    /// The laser's pose in the optical frame (`p_camera = R p_laser + t`).
+    pub pose: Transform,
+    plane: crate::lidar::ScanPlane,
+    beams: Vec<[f64; 3]>,
+}
+
+impl LaserMount {
+    /// The mount of `cfg`'s LIDAR, which must be one full-turn plane (as both presets are).
+    pub fn of(cfg: &crate::synth::SynthConfig) -> Result<LaserMount> {
+        cfg.validate()?;
+        let [plane] = &cfg.lidar.planes[..] else {
+            return Err(Error::Invalid(
+                "a synthetic recording needs a LIDAR of one plane".into(),
+            ));
+        };
+        let n = plane.beam_count();
+        let res = f64::from(plane.resolution_deg);
+        if plane.fov_deg < 360.0 || (90.0 / res).fract() != 0.0 {
+            return Err(Error::Invalid(format!(
+                "a synthetic recording needs a full-turn plane with a step dividing 90 deg (fov {}, res {res})",
+                plane.fov_deg
+            )));
+        }
+        // Simulator beam j points at -180 + j res degrees (+ = right); as a LaserScan (+ = left)
+        // that is angle 180 - j res: angle_min = pi, increment = -res.
+        let dir = |j: usize| plane.beam_direction(j % n).map(f64::from);
+        let (fwd, left) = (dir((180.0 / res) as usize), dir((90.0 / res) as usize));
+        let up = [
+            fwd[1] * left[2] - fwd[2] * left[1],
+            fwd[2] * left[0] - fwd[0] * left[2],
+            fwd[0] * left[1] - fwd[1] * left[0],
+        ];
+        let pose = Transform::new(plane.offset.map(f64::from), quaternion_of([fwd, left, up]))?;
+        Ok(LaserMount {
+            pose,
+            plane: plane.clone(),
+            beams: (0..n).map(dir).collect(),
+        })
+    }
+
+    /// The scan at `stamp` of the simulator's points (camera frame): each point's range on the
+    /// beam it lies on, infinity where no point came back.
+    pub fn scan(&self, points: &[[f32; 3]], stamp: f64) -> LaserScan {
+        let mut ranges = vec![f32::INFINITY; self.beams.len()];
+        for p in points {
+            let d: [f64; 3] = std::array::from_fn(|k| f64::from(p[k] - self.plane.offset[k]));
+            let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let dot = |b: &[f64; 3]| b[0] * d[0] + b[1] * d[1] + b[2] * d[2];
+            let j = (0..self.beams.len())
+                .max_by(|a, b| dot(&self.beams[*a]).total_cmp(&dot(&self.beams[*b])))
+                .unwrap_or(0);
+            ranges[j] = r as f32;
+        }
+        LaserScan {
+            stamp,
+            angle_min: std::f64::consts::PI,
+            angle_increment: -f64::from(self.plane.resolution_deg).to_radians(),
+            range_min: 0.05,
+            range_max: f64::from(self.plane.max_range),
+            ranges,
+            intensities: Vec::new(),
+        }
+    }
 }
 
 /// The unit quaternion (x, y, z, w) of the rotation whose matrix has `columns`.

@@ -202,6 +202,11 @@ impl SynthConfig {
     }
 
     /// The scene of frame `index` (shared by the views of its scene).
+    /// The scene frame `index` is seen in (a synthetic recording moves through it).
+    pub(crate) fn scene_of(&self, index: usize) -> Scene {
+        self.scene(index).0
+    }
+
     fn scene(&self, index: usize) -> (Scene, Layout) {
         let scene_no = (index / FRAMES_PER_SCENE) as u64;
         let mut rng = Rng::fork(self.seed, 2 * scene_no);
