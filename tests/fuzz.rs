@@ -23,7 +23,7 @@ fn every_reader_survives_a_short_fuzz_round() {
     };
     let report = run(&opts, &|_| {}).unwrap();
     eprintln!("{}", report.table());
-    assert_eq!(report.targets.len(), 16);
+    assert_eq!(report.targets.len(), 18);
     for t in &report.targets {
         assert_eq!(
             t.first_seed_rejected, None,

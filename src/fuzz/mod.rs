@@ -41,6 +41,9 @@ pub struct Target {
     /// Reads the input written under the folder. `Err` is a finding: a value that fails the
     /// target's checks, or an error that does not name the input.
     pub check: fn(&Path) -> std::result::Result<Verdict, String>,
+    /// A single allocation larger than this is a finding ([`ALLOC_LIMIT`] but for a reader whose
+    /// library reserves more; the target says why).
+    pub alloc_limit: usize,
 }
 
 /// A single allocation larger than this is a finding: no input of a few kilobytes needs it
@@ -329,7 +332,7 @@ fn try_one(target: &Target, input: &Input, work: &Path, tr: &mut TargetReport) -
     problem
         .or_else(|| (seconds > SLOW_SECONDS).then(|| format!("took {seconds:.1} s")))
         .or_else(|| {
-            (INSTALLED.load(Ordering::Relaxed) == 1 && peak > ALLOC_LIMIT)
+            (INSTALLED.load(Ordering::Relaxed) == 1 && peak > target.alloc_limit)
                 .then(|| format!("allocated {peak} bytes at once"))
         })
 }

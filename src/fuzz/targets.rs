@@ -29,81 +29,109 @@ pub fn all(seeds: &Path) -> Result<Vec<Target>> {
             name: "png8",
             seeds: png_seeds(::image::ColorType::Rgb8),
             check: check_png8,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "png16",
             seeds: png_seeds(::image::ColorType::L16),
             check: check_png16,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "nyu-h5",
             seeds: h5_seeds(&seeds.join("h5"))?,
             check: check_nyu,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "kitti-tree",
             seeds: vec![kitti_tree(&seeds.join("kitti"))?],
             check: check_kitti,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "kitti-selection",
             seeds: vec![kitti_selection(&seeds.join("selection"))?],
             check: check_kitti_selection,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "folder",
             seeds: vec![folder_seed(&seeds.join("folder"))?],
             check: check_folder,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "intrinsics-txt",
             seeds: text_seeds(INTRINSICS_SEEDS),
             check: check_intrinsics,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "scans-jsonl",
             seeds: text_seeds(SCAN_SEEDS),
             check: check_scans,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "camera-info-yaml",
             seeds: text_seeds(CAMERA_INFO_SEEDS),
             check: check_camera_info,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "transform-yaml",
             seeds: text_seeds(TRANSFORM_SEEDS),
             check: check_transform,
+            alloc_limit: super::ALLOC_LIMIT,
+        },
+        Target {
+            name: "mcap-bag",
+            seeds: vec![bag_seed(&seeds.join("bag"))?],
+            check: check_bag,
+            alloc_limit: BAG_ALLOC_LIMIT,
+        },
+        Target {
+            name: "ros2-cdr",
+            seeds: cdr_seeds(),
+            check: check_cdr,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "kitti-calib",
             seeds: text_seeds(&[CALIB]),
             check: check_calib,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "sparsifier-spec",
             seeds: text_seeds(SPARSIFIER_SEEDS),
             check: check_sparsifier,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "lidar-spec",
             seeds: text_seeds(LIDAR_SEEDS),
             check: check_lidar,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "train-toml",
             seeds: toml_seeds(),
             check: check_train_toml,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "model-config-json",
             seeds: config_seeds(),
             check: check_model_config,
+            alloc_limit: super::ALLOC_LIMIT,
         },
         Target {
             name: "checkpoint",
             seeds: vec![checkpoint_seed(&seeds.join("checkpoint"))?],
             check: check_checkpoint,
+            alloc_limit: super::ALLOC_LIMIT,
         },
     ])
 }
@@ -623,6 +651,172 @@ fn check_transform(dir: &Path) -> Check {
         }
         Err(e) => rejected(e, dir),
     }
+}
+
+// ---- ROS 2 bags ----
+
+/// The `mcap` crate (0.26) reserves a string's declared length (up to 4 GiB, a u32) before
+/// reading it, even when its record is far shorter: virtual memory, never written (the read
+/// stops at the record's end), so harmless under Linux's overcommit, and not ours to change.
+/// Everything larger than that is still a finding.
+const BAG_ALLOC_LIMIT: usize = (4 << 30) + (64 << 20);
+
+/// A small bag as a camera and a laser record it: tf, two frames with CameraInfo and scans, one
+/// image raw and one compressed (PNG), uncompressed chunks so mutations reach the records.
+fn bag_seed(dir: &Path) -> Result<Input> {
+    use depthfuse_core::robot::bag::BagWriter;
+    use depthfuse_core::robot::ros::{self, CameraInfo, Header, LaserScanMsg, MsgType, Stamp};
+    use depthfuse_core::robot::{LaserScan, Transform};
+    std::fs::create_dir_all(dir).map_err(|e| depthfuse_core::Error::io(dir, e))?;
+    let path = dir.join("input.mcap");
+    let mut bag = BagWriter::with_compression(&path, false)?;
+    let header = |t: f64, f: &str| Header {
+        stamp: Stamp::from_secs(t),
+        frame_id: f.into(),
+    };
+    let tf = ros::TransformStamped {
+        header: header(0.0, "cam"),
+        child_frame_id: "laser".into(),
+        transform: Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5])?,
+    };
+    bag.write("/tf_static", MsgType::TfMessage, 0, &ros::encode_tf_message(&[tf]))?;
+    let k = Intrinsics {
+        fx: 10.0,
+        fy: 10.0,
+        cx: 3.5,
+        cy: 2.5,
+    };
+    let rgb = Rgb::zeros(8, 6);
+    for (i, t) in [1.0, 1.1].into_iter().enumerate() {
+        let ns = (t * 1e9) as u64;
+        let info = CameraInfo::pinhole(header(t, "cam"), 8, 6, &k);
+        bag.write("/cam/camera_info", MsgType::CameraInfo, ns, &ros::encode_camera_info(&info))?;
+        if i == 0 {
+            let img = ros::Image::from_rgb(header(t, "cam"), &rgb);
+            bag.write("/cam/image_raw", MsgType::Image, ns, &ros::encode_image(&img))?;
+        } else {
+            let mut png = std::io::Cursor::new(Vec::new());
+            ::image::RgbImage::new(8, 6)
+                .write_to(&mut png, ::image::ImageFormat::Png)
+                .map_err(|e| depthfuse_core::Error::Invalid(e.to_string()))?;
+            let c = ros::CompressedImage {
+                header: header(t, "cam"),
+                format: "png".into(),
+                data: png.into_inner(),
+            };
+            bag.write("/cam/image_raw/compressed", MsgType::CompressedImage, ns, &ros::encode_compressed_image(&c))?;
+        }
+        let scan = LaserScanMsg {
+            header: header(t + 0.01, "laser"),
+            scan: LaserScan {
+                stamp: t + 0.01,
+                angle_min: -0.5,
+                angle_increment: 0.05,
+                range_min: 0.1,
+                range_max: 10.0,
+                ranges: vec![2.0; 20],
+                intensities: vec![],
+            },
+        };
+        bag.write("/scan", MsgType::LaserScan, ns + 10_000_000, &ros::encode_laser_scan(&scan))?;
+    }
+    bag.finish()?;
+    read_tree(dir)
+}
+
+/// A bag read to the end: errors name the file, frames hold sizes that agree and finite depths.
+fn check_bag(dir: &Path) -> Check {
+    use depthfuse_core::robot::bag::{BagFrames, BagItem, BagOptions, TopicRequest};
+    let path = dir.join("input.mcap");
+    let options = BagOptions {
+        topics: TopicRequest {
+            image: Some("/cam/image_raw".into()),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let frames = match BagFrames::open(&path, options) {
+        Ok(f) => f,
+        Err(e) => return rejected(e, dir),
+    };
+    let mut verdict = Verdict::Accepted;
+    for item in frames {
+        match item {
+            Ok(BagItem::Frame(f)) => {
+                check_rgb(&f.rgb)?;
+                check_depth(&f.sparse)?;
+                if (f.sparse.width, f.sparse.height) != (f.rgb.width, f.rgb.height) {
+                    return Err("a frame's scan and image differ in size".into());
+                }
+            }
+            Ok(_) => {}
+            Err(e) => verdict = rejected(e, dir)?,
+        }
+    }
+    Ok(verdict)
+}
+
+fn cdr_seeds() -> Vec<Input> {
+    use depthfuse_core::robot::ros::{self, Header};
+    let h = Header {
+        stamp: ros::Stamp { sec: 5, nanosec: 7 },
+        frame_id: "cam".into(),
+    };
+    let k = Intrinsics {
+        fx: 10.0,
+        fy: 10.0,
+        cx: 3.5,
+        cy: 2.5,
+    };
+    [
+        ros::encode_image(&ros::Image::from_rgb(h.clone(), &Rgb::zeros(4, 3))),
+        ros::encode_camera_info(&ros::CameraInfo::pinhole(h.clone(), 4, 3, &k)),
+        ros::encode_tf_message(&[ros::TransformStamped {
+            header: h.clone(),
+            child_frame_id: "laser".into(),
+            transform: depthfuse_core::robot::Transform::IDENTITY,
+        }]),
+    ]
+    .into_iter()
+    .map(|b| one("input.bin", b))
+    .collect()
+}
+
+/// The bytes as each message type: any may refuse them, none may panic or hand on bad values.
+fn check_cdr(dir: &Path) -> Check {
+    use depthfuse_core::robot::ros;
+    let b = std::fs::read(dir.join("input.bin")).map_err(|e| e.to_string())?;
+    let mut accepted = false;
+    if let Ok(img) = ros::decode_image(&b) {
+        accepted = true;
+        if let Ok(rgb) = img.to_rgb() {
+            check_rgb(&rgb)?;
+        }
+        if let Ok(d) = img.to_depth() {
+            check_depth(&d)?;
+        }
+    }
+    if let Ok(info) = ros::decode_camera_info(&b) {
+        accepted = true;
+        if let Ok(c) = info.camera() {
+            check_intrinsics_value(&c.intrinsics)?;
+        }
+    }
+    if let Ok(tf) = ros::decode_tf_message(&b) {
+        accepted = true;
+        for t in tf {
+            if t.transform.apply([1.0, 2.0, 3.0]).iter().any(|v| !v.is_finite()) {
+                return Err(format!("transform {t:?} is not finite"));
+            }
+        }
+    }
+    accepted |= ros::decode_laser_scan(&b).is_ok();
+    accepted |= ros::decode_compressed_image(&b).is_ok_and(|c| c.to_rgb().is_ok());
+    Ok(if accepted {
+        Verdict::Accepted
+    } else {
+        Verdict::Rejected("no message type reads it".into())
+    })
 }
 
 fn check_calib(dir: &Path) -> Check {

@@ -19,6 +19,10 @@ use std::path::{Path, PathBuf};
 /// The default largest time between an image and its scan, seconds.
 pub const DEFAULT_MAX_DT: f64 = 0.05;
 
+/// The largest record read (a chunk, or one message: an 8K rgb8 image is 100 MB): a corrupt
+/// length beyond it is an error, not an allocation of that size (found by the fuzzer).
+pub const RECORD_LIMIT: usize = 256 << 20;
+
 /// A channel of a bag.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ChannelInfo {
@@ -67,8 +71,13 @@ mod mcap_summary {
 
     /// The summary, or None for a bag without one or whose end is damaged.
     pub fn read_summary<R: Read + Seek>(file: &mut R) -> Option<mcap::Summary> {
-        use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
-        let mut reader = SummaryReader::new();
+        use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+        let size = file.seek(SeekFrom::End(0)).ok()?;
+        let mut reader = SummaryReader::new_with_options(
+            SummaryReaderOptions::default()
+                .with_file_size(size)
+                .with_record_length_limit(super::RECORD_LIMIT),
+        );
         while let Some(event) = reader.next_event() {
             match event.ok()? {
                 SummaryReadEvent::ReadRequest(need) => {
@@ -368,7 +377,10 @@ impl BagFrames {
         file.rewind().map_err(|e| Error::io(path, e))?;
         Ok(BagFrames {
             path: path.to_path_buf(),
-            messages: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file)),
+            messages: mcap::io::MessageReader::new_with_options(
+                BufReader::with_capacity(1 << 20, file),
+                mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
+            ),
             options,
             topics,
             roles: HashMap::new(),
@@ -740,9 +752,18 @@ impl BagWriter {
     /// # Errors
     /// A file that cannot be created.
     pub fn create(path: &Path) -> Result<BagWriter> {
+        BagWriter::with_compression(path, true)
+    }
+
+    /// [`BagWriter::create`], with zstd chunks or uncompressed ones.
+    ///
+    /// # Errors
+    /// A file that cannot be created.
+    pub fn with_compression(path: &Path, zstd: bool) -> Result<BagWriter> {
         let tmp = crate::image::temp_sibling(path)?;
         let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let writer = mcap::WriteOptions::new()
+            .compression(zstd.then_some(mcap::Compression::Zstd))
             .profile("ros2")
             .library(concat!("depthfuse ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
