@@ -435,7 +435,45 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
             columns(&inner, 1)
         );
     }
+    bag_table(&dir, device, precisions)?;
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// A ROS 2 bag completed into a bag, as `complete --bag IN.mcap --out OUT.mcap` runs it: the
+/// pipeline of reading (decode, pair, project), the network (with its standard deviation) and
+/// writing, at 640x480 with the shipped indoor model.
+fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Result<()> {
+    use crate::complete::{Frames, complete_many};
+    const FRAMES: usize = 60;
+    let input = dir.join("room.mcap");
+    let cfg = SynthConfig::new(SceneKind::Indoor, 640, 480, 3);
+    depthfuse_core::robot::bag::write_synthetic(&cfg, FRAMES as f64 / 30.0, 15.0, &input)?;
+    let (h, rule) = header("frames/s", precisions);
+    println!("
+## ROS 2 bag to bag, 640x480, {FRAMES} frames at 30 Hz with a 15 Hz LIDAR (`complete --bag`, shipped indoor, one run)");
+    println!("| stage |{h}");
+    println!("|---|{rule}");
+    let mut fps = Vec::new();
+    for &p in precisions {
+        let summary = complete_many(
+            &crate::app::PredictorSource::Checkpoint("indoor".into()),
+            &Frames::Bag {
+                path: input.clone(),
+                options: Default::default(),
+            },
+            &dir.join("out.mcap"),
+            false,
+            4,
+            device,
+            p,
+            crate::scale::ScaleRule::Auto,
+            None,
+            false,
+        )?;
+        fps.push(summary.frames_per_s);
+    }
+    println!("| read, project, complete (depth + std), write |{}", columns(&fps, 1));
     Ok(())
 }
 

@@ -967,6 +967,36 @@ pub fn write_synthetic(
     })
 }
 
+/// Every message on `topic` of a bag (of a type depthfuse knows), in file order: for checks
+/// and pictures of a bag `complete --bag` wrote.
+///
+/// # Errors
+/// An unreadable or damaged bag, or a topic of a type depthfuse does not know.
+pub fn read_topic(path: &Path, topic: &str) -> Result<Vec<RawMessage>> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let reader = mcap::io::MessageReader::new_with_options(
+        BufReader::new(file),
+        mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
+    );
+    let mut out = Vec::new();
+    for m in reader {
+        let m = m.map_err(|e| Error::format(path, e.to_string()))?;
+        if m.channel.topic != topic {
+            continue;
+        }
+        let kind = kind_of(&m.channel).ok_or_else(|| {
+            Error::format(path, format!("topic {topic}: a message type depthfuse does not read"))
+        })?;
+        out.push(RawMessage {
+            topic: topic.to_string(),
+            kind,
+            log_time: m.log_time,
+            data: m.data.into_owned(),
+        });
+    }
+    Ok(out)
+}
+
 /// Reads a whole bag's frames into memory (tests and small bags): the frames, the skipped
 /// images, and the first error.
 pub fn read_all(path: &Path, options: BagOptions) -> Result<(Vec<BagFrame>, Vec<(String, String)>, Option<Error>)> {
