@@ -518,15 +518,22 @@ pub fn complete_many(
                 let l = loaded.as_ref().expect("loaded above");
                 let size = |i: &Input| i.frame.as_ref().map(|(r, _, _)| (r.width, r.height)).ok();
                 if pending.first().is_some_and(|p| size(p) != size(&input)) {
-                    completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar);
+                    // None: the writer stopped on an error, which the join below reports.
+                    let Some(n) = flush(&mut pending, l, &mut skipped, &write_tx, &bar) else {
+                        return Ok(());
+                    };
+                    completed += n;
                 }
                 pending.push(input);
                 if pending.len() == batch {
-                    completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar);
+                    let Some(n) = flush(&mut pending, l, &mut skipped, &write_tx, &bar) else {
+                        return Ok(());
+                    };
+                    completed += n;
                 }
             }
             if let Some(l) = &loaded {
-                completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar);
+                completed += flush(&mut pending, l, &mut skipped, &write_tx, &bar).unwrap_or(0);
             }
             Ok(())
         };
@@ -587,14 +594,15 @@ enum WriteJob {
 }
 
 /// Completes the pending frames (one size) as one batch and hands them to the writer; frames
-/// that fail are listed in `skipped`. Returns how many were completed.
+/// that fail are listed in `skipped`. Returns how many were completed, or None when the writer
+/// has stopped (on an error).
 fn flush(
     pending: &mut Vec<Input>,
     loaded: &crate::app::Loaded,
     skipped: &mut Vec<(String, String)>,
     write_tx: &std::sync::mpsc::SyncSender<WriteJob>,
     bar: &indicatif::ProgressBar,
-) -> usize {
+) -> Option<usize> {
     let inputs: Vec<Input> = std::mem::take(pending);
     let frames: Vec<FrameRef> = inputs
         .iter()
@@ -631,16 +639,13 @@ fn flush(
                     sparse,
                     bag: input.bag,
                 }));
-                if write_tx.send(job).is_err() {
-                    // The writer stopped on an error, which the caller reports.
-                    break;
-                }
+                write_tx.send(job).ok()?;
                 done += 1;
             }
             (Err(e), _) | (_, Err(e)) => skipped.push((input.id, e)),
         }
     }
-    done
+    Some(done)
 }
 
 /// `ID.png` (thresholded under `max_std`), `ID_std.png` from a model with uncertainty, and

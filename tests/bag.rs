@@ -277,4 +277,12 @@ fn bad_bags_fail_with_one_line_naming_the_file_and_topic_and_keep_completed_fram
         let last = e.lines().last().unwrap();
         assert!(last.starts_with("error: none of the") && last.contains(want), "{flag}: {last}");
     }
+    // Into a bag: nothing completed, so no bag and no temporary file is left.
+    assert!(!complete("bad--no-tf.mcap", "none.mcap", &[]).status.success());
+    let left: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("none"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
 }

@@ -741,9 +741,11 @@ impl Iterator for BagFrames {
 pub struct BagWriter {
     path: PathBuf,
     tmp: PathBuf,
-    writer: mcap::Writer<BufWriter<std::fs::File>>,
+    /// Some until [`BagWriter::finish`].
+    writer: Option<mcap::Writer<BufWriter<std::fs::File>>>,
     schemas: HashMap<&'static str, u16>,
     channels: HashMap<String, u16>,
+    finished: bool,
 }
 
 impl BagWriter {
@@ -771,9 +773,10 @@ impl BagWriter {
         Ok(BagWriter {
             path: path.to_path_buf(),
             tmp,
-            writer,
+            writer: Some(writer),
             schemas: HashMap::new(),
             channels: HashMap::new(),
+            finished: false,
         })
     }
 
@@ -782,29 +785,28 @@ impl BagWriter {
     /// # Errors
     /// A failed write.
     pub fn write(&mut self, topic: &str, kind: MsgType, log_time: u64, data: &[u8]) -> Result<()> {
+        let writer = self.writer.as_mut().expect("open until finished");
         let channel = match self.channels.get(topic) {
             Some(c) => *c,
             None => {
                 let schema = match self.schemas.get(kind.name()) {
                     Some(s) => *s,
                     None => {
-                        let s = self
-                            .writer
+                        let s = writer
                             .add_schema(kind.name(), "ros2msg", kind.definition().as_bytes())
                             .map_err(|e| Error::format(&self.path, e.to_string()))?;
                         self.schemas.insert(kind.name(), s);
                         s
                     }
                 };
-                let c = self
-                    .writer
+                let c = writer
                     .add_channel(schema, topic, "cdr", &BTreeMap::new())
                     .map_err(|e| Error::format(&self.path, e.to_string()))?;
                 self.channels.insert(topic.to_string(), c);
                 c
             }
         };
-        self.writer
+        writer
             .write_to_known_channel(
                 &mcap::records::MessageHeader {
                     channel_id: channel,
@@ -830,11 +832,29 @@ impl BagWriter {
     /// # Errors
     /// A failed write or rename.
     pub fn finish(mut self) -> Result<()> {
-        self.writer
+        let mut writer = self.writer.take().expect("open until finished");
+        writer
             .finish()
             .map_err(|e| Error::format(&self.path, e.to_string()))?;
-        drop(self.writer);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+        writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| Error::format(&self.path, e.to_string()))?
+            .sync_all()
+            .map_err(|e| Error::io(&self.tmp, e))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        self.finished = true;
+        Ok(())
+    }
+}
+
+impl Drop for BagWriter {
+    /// A bag never finished (an error, or nothing to write) leaves no temporary file behind.
+    fn drop(&mut self) {
+        if !self.finished {
+            drop(self.writer.take());
+            let _ = std::fs::remove_file(&self.tmp);
+        }
     }
 }
 
