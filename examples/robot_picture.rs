@@ -52,21 +52,39 @@ fn main() -> Result<()> {
     for i in [0, depth.len() / 2] {
         let stamp = depth[i].header.stamp;
         let at = |v: &[ros::Image]| -> Result<DepthMap> {
-            let m = v.iter().find(|m| m.header.stamp == stamp).context("a topic misses a frame")?;
+            let m = v
+                .iter()
+                .find(|m| m.header.stamp == stamp)
+                .context("a topic misses a frame")?;
             Ok(m.to_depth()?)
         };
         let (d, s) = (at(&depth)?, at(&sparse)?);
-        let rgb = &camera.iter().find(|(h, _)| h.stamp == stamp).context("no camera image")?.1;
+        let rgb = &camera
+            .iter()
+            .find(|(h, _)| h.stamp == stamp)
+            .context("no camera image")?
+            .1;
         let (lo, hi) = depth_range(&[&d]);
         let t = format!("{:.3} s", stamp.secs());
         let mut row = vec![
             Tile::from_rgb(rgb, format!("camera {t}")),
-            Tile::new(rgb.width, rgb.height, overlay_points(rgb, &s, lo, hi, Colormap::Turbo)?, "scan projected")?,
+            Tile::new(
+                rgb.width,
+                rgb.height,
+                overlay_points(rgb, &s, lo, hi, Colormap::Turbo)?,
+                "scan projected",
+            )?,
             Tile::from_depth(&d, lo, hi, Colormap::Turbo, "completed depth (32FC1)"),
         ];
         if !std.is_empty() {
             let sd = at(&std)?;
-            row.push(Tile::from_depth(&sd, 0.0, depth_range(&[&sd]).1, Colormap::Viridis, "std (m)"));
+            row.push(Tile::from_depth(
+                &sd,
+                0.0,
+                depth_range(&[&sd]).1,
+                Colormap::Viridis,
+                "std (m)",
+            ));
         }
         rows.push(row);
     }

@@ -6,12 +6,13 @@ scripts/setup.sh), not depthfuse's own MCAP or CDR code, so a bug in one side ca
 itself in the other.
 
   bag_tool.py write SEQ_DIR OUT.mcap [--compressed] [--no-tf] [--inf-scans] [--info-width W]
-      [--chunk-size BYTES]
+      [--chunk-size BYTES] [--lz4]
       a depthfuse sequence folder (images/STAMP.png, scans.jsonl, camera_info.yaml,
       laser_to_camera.yaml) as a ROS 2 bag: /camera/image_raw (sensor_msgs/msg/Image rgb8, or
       /camera/image_raw/compressed png with --compressed), /camera/camera_info, /scan and
       /tf_static (camera_optical -> laser). For error tests: --no-tf leaves out the transform,
       --inf-scans writes every range as inf, --info-width gives CameraInfo another width.
+      Chunks are zstd-compressed (the library's default), or lz4 with --lz4.
   bag_tool.py read IN.mcap OUT_DIR
       every message of IN.mcap on a /depthfuse/ topic into OUT_DIR: index.json (topic, schema,
       encoding, frame_id, stamp, size, log time) and one .f32 file of little-endian floats each.
@@ -25,6 +26,7 @@ import zlib
 
 import yaml
 from mcap_ros2.reader import read_ros2_messages
+from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer
 
 HEADER = "builtin_interfaces/Time stamp\nstring frame_id\n"
@@ -122,7 +124,8 @@ def stamp_of(t):
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def write(seq, out, compressed, no_tf=False, inf_scans=False, info_width=None, chunk_size=1 << 20):
+def write(seq, out, compressed, no_tf=False, inf_scans=False, info_width=None, chunk_size=1 << 20,
+          lz4=False):
     cam = yaml.safe_load(open(os.path.join(seq, "camera_info.yaml")))
     tf = yaml.safe_load(open(os.path.join(seq, "laser_to_camera.yaml")))
     scans = [json.loads(l) for l in open(os.path.join(seq, "scans.jsonl")) if l.strip()]
@@ -133,7 +136,8 @@ def write(seq, out, compressed, no_tf=False, inf_scans=False, info_width=None, c
     events = [(t, "image", n) for t, n in images] + [(s["stamp"], "scan", s) for s in scans]
     events.sort(key=lambda e: e[0])
     with open(out, "wb") as f:
-        w = Writer(f, chunk_size=chunk_size)
+        w = Writer(f, chunk_size=chunk_size,
+                   compression=CompressionType.LZ4 if lz4 else CompressionType.ZSTD)
         schemas = {name: w.register_msgdef(name, text) for name, text in SCHEMAS.items()}
         t0 = events[0][0]
         tr, q = tf["translation"], tf["rotation"]
@@ -219,7 +223,7 @@ if __name__ == "__main__":
         width = int(flags[flags.index("--info-width") + 1]) if "--info-width" in flags else None
         chunk = int(flags[flags.index("--chunk-size") + 1]) if "--chunk-size" in flags else 1 << 20
         write(sys.argv[2], sys.argv[3], "--compressed" in flags, "--no-tf" in flags,
-              "--inf-scans" in flags, width, chunk)
+              "--inf-scans" in flags, width, chunk, "--lz4" in flags)
     elif len(sys.argv) == 4 and sys.argv[1] == "read":
         read(sys.argv[2], sys.argv[3])
     else:

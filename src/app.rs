@@ -603,7 +603,8 @@ pub fn train_command(
             );
         }
         // Every tensor of the network; a head in the file is left behind when this has none.
-        let trunk = [prefix::CONTEXT, prefix::DEPTH, prefix::FUSION, prefix::MA].map(|p| format!("{p}."));
+        let trunk =
+            [prefix::CONTEXT, prefix::DEPTH, prefix::FUSION, prefix::MA].map(|p| format!("{p}."));
         let prefixes: Vec<&str> = if c.model.uncertainty {
             vec![""]
         } else {

@@ -473,7 +473,10 @@ fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Re
         )?;
         fps.push(summary.frames_per_s);
     }
-    println!("| read, project, complete (depth + std), write |{}", columns(&fps, 1));
+    println!(
+        "| read, project, complete (depth + std), write |{}",
+        columns(&fps, 1)
+    );
     Ok(())
 }
 

@@ -367,7 +367,8 @@ impl Sink {
             Sink::Folder { dir, color, sparse } => {
                 write_outputs(dir, &d.id, &d.completion, *color, max_std)?;
                 if *sparse {
-                    d.sparse.write_png16(&dir.join(format!("{}_sparse.png", d.id)))?;
+                    d.sparse
+                        .write_png16(&dir.join(format!("{}_sparse.png", d.id)))?;
                 }
                 Ok(())
             }
@@ -385,7 +386,9 @@ impl Sink {
                 info.header = meta.header.clone();
                 let info = ros::encode_camera_info(&info);
                 bag.write(bag_topics::CAMERA_INFO, MsgType::CameraInfo, ns, &info)?;
-                let image = |m: &DepthMap| ros::encode_image(&ros::Image::from_depth(meta.header.clone(), m));
+                let image = |m: &DepthMap| {
+                    ros::encode_image(&ros::Image::from_depth(meta.header.clone(), m))
+                };
                 bag.write(bag_topics::DEPTH, MsgType::Image, ns, &image(&depth))?;
                 bag.write(bag_topics::SPARSE, MsgType::Image, ns, &image(&d.sparse))?;
                 if let Some(std) = &d.completion.std {

@@ -1381,8 +1381,11 @@ fn two_gloo_ranks_stay_identical_and_equal_one_process_on_both_batches() {
         .zip(log_steps(&d.join("two")))
     {
         assert_eq!(*s1, s2);
+        // fp32 sums in another order (two batches of 2 against one of 4) drift apart a little
+        // over the steps; how much depends on the CPU's kernels (1.4e-5 at step 5 on an AMD
+        // EPYC, under 1e-5 elsewhere).
         assert!(
-            (l1 - l2).abs() <= 1e-5 * l1.abs(),
+            (l1 - l2).abs() <= 5e-5 * l1.abs(),
             "step {s1}: loss {l1} vs {l2}"
         );
     }
@@ -2042,4 +2045,45 @@ fn the_uncertainty_stage_trains_the_head_alone_then_calibrates_evaluates_and_com
         ],
     );
     assert!(e.contains("--max-std -1"), "{e}");
+}
+
+#[test]
+fn train_init_trains_on_from_every_tensor_of_a_model_with_its_network() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    assert!(
+        tiny_train(d, "base", &["--prior", "nearest"])
+            .status
+            .success()
+    );
+    // No --prior here: the network (prior included) is the model's.
+    let out = run(
+        d,
+        &train_args(&TINY, "more", &["--epochs", "1", "--init", "base"]),
+    );
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("training on from") && err.contains("base"),
+        "{err}"
+    );
+    let copied: usize = err
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("initialised ")?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or(0);
+    assert!(copied > 10, "{err}");
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("more/last/config.json")).unwrap()).unwrap();
+    assert_eq!(config["prior"], "nearest", "{config}");
+    let e = fails(
+        d,
+        &train_args(&TINY, "x", &["--init", "base", "--stage", "fusion"]),
+    );
+    assert!(e.contains("--init applies to"), "{e}");
 }

@@ -326,3 +326,45 @@ fn nan_gradients_are_detected_and_nan_input_depth_is_masked() {
         ds.describe()
     );
 }
+
+/// Found by the fuzzer (mcap-bag): in an uncompressed chunk, a record longer than what is left
+/// of its chunk made the mcap crate's reader subtract with overflow (a panic in debug builds).
+/// It is reported as damage naming the file.
+#[test]
+fn a_record_longer_than_its_uncompressed_chunk_is_damage_not_a_panic() {
+    use depthfuse::core::robot::bag::{BagWriter, read_topic};
+    use depthfuse::core::robot::ros::{self, Header, MsgType, Stamp};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("chunk.mcap");
+    let mut bag = BagWriter::with_compression(&path, false).unwrap();
+    let header = Header {
+        stamp: Stamp { sec: 1, nanosec: 0 },
+        frame_id: "cam".into(),
+    };
+    let img = ros::Image::from_rgb(header, &depthfuse::core::Rgb::zeros(4, 3));
+    bag.write(
+        "/cam/image_raw",
+        MsgType::Image,
+        1,
+        &ros::encode_image(&img),
+    )
+    .unwrap();
+    bag.finish().unwrap();
+    let mut bytes = std::fs::read(&path).unwrap();
+    // The message record inside the chunk (opcode 0x05, u64 length, u16 channel, u32 sequence,
+    // u64 log time = 1): its length made far longer than the chunk.
+    let u64_at = |b: &[u8], i: usize| u64::from_le_bytes(b[i..i + 8].try_into().unwrap());
+    let at = (8..bytes.len() - 40)
+        .find(|&i| {
+            bytes[i] == 0x05
+                && (50..4096).contains(&u64_at(&bytes, i + 1))
+                && u64_at(&bytes, i + 15) == 1
+        })
+        .expect("a message record");
+    // Past the chunk's end but inside the file.
+    let len = (bytes.len() - at - 9 - 16) as u64;
+    bytes[at + 1..at + 9].copy_from_slice(&len.to_le_bytes());
+    std::fs::write(&path, &bytes).unwrap();
+    let e = read_topic(&path, "/cam/image_raw").unwrap_err().to_string();
+    assert!(e.contains("chunk.mcap"), "{e}");
+}

@@ -679,7 +679,12 @@ fn bag_seed(dir: &Path) -> Result<Input> {
         child_frame_id: "laser".into(),
         transform: Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5])?,
     };
-    bag.write("/tf_static", MsgType::TfMessage, 0, &ros::encode_tf_message(&[tf]))?;
+    bag.write(
+        "/tf_static",
+        MsgType::TfMessage,
+        0,
+        &ros::encode_tf_message(&[tf]),
+    )?;
     let k = Intrinsics {
         fx: 10.0,
         fy: 10.0,
@@ -690,10 +695,20 @@ fn bag_seed(dir: &Path) -> Result<Input> {
     for (i, t) in [1.0, 1.1].into_iter().enumerate() {
         let ns = (t * 1e9) as u64;
         let info = CameraInfo::pinhole(header(t, "cam"), 8, 6, &k);
-        bag.write("/cam/camera_info", MsgType::CameraInfo, ns, &ros::encode_camera_info(&info))?;
+        bag.write(
+            "/cam/camera_info",
+            MsgType::CameraInfo,
+            ns,
+            &ros::encode_camera_info(&info),
+        )?;
         if i == 0 {
             let img = ros::Image::from_rgb(header(t, "cam"), &rgb);
-            bag.write("/cam/image_raw", MsgType::Image, ns, &ros::encode_image(&img))?;
+            bag.write(
+                "/cam/image_raw",
+                MsgType::Image,
+                ns,
+                &ros::encode_image(&img),
+            )?;
         } else {
             let mut png = std::io::Cursor::new(Vec::new());
             ::image::RgbImage::new(8, 6)
@@ -704,7 +719,12 @@ fn bag_seed(dir: &Path) -> Result<Input> {
                 format: "png".into(),
                 data: png.into_inner(),
             };
-            bag.write("/cam/image_raw/compressed", MsgType::CompressedImage, ns, &ros::encode_compressed_image(&c))?;
+            bag.write(
+                "/cam/image_raw/compressed",
+                MsgType::CompressedImage,
+                ns,
+                &ros::encode_compressed_image(&c),
+            )?;
         }
         let scan = LaserScanMsg {
             header: header(t + 0.01, "laser"),
@@ -718,7 +738,12 @@ fn bag_seed(dir: &Path) -> Result<Input> {
                 intensities: vec![],
             },
         };
-        bag.write("/scan", MsgType::LaserScan, ns + 10_000_000, &ros::encode_laser_scan(&scan))?;
+        bag.write(
+            "/scan",
+            MsgType::LaserScan,
+            ns + 10_000_000,
+            &ros::encode_laser_scan(&scan),
+        )?;
     }
     bag.finish()?;
     read_tree(dir)
@@ -805,7 +830,11 @@ fn check_cdr(dir: &Path) -> Check {
     if let Ok(tf) = ros::decode_tf_message(&b) {
         accepted = true;
         for t in tf {
-            if t.transform.apply([1.0, 2.0, 3.0]).iter().any(|v| !v.is_finite()) {
+            if t.transform
+                .apply([1.0, 2.0, 3.0])
+                .iter()
+                .any(|v| !v.is_finite())
+            {
                 return Err(format!("transform {t:?} is not finite"));
             }
         }

@@ -8,7 +8,9 @@
 //! (`/ns/camera_info` for `/ns/image_raw`), and every `tf2_msgs/msg/TFMessage` topic for the
 //! transforms between the laser's and the camera's frames.
 
-use super::ros::{self, CameraInfo, Header, LaserScanMsg, MsgType, Stamp, TfTree, TransformStamped};
+use super::ros::{
+    self, CameraInfo, Header, LaserScanMsg, MsgType, Stamp, TfTree, TransformStamped,
+};
 use super::{Occlusion, ProjectionStats, project_scan};
 use crate::error::{Error, Result};
 use crate::image::{DepthMap, Rgb};
@@ -59,7 +61,10 @@ pub fn channels(path: &Path) -> Result<Option<Vec<ChannelInfo>>> {
             topic: c.topic.clone(),
             schema: c.schema.as_ref().map_or(String::new(), |s| s.name.clone()),
             kind: kind_of(c),
-            messages: summary.stats.as_ref().map(|_| counts.get(&c.id).copied().unwrap_or(0)),
+            messages: summary
+                .stats
+                .as_ref()
+                .map(|_| counts.get(&c.id).copied().unwrap_or(0)),
         })
         .collect();
     out.sort_by(|a, b| a.topic.cmp(&b.topic));
@@ -71,7 +76,9 @@ mod mcap_summary {
 
     /// The summary, or None for a bag without one or whose end is damaged.
     pub fn read_summary<R: Read + Seek>(file: &mut R) -> Option<mcap::Summary> {
-        use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+        use mcap::sans_io::summary_reader::{
+            SummaryReadEvent, SummaryReader, SummaryReaderOptions,
+        };
         let size = file.seek(SeekFrom::End(0)).ok()?;
         let mut reader = SummaryReader::new_with_options(
             SummaryReaderOptions::default()
@@ -153,8 +160,16 @@ impl Topics {
                         path,
                         format!(
                             "topic {topic} carries {}, not {role} ({})",
-                            if c.schema.is_empty() { "no schema" } else { &c.schema },
-                            kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" or ")
+                            if c.schema.is_empty() {
+                                "no schema"
+                            } else {
+                                &c.schema
+                            },
+                            kinds
+                                .iter()
+                                .map(|k| k.name())
+                                .collect::<Vec<_>>()
+                                .join(" or ")
                         ),
                     )),
                 };
@@ -186,7 +201,11 @@ impl Topics {
                             format!(
                                 "several {} topics ({}): choose one with --{}-topic",
                                 kind.name(),
-                                found.iter().map(|c| c.topic.as_str()).collect::<Vec<_>>().join(", "),
+                                found
+                                    .iter()
+                                    .map(|c| c.topic.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", "),
                                 role.replace(' ', "-")
                             ),
                         ));
@@ -197,7 +216,11 @@ impl Topics {
                 path,
                 format!(
                     "no {role} topic ({}) in the bag (it has: {})",
-                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" or "),
+                    kinds
+                        .iter()
+                        .map(|k| k.name())
+                        .collect::<Vec<_>>()
+                        .join(" or "),
                     listing()
                 ),
             ))
@@ -369,7 +392,10 @@ impl BagFrames {
             Some(_) => {
                 let chans = channels(path)?.unwrap_or_default();
                 let t = Topics::choose(path, &chans, &options.topics)?;
-                let count = chans.iter().find(|c| c.topic == t.image).and_then(|c| c.messages);
+                let count = chans
+                    .iter()
+                    .find(|c| c.topic == t.image)
+                    .and_then(|c| c.messages);
                 (Some(t), count)
             }
             None => (None, None),
@@ -379,7 +405,8 @@ impl BagFrames {
             path: path.to_path_buf(),
             messages: mcap::io::MessageReader::new_with_options(
                 BufReader::with_capacity(1 << 20, file),
-                mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
+                mcap::sans_io::LinearReaderOptions::default()
+                    .with_record_length_limit(RECORD_LIMIT),
             ),
             options,
             topics,
@@ -410,7 +437,11 @@ impl BagFrames {
             self.bad(format!(
                 "topic {} carries {}, not {role}",
                 c.topic,
-                if schema.is_empty() { "no schema" } else { &schema }
+                if schema.is_empty() {
+                    "no schema"
+                } else {
+                    &schema
+                }
             ))
         };
         let req = &self.options.topics;
@@ -479,9 +510,10 @@ impl BagFrames {
         };
         chosen
             .or_else(|| {
-                self.roles.iter().find(|(_, r)| **r == role).and_then(|(id, _)| {
-                    self.messages.get_channel(*id).map(|c| c.topic.clone())
-                })
+                self.roles
+                    .iter()
+                    .find(|(_, r)| **r == role)
+                    .and_then(|(id, _)| self.messages.get_channel(*id).map(|c| c.topic.clone()))
             })
             .unwrap_or_else(|| "(none)".into())
     }
@@ -517,8 +549,8 @@ impl BagFrames {
                 Err(e) => return Err(self.bad(format!("{topic}: {e}"))),
             },
             Role::Tf { copy } => {
-                let transforms: Vec<TransformStamped> = ros::decode_tf_message(&data)
-                    .map_err(|e| self.bad(format!("{topic}: {e}")))?;
+                let transforms: Vec<TransformStamped> =
+                    ros::decode_tf_message(&data).map_err(|e| self.bad(format!("{topic}: {e}")))?;
                 transforms.iter().for_each(|t| self.tf.add(t));
                 if copy {
                     self.out.push_back(Ok(BagItem::Static(RawMessage {
@@ -569,11 +601,8 @@ impl BagFrames {
             self.out.push_back(Ok(item));
         }
         // Scans older than any later image could use.
-        let horizon = self
-            .pending
-            .front()
-            .map_or(self.latest_scan, |p| p.stamp)
-            - self.options.max_dt;
+        let horizon =
+            self.pending.front().map_or(self.latest_scan, |p| p.stamp) - self.options.max_dt;
         while self.scans.len() > 1 && self.scans[1].scan.stamp < horizon {
             self.scans.pop_front();
         }
@@ -659,7 +688,12 @@ impl BagFrames {
                 }
             ));
         };
-        match project_scan(&scan.scan, &camera, &laser_to_camera, self.options.occlusion) {
+        match project_scan(
+            &scan.scan,
+            &camera,
+            &laser_to_camera,
+            self.options.occlusion,
+        ) {
             Ok((sparse, stats)) => BagItem::Frame(Box::new(BagFrame {
                 id: format!("{}.{:09}", header.stamp.sec, header.stamp.nanosec),
                 header,
@@ -710,7 +744,7 @@ impl Iterator for BagFrames {
             if self.done {
                 return None;
             }
-            match self.messages.next() {
+            match next_message(&mut self.messages) {
                 Some(Ok(m)) => {
                     if let Err(e) = self.take(m) {
                         // A wrong or broken topic: what is paired so far, then the error.
@@ -733,6 +767,18 @@ impl Iterator for BagFrames {
                 }
             }
         }
+    }
+}
+
+/// The next message of a bag, or why there is none. mcap 0.26 can panic on some corrupt
+/// chunks (an integer underflow on a record longer than its uncompressed chunk, found by the
+/// fuzzer): that is caught and reported as damage, never a crash.
+fn next_message<R: Read>(
+    reader: &mut mcap::io::MessageReader<R>,
+) -> Option<std::result::Result<mcap::Message<'static>, String>> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.next())) {
+        Ok(m) => m.map(|r| r.map_err(|e| e.to_string())),
+        Err(_) => Some(Err("the MCAP reader failed on a malformed record".into())),
     }
 }
 
@@ -940,7 +986,12 @@ pub fn write_synthetic(
         },
     ];
     let start_ns = Stamp::from_secs(start).nanos();
-    bag.write(t::TF_STATIC, MsgType::TfMessage, start_ns, &ros::encode_tf_message(&tf))?;
+    bag.write(
+        t::TF_STATIC,
+        MsgType::TfMessage,
+        start_ns,
+        &ros::encode_tf_message(&tf),
+    )?;
     let frames = (seconds * 30.0).round().max(1.0) as usize;
     let scans = ((seconds - 0.011) * lidar_hz).floor().max(0.0) as usize + 1;
     // Both streams in time order, merged.
@@ -952,7 +1003,8 @@ pub fn write_synthetic(
     for (time, is_image, n) in events {
         let stamp = Stamp::from_secs(start + time);
         let camera = pose_at(time);
-        let mut rng = crate::Rng::fork(cfg.seed ^ 0x6261_67, (2 * n + usize::from(is_image)) as u64);
+        let mut rng =
+            crate::Rng::fork(cfg.seed ^ 0x6261_67, (2 * n + usize::from(is_image)) as u64);
         if is_image {
             let view = crate::synth::scene::View { camera, ..view0 };
             let f = scene.render(&view, None, cfg.sensor_noise, &mut rng)?;
@@ -964,7 +1016,12 @@ pub fn write_synthetic(
             let image = ros::Image::from_rgb(header.clone(), &f.rgb);
             bag.write(t::IMAGE, MsgType::Image, ns, &ros::encode_image(&image))?;
             let info = CameraInfo::pinhole(header.clone(), cfg.width, cfg.height, &view.intrinsics);
-            bag.write(t::CAMERA_INFO, MsgType::CameraInfo, ns, &ros::encode_camera_info(&info))?;
+            bag.write(
+                t::CAMERA_INFO,
+                MsgType::CameraInfo,
+                ns,
+                &ros::encode_camera_info(&info),
+            )?;
             let gt = ros::Image::from_depth(header, &f.depth);
             bag.write(t::GROUND_TRUTH, MsgType::Image, ns, &ros::encode_image(&gt))?;
         } else {
@@ -977,7 +1034,12 @@ pub fn write_synthetic(
                 },
                 scan,
             };
-            bag.write(t::SCAN, MsgType::LaserScan, stamp.nanos(), &ros::encode_laser_scan(&msg))?;
+            bag.write(
+                t::SCAN,
+                MsgType::LaserScan,
+                stamp.nanos(),
+                &ros::encode_laser_scan(&msg),
+            )?;
         }
     }
     bag.finish()?;
@@ -999,13 +1061,17 @@ pub fn read_topic(path: &Path, topic: &str) -> Result<Vec<RawMessage>> {
         mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
     );
     let mut out = Vec::new();
-    for m in reader {
-        let m = m.map_err(|e| Error::format(path, e.to_string()))?;
+    let mut reader = reader;
+    while let Some(m) = next_message(&mut reader) {
+        let m = m.map_err(|e| Error::format(path, e))?;
         if m.channel.topic != topic {
             continue;
         }
         let kind = kind_of(&m.channel).ok_or_else(|| {
-            Error::format(path, format!("topic {topic}: a message type depthfuse does not read"))
+            Error::format(
+                path,
+                format!("topic {topic}: a message type depthfuse does not read"),
+            )
         })?;
         out.push(RawMessage {
             topic: topic.to_string(),
@@ -1019,7 +1085,10 @@ pub fn read_topic(path: &Path, topic: &str) -> Result<Vec<RawMessage>> {
 
 /// Reads a whole bag's frames into memory (tests and small bags): the frames, the skipped
 /// images, and the first error.
-pub fn read_all(path: &Path, options: BagOptions) -> Result<(Vec<BagFrame>, Vec<(String, String)>, Option<Error>)> {
+pub fn read_all(
+    path: &Path,
+    options: BagOptions,
+) -> Result<(Vec<BagFrame>, Vec<(String, String)>, Option<Error>)> {
     let mut frames = Vec::new();
     let mut skipped = Vec::new();
     let mut error = None;
@@ -1054,7 +1123,10 @@ mod tests {
         for (kind, hz) in [(SceneKind::Indoor, 15.0), (SceneKind::Outdoor, 40.0)] {
             let (path, _) = synthetic(dir.path(), kind, hz);
             let chans = channels(&path).unwrap().unwrap();
-            let image = chans.iter().find(|c| c.topic == synthetic_topics::IMAGE).unwrap();
+            let image = chans
+                .iter()
+                .find(|c| c.topic == synthetic_topics::IMAGE)
+                .unwrap();
             assert_eq!(image.messages, Some(15));
             // Two Image topics, the camera and the ground-truth depth: the camera is chosen.
             let topics = Topics::choose(&path, &chans, &TopicRequest::default()).unwrap();
@@ -1122,7 +1194,10 @@ mod tests {
         // Not MCAP.
         let junk = dir.path().join("junk.mcap");
         std::fs::write(&junk, b"SQLite format 3\0 and more").unwrap();
-        let e = BagFrames::open(&junk, BagOptions::default()).err().unwrap().to_string();
+        let e = BagFrames::open(&junk, BagOptions::default())
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("junk.mcap") && e.contains("not an MCAP"), "{e}");
         // Wrong types for named topics.
         let scan_as_image = BagOptions {
@@ -1132,8 +1207,14 @@ mod tests {
             },
             ..Default::default()
         };
-        let e = BagFrames::open(&path, scan_as_image).err().unwrap().to_string();
-        assert!(e.contains("/scan") && e.contains("LaserScan") && e.contains("not image"), "{e}");
+        let e = BagFrames::open(&path, scan_as_image)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("/scan") && e.contains("LaserScan") && e.contains("not image"),
+            "{e}"
+        );
         let missing = BagOptions {
             topics: TopicRequest {
                 image: Some("/nope".into()),
@@ -1142,7 +1223,10 @@ mod tests {
             ..Default::default()
         };
         let e = BagFrames::open(&path, missing).err().unwrap().to_string();
-        assert!(e.contains("no topic /nope") && e.contains("/camera/image_raw"), "{e}");
+        assert!(
+            e.contains("no topic /nope") && e.contains("/camera/image_raw"),
+            "{e}"
+        );
         // Truncated: no summary, so the first image topic is taken; the frames before the cut
         // come out, then one error.
         let cut = dir.path().join("cut.mcap");
@@ -1171,7 +1255,10 @@ mod tests {
                 .filter_map(|i| i.err())
                 .map(|e| e.to_string())
                 .collect();
-            assert!(errors.iter().all(|e| e.contains("corrupt.mcap")), "{errors:?}");
+            assert!(
+                errors.iter().all(|e| e.contains("corrupt.mcap")),
+                "{errors:?}"
+            );
         }
     }
 
@@ -1208,10 +1295,28 @@ mod tests {
         // inf. Frame 3 at t=3: a CameraInfo of another size. Frame 4 at t=4: fine.
         let write_frame = |bag: &mut BagWriter, t: f64, w: usize, r: f32| {
             let info = CameraInfo::pinhole(header(t, "cam"), w, 24, &k);
-            bag.write("/cam/camera_info", MsgType::CameraInfo, ns(t), &ros::encode_camera_info(&info)).unwrap();
+            bag.write(
+                "/cam/camera_info",
+                MsgType::CameraInfo,
+                ns(t),
+                &ros::encode_camera_info(&info),
+            )
+            .unwrap();
             let img = ros::Image::from_rgb(header(t, "cam"), &rgb);
-            bag.write("/cam/image_raw", MsgType::Image, ns(t), &ros::encode_image(&img)).unwrap();
-            bag.write("/scan", MsgType::LaserScan, ns(t + 0.01), &ros::encode_laser_scan(&scan(t + 0.01, r))).unwrap();
+            bag.write(
+                "/cam/image_raw",
+                MsgType::Image,
+                ns(t),
+                &ros::encode_image(&img),
+            )
+            .unwrap();
+            bag.write(
+                "/scan",
+                MsgType::LaserScan,
+                ns(t + 0.01),
+                &ros::encode_laser_scan(&scan(t + 0.01, r)),
+            )
+            .unwrap();
         };
         // Frame 1 at t=1 (before the transform, which tf_static latches: it applies); frame 2
         // a scan of all inf; frame 3 a CameraInfo of another size; frame 4 fine.
@@ -1219,9 +1324,16 @@ mod tests {
         let tf = TransformStamped {
             header: header(0.0, "cam"),
             child_frame_id: "laser".into(),
-            transform: crate::robot::Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5]).unwrap(),
+            transform: crate::robot::Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5])
+                .unwrap(),
         };
-        bag.write("/tf_static", MsgType::TfMessage, ns(1.5), &ros::encode_tf_message(&[tf])).unwrap();
+        bag.write(
+            "/tf_static",
+            MsgType::TfMessage,
+            ns(1.5),
+            &ros::encode_tf_message(&[tf]),
+        )
+        .unwrap();
         write_frame(&mut bag, 2.0, 32, f32::INFINITY);
         write_frame(&mut bag, 3.0, 40, 2.0);
         write_frame(&mut bag, 4.0, 32, 2.0);
@@ -1233,8 +1345,18 @@ mod tests {
         assert!((frames[1].scan_dt - 0.01).abs() < 1e-6);
         let why: Vec<&str> = skipped.iter().map(|(_, w)| w.as_str()).collect();
         assert_eq!(why.len(), 2, "{why:?}");
-        assert!(why[0].contains("/scan") && why[0].contains("no valid return"), "{}", why[0]);
-        assert!(why[1].contains("32x24") && why[1].contains("40x24") && why[1].contains("/cam/camera_info"), "{}", why[1]);
+        assert!(
+            why[0].contains("/scan") && why[0].contains("no valid return"),
+            "{}",
+            why[0]
+        );
+        assert!(
+            why[1].contains("32x24")
+                && why[1].contains("40x24")
+                && why[1].contains("/cam/camera_info"),
+            "{}",
+            why[1]
+        );
         // Without the transform every frame is skipped, naming both frames.
         let no_tf = dir.path().join("no_tf.mcap");
         let mut bag = BagWriter::create(&no_tf).unwrap();
@@ -1245,7 +1367,13 @@ mod tests {
         assert!(frames.is_empty());
         assert_eq!(skipped.len(), 2);
         let w = &skipped[0].1;
-        assert!(w.contains("no transform") && w.contains("`laser`") && w.contains("`cam`") && w.contains("none seen"), "{w}");
+        assert!(
+            w.contains("no transform")
+                && w.contains("`laser`")
+                && w.contains("`cam`")
+                && w.contains("none seen"),
+            "{w}"
+        );
         // The lidar stopped: an image 100 ms from any scan is reported unpaired.
         let options = BagOptions {
             max_dt: 0.005,
@@ -1253,13 +1381,21 @@ mod tests {
         };
         let (frames, skipped, _) = read_all(&path, options).unwrap();
         assert!(frames.is_empty());
-        assert!(skipped.iter().all(|(_, w)| w.contains("no scan on /scan within 5 ms")), "{skipped:?}");
+        assert!(
+            skipped
+                .iter()
+                .all(|(_, w)| w.contains("no scan on /scan within 5 ms")),
+            "{skipped:?}"
+        );
     }
 
     #[test]
     fn the_camera_info_beside_an_image_topic() {
         assert_eq!(camera_info_beside("/cam/image_raw"), "/cam/camera_info");
-        assert_eq!(camera_info_beside("/cam/image_raw/compressed"), "/cam/camera_info");
+        assert_eq!(
+            camera_info_beside("/cam/image_raw/compressed"),
+            "/cam/camera_info"
+        );
         assert_eq!(camera_info_beside("image"), "camera_info");
     }
 }

@@ -410,9 +410,10 @@ impl MsgType {
     /// and `MSG: pkg/Type`, as `ros2 bag record` writes it.
     pub fn definition(self) -> String {
         let deps: &[(&str, &str)] = match self {
-            MsgType::LaserScan | MsgType::Image | MsgType::CompressedImage => {
-                &[("std_msgs/Header", HEADER_MSG), ("builtin_interfaces/Time", TIME_MSG)]
-            }
+            MsgType::LaserScan | MsgType::Image | MsgType::CompressedImage => &[
+                ("std_msgs/Header", HEADER_MSG),
+                ("builtin_interfaces/Time", TIME_MSG),
+            ],
             MsgType::CameraInfo => &[
                 ("std_msgs/Header", HEADER_MSG),
                 ("builtin_interfaces/Time", TIME_MSG),
@@ -448,7 +449,8 @@ const LASER_SCAN_MSG: &str = "std_msgs/Header header\nfloat32 angle_min\nfloat32
 const IMAGE_MSG: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n";
 const COMPRESSED_IMAGE_MSG: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
 const CAMERA_INFO_MSG: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n";
-const ROI_MSG: &str = "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
+const ROI_MSG: &str =
+    "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
 const TF_MESSAGE_MSG: &str = "geometry_msgs/TransformStamped[] transforms\n";
 const TRANSFORM_STAMPED_MSG: &str =
     "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n";
@@ -778,7 +780,10 @@ pub struct TfTree {
 impl TfTree {
     /// Adds (or replaces) the edge of a transform.
     pub fn add(&mut self, t: &TransformStamped) {
-        let (p, c) = (strip_slash(&t.header.frame_id), strip_slash(&t.child_frame_id));
+        let (p, c) = (
+            strip_slash(&t.header.frame_id),
+            strip_slash(&t.child_frame_id),
+        );
         self.edges.retain(|(ep, ec, _)| !(ep == p && ec == c));
         self.edges.push((p.to_string(), c.to_string(), t.transform));
     }
@@ -859,7 +864,12 @@ mod tests {
         assert_eq!(&b[28..32], &9u32.to_le_bytes());
         let mut r = CdrReader::new(&b).unwrap();
         assert_eq!(
-            (r.u8().unwrap(), r.f64().unwrap(), r.string().unwrap(), r.u32().unwrap()),
+            (
+                r.u8().unwrap(),
+                r.f64().unwrap(),
+                r.string().unwrap(),
+                r.u32().unwrap()
+            ),
             (7, 1.5, "ab".to_string(), 9)
         );
         assert!(r.u32().is_err(), "past the end");
@@ -870,7 +880,11 @@ mod tests {
         let scan = LaserScanMsg {
             header: header(10, "laser"),
             scan: LaserScan {
-                stamp: Stamp { sec: 10, nanosec: 5 }.secs(),
+                stamp: Stamp {
+                    sec: 10,
+                    nanosec: 5,
+                }
+                .secs(),
                 angle_min: -1.5,
                 angle_increment: 0.25,
                 range_min: 0.1,
@@ -922,16 +936,16 @@ mod tests {
             format: "png".into(),
             data: vec![1, 2, 3],
         };
-        assert_eq!(decode_compressed_image(&encode_compressed_image(&c)).unwrap(), c);
+        assert_eq!(
+            decode_compressed_image(&encode_compressed_image(&c)).unwrap(),
+            c
+        );
         assert!(c.to_rgb().unwrap_err().to_string().contains("png"));
     }
 
     #[test]
     fn malformed_messages_are_refused_not_panicked_on() {
-        let img = encode_image(&Image::from_rgb(
-            header(3, "cam"),
-            &crate::Rgb::zeros(4, 4),
-        ));
+        let img = encode_image(&Image::from_rgb(header(3, "cam"), &crate::Rgb::zeros(4, 4)));
         for n in 0..img.len() {
             assert!(decode_image(&img[..n]).is_err(), "truncated at {n}");
         }
@@ -968,16 +982,32 @@ mod tests {
             child_frame_id: c.into(),
             transform: Transform::new(t, q).unwrap(),
         };
-        tree.add(&edge("base_link", "laser", [0.2, 0.0, 0.1], [0.0, 0.0, 0.0, 1.0]));
-        tree.add(&edge("base_link", "camera_link", [0.2, 0.0, 0.3], [0.0, 0.0, 0.0, 1.0]));
+        tree.add(&edge(
+            "base_link",
+            "laser",
+            [0.2, 0.0, 0.1],
+            [0.0, 0.0, 0.0, 1.0],
+        ));
+        tree.add(&edge(
+            "base_link",
+            "camera_link",
+            [0.2, 0.0, 0.3],
+            [0.0, 0.0, 0.0, 1.0],
+        ));
         tree.add(&edge("camera_link", "/camera_optical", [0.0; 3], q_optical));
         let t = tree.lookup("camera_optical", "laser").unwrap();
         // The laser is 20 cm below the camera: +y (down) in the optical frame; its x axis
         // (forward) is the optical z.
         let o = t.apply([0.0; 3]);
-        assert!((o[0]).abs() < 1e-12 && (o[1] - 0.2).abs() < 1e-12 && o[2].abs() < 1e-12, "{o:?}");
+        assert!(
+            (o[0]).abs() < 1e-12 && (o[1] - 0.2).abs() < 1e-12 && o[2].abs() < 1e-12,
+            "{o:?}"
+        );
         let f = t.apply([1.0, 0.0, 0.0]);
-        assert!((f[2] - 1.0).abs() < 1e-12 && (f[1] - 0.2).abs() < 1e-12, "{f:?}");
+        assert!(
+            (f[2] - 1.0).abs() < 1e-12 && (f[1] - 0.2).abs() < 1e-12,
+            "{f:?}"
+        );
         // And back.
         let back = tree.lookup("laser", "camera_optical").unwrap().apply(o);
         assert!(back.iter().all(|v| v.abs() < 1e-12), "{back:?}");
