@@ -908,6 +908,21 @@ mod tests {
         bgr.encoding = "bgr8".into();
         bgr.data = vec![0, 0, 255, 255, 0, 0];
         assert_eq!(bgr.to_rgb().unwrap().data, rgb.data);
+        // rgba8 and bgra8 drop alpha; mono8 is grey in all three; rows may be padded (step).
+        let mut rgba = img.clone();
+        rgba.encoding = "bgra8".into();
+        rgba.step = 12;
+        rgba.data = vec![0, 0, 255, 9, 255, 0, 0, 9, 7, 7, 7, 7];
+        assert_eq!(rgba.to_rgb().unwrap().data, rgb.data);
+        let mut mono = img.clone();
+        mono.encoding = "mono8".into();
+        mono.step = 4;
+        mono.data = vec![255, 51, 0, 0];
+        let grey = mono.to_rgb().unwrap();
+        assert_eq!(grey.data, vec![1.0, 0.2, 1.0, 0.2, 1.0, 0.2]);
+        let mut odd = img.clone();
+        odd.encoding = "yuv422".into();
+        assert!(odd.to_rgb().unwrap_err().to_string().contains("yuv422"));
 
         let d = crate::DepthMap::new(2, 1, vec![1.25, 0.0]).unwrap();
         let back = decode_image(&encode_image(&Image::from_depth(header(1, "cam"), &d))).unwrap();
@@ -941,6 +956,25 @@ mod tests {
             c
         );
         assert!(c.to_rgb().unwrap_err().to_string().contains("png"));
+        // A JPEG, as image_transport's `compressed` writes it: a flat colour survives.
+        let mut jpeg = std::io::Cursor::new(Vec::new());
+        image::RgbImage::from_pixel(16, 8, image::Rgb([200, 40, 90]))
+            .write_to(&mut jpeg, image::ImageFormat::Jpeg)
+            .unwrap();
+        let j = CompressedImage {
+            header: header(4, "cam"),
+            format: "rgb8; jpeg compressed bgr8".into(),
+            data: jpeg.into_inner(),
+        };
+        let back = decode_compressed_image(&encode_compressed_image(&j))
+            .unwrap()
+            .to_rgb()
+            .unwrap();
+        assert_eq!((back.width, back.height), (16, 8));
+        for (c, want) in [200.0f32, 40.0, 90.0].iter().enumerate() {
+            let got = back.get(c, 5, 3) * 255.0;
+            assert!((got - want).abs() < 4.0, "channel {c}: {got} vs {want}");
+        }
     }
 
     #[test]
