@@ -544,10 +544,11 @@ pub fn complete_many(
         drop(write_tx);
         let sink = writer.join().expect("the writer thread does not panic")?;
         ran?;
-        if let Sink::Bag(bag) = sink {
-            if completed > 0 {
-                bag.finish()?;
-            }
+        // With nothing completed the bag is dropped unfinished, which removes it.
+        if let Sink::Bag(bag) = sink
+            && completed > 0
+        {
+            bag.finish()?;
         }
         Ok(())
     });

@@ -951,7 +951,7 @@ pub fn write_synthetic(
 ) -> Result<SyntheticBag> {
     use super::sequence::LaserMount;
     use synthetic_topics as t;
-    if !(1.0..=100.0).contains(&lidar_hz) || !(seconds > 0.0 && seconds <= 3600.0) {
+    if !((1.0..=100.0).contains(&lidar_hz) && seconds > 0.0 && seconds <= 3600.0) {
         return Err(Error::Invalid(format!(
             "a synthetic bag needs a LIDAR rate of 1-100 Hz and 0-3600 s (got {lidar_hz} Hz, {seconds} s)"
         )));
@@ -1003,8 +1003,10 @@ pub fn write_synthetic(
     for (time, is_image, n) in events {
         let stamp = Stamp::from_secs(start + time);
         let camera = pose_at(time);
-        let mut rng =
-            crate::Rng::fork(cfg.seed ^ 0x6261_67, (2 * n + usize::from(is_image)) as u64);
+        let mut rng = crate::Rng::fork(
+            cfg.seed ^ 0x0062_6167,
+            (2 * n + usize::from(is_image)) as u64,
+        );
         if is_image {
             let view = crate::synth::scene::View { camera, ..view0 };
             let f = scene.render(&view, None, cfg.sensor_noise, &mut rng)?;
@@ -1083,12 +1085,12 @@ pub fn read_topic(path: &Path, topic: &str) -> Result<Vec<RawMessage>> {
     Ok(out)
 }
 
+/// A bag read whole: its frames, the skipped images (id, why) and the first error.
+pub type BagContents = (Vec<BagFrame>, Vec<(String, String)>, Option<Error>);
+
 /// Reads a whole bag's frames into memory (tests and small bags): the frames, the skipped
 /// images, and the first error.
-pub fn read_all(
-    path: &Path,
-    options: BagOptions,
-) -> Result<(Vec<BagFrame>, Vec<(String, String)>, Option<Error>)> {
+pub fn read_all(path: &Path, options: BagOptions) -> Result<BagContents> {
     let mut frames = Vec::new();
     let mut skipped = Vec::new();
     let mut error = None;
