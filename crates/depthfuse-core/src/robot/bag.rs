@@ -44,16 +44,13 @@ pub struct ChannelInfo {
 /// # Errors
 /// An unreadable file.
 pub fn channels(path: &Path) -> Result<Option<Vec<ChannelInfo>>> {
-    use crate::robot::bag::mcap_summary::read_summary;
     let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let Some(summary) = read_summary(&mut file) else {
-        return Ok(None);
-    };
-    let counts = summary
-        .stats
-        .as_ref()
-        .map(|s| s.channel_message_counts.clone())
-        .unwrap_or_default();
+    Ok(read_summary(&mut file).map(|s| channel_infos(&s)))
+}
+
+/// The channels of a summary, sorted by topic.
+fn channel_infos(summary: &mcap::Summary) -> Vec<ChannelInfo> {
+    let counts = summary.stats.as_ref().map(|s| &s.channel_message_counts);
     let mut out: Vec<ChannelInfo> = summary
         .channels
         .values()
@@ -61,46 +58,44 @@ pub fn channels(path: &Path) -> Result<Option<Vec<ChannelInfo>>> {
             topic: c.topic.clone(),
             schema: c.schema.as_ref().map_or(String::new(), |s| s.name.clone()),
             kind: kind_of(c),
-            messages: summary
-                .stats
-                .as_ref()
-                .map(|_| counts.get(&c.id).copied().unwrap_or(0)),
+            messages: counts.map(|n| n.get(&c.id).copied().unwrap_or(0)),
         })
         .collect();
     out.sort_by(|a, b| a.topic.cmp(&b.topic));
-    Ok(Some(out))
+    out
 }
 
-mod mcap_summary {
-    use std::io::{Read, Seek, SeekFrom};
-
-    /// The summary, or None for a bag without one or whose end is damaged.
-    pub fn read_summary<R: Read + Seek>(file: &mut R) -> Option<mcap::Summary> {
-        use mcap::sans_io::summary_reader::{
-            SummaryReadEvent, SummaryReader, SummaryReaderOptions,
-        };
-        let size = file.seek(SeekFrom::End(0)).ok()?;
-        let mut reader = SummaryReader::new_with_options(
-            SummaryReaderOptions::default()
-                .with_file_size(size)
-                .with_record_length_limit(super::RECORD_LIMIT),
-        );
-        while let Some(event) = reader.next_event() {
-            match event.ok()? {
-                SummaryReadEvent::ReadRequest(need) => {
-                    let n = file.read(reader.insert(need)).ok()?;
-                    reader.notify_read(n);
-                }
-                SummaryReadEvent::SeekRequest(to) => {
-                    let pos = file.seek(to).ok()?;
-                    reader.notify_seeked(pos);
-                }
+/// The summary, or None for a bag without one or whose end is damaged (the file is left
+/// anywhere: rewind it after).
+fn read_summary<R: Read + Seek>(file: &mut R) -> Option<mcap::Summary> {
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    let size = file.seek(std::io::SeekFrom::End(0)).ok()?;
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(size)
+            .with_record_length_limit(RECORD_LIMIT),
+    );
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = file.read(reader.insert(need)).ok()?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to).ok()?;
+                reader.notify_seeked(pos);
             }
         }
-        let summary = reader.finish();
-        let _ = file.seek(SeekFrom::Start(0));
-        summary
     }
+    reader.finish()
+}
+
+/// A streaming reader of a bag's messages, its records capped at [`RECORD_LIMIT`].
+fn message_reader(file: std::fs::File) -> mcap::io::MessageReader<BufReader<std::fs::File>> {
+    mcap::io::MessageReader::new_with_options(
+        BufReader::with_capacity(1 << 20, file),
+        mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
+    )
 }
 
 fn kind_of(c: &mcap::Channel) -> Option<MsgType> {
@@ -351,8 +346,11 @@ pub struct BagFrames {
     path: PathBuf,
     messages: mcap::io::MessageReader<BufReader<std::fs::File>>,
     options: BagOptions,
-    /// From the summary, when the bag has one.
-    topics: Option<Topics>,
+    /// The topics read: all three chosen from the summary when the bag has one, else those
+    /// named (the others are the first of their type met).
+    wanted: TopicRequest,
+    /// Whether `wanted` came from the summary.
+    from_summary: bool,
     roles: HashMap<u16, Role>,
     /// Topics seen with their schema names, for messages.
     seen: BTreeMap<String, String>,
@@ -387,29 +385,30 @@ impl BagFrames {
             ));
         }
         file.rewind().map_err(|e| Error::io(path, e))?;
-        let summary = mcap_summary::read_summary(&mut file);
-        let (topics, image_count) = match summary {
-            Some(_) => {
-                let chans = channels(path)?.unwrap_or_default();
-                let t = Topics::choose(path, &chans, &options.topics)?;
-                let count = chans
-                    .iter()
-                    .find(|c| c.topic == t.image)
-                    .and_then(|c| c.messages);
-                (Some(t), count)
-            }
-            None => (None, None),
-        };
+        let (wanted, from_summary, image_count) =
+            match read_summary(&mut file).map(|s| channel_infos(&s)) {
+                Some(chans) => {
+                    let t = Topics::choose(path, &chans, &options.topics)?;
+                    let count = chans
+                        .iter()
+                        .find(|c| c.topic == t.image)
+                        .and_then(|c| c.messages);
+                    let wanted = TopicRequest {
+                        image: Some(t.image),
+                        scan: Some(t.scan),
+                        camera_info: Some(t.camera_info),
+                    };
+                    (wanted, true, count)
+                }
+                None => (options.topics.clone(), false, None),
+            };
         file.rewind().map_err(|e| Error::io(path, e))?;
         Ok(BagFrames {
             path: path.to_path_buf(),
-            messages: mcap::io::MessageReader::new_with_options(
-                BufReader::with_capacity(1 << 20, file),
-                mcap::sans_io::LinearReaderOptions::default()
-                    .with_record_length_limit(RECORD_LIMIT),
-            ),
+            messages: message_reader(file),
             options,
-            topics,
+            wanted,
+            from_summary,
             roles: HashMap::new(),
             seen: BTreeMap::new(),
             scans: VecDeque::new(),
@@ -444,26 +443,21 @@ impl BagFrames {
                 }
             ))
         };
-        let req = &self.options.topics;
-        let is = |chosen: Option<&str>, asked: &Option<String>| match (chosen, asked) {
-            (Some(t), _) => t == c.topic,
-            (None, Some(a)) => *a == c.topic,
-            (None, None) => false,
-        };
-        let t = self.topics.as_ref();
-        if is(t.map(|t| t.image.as_str()), &req.image) {
+        let req = &self.wanted;
+        let is = |wanted: &Option<String>| wanted.as_deref() == Some(c.topic.as_str());
+        if is(&req.image) {
             return match kind {
                 Some(k @ (MsgType::Image | MsgType::CompressedImage)) => Ok(Role::Image(k)),
                 _ => Err(wrong("an image")),
             };
         }
-        if is(t.map(|t| t.scan.as_str()), &req.scan) {
+        if is(&req.scan) {
             return match kind {
                 Some(MsgType::LaserScan) => Ok(Role::Scan),
                 _ => Err(wrong("a laser scan")),
             };
         }
-        if is(t.map(|t| t.camera_info.as_str()), &req.camera_info) {
+        if is(&req.camera_info) {
             return match kind {
                 Some(MsgType::CameraInfo) => Ok(Role::CameraInfo),
                 _ => Err(wrong("a camera info")),
@@ -475,7 +469,7 @@ impl BagFrames {
             });
         }
         // Without a summary: the first topic of each type that was not named.
-        if t.is_none() {
+        if !self.from_summary {
             let taken = |r: Role| self.roles.values().any(|v| *v == r);
             match kind {
                 Some(k @ (MsgType::Image | MsgType::CompressedImage))
@@ -500,15 +494,14 @@ impl BagFrames {
     }
 
     fn topic_of(&self, role: Role) -> String {
-        let req = &self.options.topics;
-        let t = self.topics.as_ref();
-        let chosen = match role {
-            Role::Image(_) => t.map(|t| t.image.clone()).or(req.image.clone()),
-            Role::Scan => t.map(|t| t.scan.clone()).or(req.scan.clone()),
-            Role::CameraInfo => t.map(|t| t.camera_info.clone()).or(req.camera_info.clone()),
-            _ => None,
+        let wanted = match role {
+            Role::Image(_) => &self.wanted.image,
+            Role::Scan => &self.wanted.scan,
+            Role::CameraInfo => &self.wanted.camera_info,
+            _ => &None,
         };
-        chosen
+        wanted
+            .clone()
             .or_else(|| {
                 self.roles
                     .iter()
@@ -720,7 +713,7 @@ impl BagFrames {
         };
         let has = |r: fn(&Role) -> bool| self.roles.values().any(r);
         if self.images_seen == 0 {
-            let why = match &self.options.topics.image {
+            let why = match &self.wanted.image {
                 Some(t) => format!("no messages on {t} (the bag has: {})", listing()),
                 None if !has(|r| matches!(r, Role::Image(_))) => format!(
                     "no image topic (sensor_msgs/msg/Image or CompressedImage) in the bag (it has: {})",
@@ -1058,12 +1051,8 @@ pub fn write_synthetic(
 /// An unreadable or damaged bag, or a topic of a type depthfuse does not know.
 pub fn read_topic(path: &Path, topic: &str) -> Result<Vec<RawMessage>> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let reader = mcap::io::MessageReader::new_with_options(
-        BufReader::new(file),
-        mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
-    );
+    let mut reader = message_reader(file);
     let mut out = Vec::new();
-    let mut reader = reader;
     while let Some(m) = next_message(&mut reader) {
         let m = m.map_err(|e| Error::format(path, e))?;
         if m.channel.topic != topic {
@@ -1167,12 +1156,9 @@ mod tests {
         assert!(error.is_none());
         // Ground truth from the bag itself.
         let mut truth = HashMap::new();
-        for m in mcap::io::MessageReader::new(std::fs::File::open(&path).unwrap()) {
-            let m = m.unwrap();
-            if m.channel.topic == synthetic_topics::GROUND_TRUTH {
-                let img = ros::decode_image(&m.data).unwrap();
-                truth.insert(img.header.stamp, img.to_depth().unwrap());
-            }
+        for m in read_topic(&path, synthetic_topics::GROUND_TRUTH).unwrap() {
+            let img = ros::decode_image(&m.data).unwrap();
+            truth.insert(img.header.stamp, img.to_depth().unwrap());
         }
         let (mut agree, mut total) = (0, 0);
         for f in &frames {
