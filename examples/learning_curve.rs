@@ -7,13 +7,12 @@
 //!
 //! Writes OUT_DIR/learning_curve.csv and OUT_DIR/learning_curve.png.
 
-use depthfuse::app::{PredictorSource, evaluate_command};
 use depthfuse::core::baselines::Baseline;
 use depthfuse::core::data::Sparsifier;
 use depthfuse::core::image::write_atomic;
 use depthfuse::core::viz::plot_lines;
+use depthfuse::eval::{EvalJob, PredictorSource};
 use depthfuse::precision::Precision;
-use depthfuse::scale::ScaleRule;
 use depthfuse::tch::Device;
 use std::path::{Path, PathBuf};
 
@@ -29,19 +28,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let inputs = [Sparsifier::Dataset, Sparsifier::Uniform(200)];
     let real_spec = real.to_string_lossy().into_owned();
     let score = |source: &PredictorSource| -> Result<Vec<f64>, Box<dyn std::error::Error>> {
-        let r = evaluate_command(
-            source,
-            &real_spec,
-            &inputs,
-            None,
-            None,
-            0,
-            device,
-            precision,
-            ScaleRule::Auto,
-            &scratch,
-            false,
-        )?;
+        let job = EvalJob {
+            progress: false,
+            ..EvalJob::new(source.clone(), &real_spec, &inputs).on(device, precision)
+        };
+        let r = job.run(&scratch)?;
         Ok(r.iter().map(|e| e.metrics.rmse).collect())
     };
     // Steps and synthetic val RMSE per epoch, from the log.

@@ -10,6 +10,7 @@
 
 use depthfuse::checkpoint::Completer;
 use depthfuse::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
+use depthfuse::core::Size;
 use depthfuse::core::data::Sparsifier;
 use depthfuse::core::metrics::Metrics;
 use depthfuse::core::rng::Rng;
@@ -23,10 +24,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let kind: SceneKind = args.first().map_or("indoor", String::as_str).parse()?;
     let seed: u64 = args.get(1).map_or(Ok(7), |s| s.parse())?;
     let frames: usize = args.get(2).map_or(Ok(24), |s| s.parse())?;
-    let (h, w) = match args.get(3) {
-        Some(s) => depthfuse::core::data::parse_size(s)?,
-        None if kind == SceneKind::Indoor => (480, 640),
-        None => (352, 1216),
+    let Size {
+        height: h,
+        width: w,
+    } = match args.get(3) {
+        Some(s) => s.parse()?,
+        None if kind == SceneKind::Indoor => Size::new(480, 640),
+        None => Size::new(352, 1216),
     };
     let device = Device::Cpu;
     let c = Completer::open(kind.name(), device)?.with_precision(Precision::auto(device));
@@ -53,8 +57,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for i in 0..frames {
             let s = try_render(&cfg, i)?;
             let sparse = sparsifier.apply(&s, &mut Rng::fork(0, i as u64))?;
-            let (lh, lw) =
-                scale::network_size(ScaleRule::Auto, Some(&camera), h, w, Some(&s.intrinsics));
+            let Size {
+                height: lh,
+                width: lw,
+            } = scale::network_size(
+                ScaleRule::Auto,
+                Some(&camera),
+                Size::new(h, w),
+                Some(&s.intrinsics),
+            );
             let rgb = rgb_tensor(&s.rgb).unsqueeze(0);
             let rgb_low = scale::resample_images(&rgb, lh, lw);
             let sparse_low = depth_tensor(&scale::resample_sparse(&sparse, lh, lw)).unsqueeze(0);

@@ -102,15 +102,17 @@ pub struct Filter {
     pub variant: Option<Variant>,
     /// Only this preset.
     pub preset: Option<Preset>,
-    /// Only this input size (H, W).
-    pub size: Option<(i64, i64)>,
+    /// Only this input size.
+    pub size: Option<depthfuse_core::Size>,
 }
 
 impl Filter {
     fn keeps(&self, variant: Variant, preset: Preset, size: (i64, i64)) -> bool {
         self.variant.is_none_or(|v| v == variant)
             && self.preset.is_none_or(|p| p == preset)
-            && self.size.is_none_or(|s| s == size)
+            && self
+                .size
+                .is_none_or(|s| (s.height as i64, s.width as i64) == size)
     }
 }
 
@@ -248,7 +250,13 @@ pub fn run(
     let mut step_rate = None;
     if all || target == Target::Train || target == Target::Loader {
         let (h, rule) = header("s/step", precisions);
-        let (th, tw) = filter.size.unwrap_or((228, 304));
+        let depthfuse_core::Size {
+            height: th,
+            width: tw,
+        } = filter
+            .size
+            .unwrap_or(depthfuse_core::data::transform::NYU_CROP);
+        let (th, tw) = (th as i64, tw as i64);
         println!("\n## training step (forward + backward + SGD), {th}x{tw}");
         println!("| variant | preset | batch |{h} samples/s (last) |");
         println!("|---|---|---|{rule}---|");
@@ -280,7 +288,7 @@ pub fn run(
     if all || target == Target::Loader {
         let dir = tempfile_dir()?;
         let n = 48;
-        crate::app::synthesise(
+        crate::ui::synthesise(
             &SynthConfig::new(SceneKind::Indoor, 640, 480, 3),
             n,
             &dir,
@@ -385,8 +393,7 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
         let at = crate::scale::network_size(
             c.scale,
             camera.as_ref(),
-            height,
-            width,
+            depthfuse_core::Size::new(height, width),
             Some(&frame.intrinsics),
         );
         let (mut whole, mut inner) = (Vec::new(), Vec::new());
@@ -425,7 +432,7 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
                 }) * 1e3,
             );
         }
-        let size = format!("{}x{}", at.1, at.0);
+        let size = format!("{}x{}", at.width, at.height);
         println!(
             "| {name} | {width}x{height} | {size} | PNGs in, PNG out |{}",
             columns(&whole, 1)
@@ -457,7 +464,7 @@ fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Re
     let mut fps = Vec::new();
     for &p in precisions {
         let summary = complete_many(
-            &crate::app::PredictorSource::Checkpoint("indoor".into()),
+            &crate::predictor::PredictorSource::Checkpoint("indoor".into()),
             &Frames::Bag {
                 path: input.clone(),
                 options: Default::default(),

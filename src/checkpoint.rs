@@ -9,7 +9,7 @@ use crate::precision::Precision;
 use crate::scale::{self, ScaleRule};
 use depthfuse_core::image::{Intrinsics, write_atomic};
 use depthfuse_core::uncertainty::Calibration;
-use depthfuse_core::{DepthMap, Rgb};
+use depthfuse_core::{DepthMap, Rgb, Size};
 use std::path::{Path, PathBuf};
 use tch::{Device, Tensor, nn};
 
@@ -385,17 +385,22 @@ impl Completer {
         };
         let (h, w) = (first.rgb.height, first.rgb.width);
         let camera = self.model.config.camera.as_ref();
-        let size = scale::network_size(self.scale, camera, h, w, first.intrinsics);
-        for f in frames {
+        let size = scale::network_size(self.scale, camera, Size::new(h, w), first.intrinsics);
+        for (i, f) in frames.iter().enumerate() {
             if (f.rgb.width, f.rgb.height) != (w, h) {
-                return Err(Error::Invalid(format!(
+                return Err(Error::Unbatchable(format!(
                     "a batch holds frames of one size: {w}x{h} and {}x{} (WxH)",
                     f.rgb.width, f.rgb.height
                 )));
             }
-            scale::check_frame(f.rgb, f.sparse)?;
-            if scale::network_size(self.scale, camera, h, w, f.intrinsics) != size {
-                return Err(Error::Invalid(
+            match scale::check_frame(f.rgb, f.sparse) {
+                Err(e) if frames.len() > 1 => {
+                    return Err(Error::Unbatchable(format!("frame {i} of the batch: {e}")));
+                }
+                result => result?,
+            }
+            if scale::network_size(self.scale, camera, Size::new(h, w), f.intrinsics) != size {
+                return Err(Error::Unbatchable(
                     "a batch holds frames of one camera: their intrinsics give different scales"
                         .into(),
                 ));
@@ -404,11 +409,11 @@ impl Completer {
         let device = self.vs.device();
         let stack = |t: Vec<Tensor>| Tensor::stack(&t, 0).to_device(device);
         let rgb = stack(frames.iter().map(|f| rgb_tensor(f.rgb)).collect());
-        let native = size == (h, w);
+        let native = size == Size::new(h, w);
         let sparse = stack(
             frames
                 .iter()
-                .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.0, size.1)))
+                .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.height, size.width)))
                 .collect(),
         );
         let run = |rgb: &Tensor| {
@@ -422,9 +427,9 @@ impl Completer {
             if native {
                 return run(&rgb);
             }
-            let rgb_low = scale::resample_images(&rgb, size.0, size.1);
+            let rgb_low = scale::resample_images(&rgb, size.height, size.width);
             let (low, spread) = run(&rgb_low);
-            let depth = if size.0 < h || size.1 < w {
+            let depth = if size.height < h || size.width < w {
                 scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS)
             } else {
                 scale::resample_images(&low, h, w)

@@ -3,14 +3,15 @@
 //! frames and laser scans, or of a ROS 2 bag, completed into a folder or (from a bag) into a
 //! bag. A frame that cannot be read or completed is skipped and reported; the others go on.
 //!
-//! It runs as a pipeline of three threads: one reads and decodes frames (and projects scans)
+//! One frame (`complete --rgb --sparse`) is [`complete_one`].
+//!
+//! A batch runs as a pipeline of three threads: one reads and decodes frames (and projects scans)
 //! ahead, one runs the network on batches, one encodes and writes the outputs.
 
-use crate::app::PredictorSource;
-use crate::app::UncertaintyOutputs;
 use crate::checkpoint::{Completion, FrameRef};
 use crate::error::{Error, Result};
 use crate::precision::Precision;
+use crate::predictor::{Loaded, Predictor, PredictorSource};
 use crate::scale::ScaleRule;
 use crate::ui::progress_bar;
 use depthfuse_core::data::sparsify::Sparsifier;
@@ -28,6 +29,117 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tch::Device;
+
+/// What `complete` writes besides the depth: the standard deviation, and a threshold on it.
+#[derive(Clone, Debug, Default)]
+pub struct UncertaintyOutputs {
+    /// `--uncertainty OUT.png`: the standard deviation (PNG16, value/256 m).
+    pub std: Option<PathBuf>,
+    /// `--max-std M`: depth 0 wherever the standard deviation exceeds M metres.
+    pub max_std: Option<f64>,
+}
+
+impl UncertaintyOutputs {
+    /// Checks the threshold and that the model can give a standard deviation.
+    ///
+    /// # Errors
+    /// A threshold that is not finite and > 0, or outputs asked of a model without uncertainty.
+    pub fn check(&self, predictor: &Predictor) -> Result<()> {
+        if let Some(m) = self.max_std
+            && !(m.is_finite() && m > 0.0)
+        {
+            return Err(Error::Invalid(format!(
+                "--max-std {m}: must be a finite number of metres > 0"
+            )));
+        }
+        let has = matches!(predictor, Predictor::Network(c) if c.model.has_uncertainty());
+        if (self.std.is_some() || self.max_std.is_some()) && !has {
+            return Err(Error::Invalid(format!(
+                "--uncertainty / --max-std: {} has no uncertainty head",
+                predictor.name()
+            )));
+        }
+        Ok(())
+    }
+
+    /// The depth to write: thresholded under `--max-std`.
+    pub fn depth(&self, c: &crate::checkpoint::Completion) -> DepthMap {
+        match self.max_std.and_then(|m| c.trusted(m)) {
+            Some(d) => d,
+            None => c.depth.clone(),
+        }
+    }
+}
+
+/// The colourised copy of a PNG output: `NAME_color.png` beside `NAME.png`.
+pub fn color_path(png: &Path) -> PathBuf {
+    let stem = png
+        .file_stem()
+        .map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());
+    png.with_file_name(format!("{stem}_color.png"))
+}
+
+/// `depthfuse complete`: one frame of any size. Returns a one-line description.
+#[allow(clippy::too_many_arguments)]
+pub fn complete_one(
+    source: &PredictorSource,
+    rgb_path: &Path,
+    sparse_path: &Path,
+    intrinsics: Option<&Path>,
+    out: &Path,
+    color: Option<&Path>,
+    device: Device,
+    precision: Precision,
+    scale: ScaleRule,
+    extra: &UncertaintyOutputs,
+) -> Result<String> {
+    let rgb = Rgb::read_png(rgb_path)?;
+    let sparse = DepthMap::read_png16(sparse_path)?;
+    check(&rgb, &sparse).map_err(|why| {
+        Error::Invalid(format!(
+            "{} (with {}): {why}",
+            sparse_path.display(),
+            rgb_path.display()
+        ))
+    })?;
+    let points = sparse.count_valid();
+    let intrinsics = intrinsics
+        .map(depthfuse_core::data::read_intrinsics_txt)
+        .transpose()?;
+    let mut loaded = source.load(device, precision, scale, Some(&sparse))?;
+    if let Loaded::Network(c) = &mut loaded {
+        // The uncertainty head runs only when its output is asked for.
+        c.computes_std = extra.std.is_some() || extra.max_std.is_some();
+    }
+    let predictor = loaded.predictor();
+    extra.check(&predictor)?;
+    let completion = predictor.predict_frame(&FrameRef {
+        rgb: &rgb,
+        sparse: &sparse,
+        intrinsics: intrinsics.as_ref(),
+    })?;
+    let dense = extra.depth(&completion);
+    dense.write_png16(out)?;
+    if let Some(path) = &extra.std {
+        completion.write_std(path, color.is_some().then(|| color_path(path)).as_deref())?;
+    }
+    if let Some(c) = color {
+        let (lo, hi) = depth_range(&[&dense]);
+        depthfuse_core::image::write_png_rgb8(
+            c,
+            dense.width,
+            dense.height,
+            &colorize(&dense, lo, hi, Colormap::Turbo),
+        )?;
+    }
+    Ok(format!(
+        "{}: {}x{} from {points} points -> {}",
+        predictor.name(),
+        rgb.width,
+        rgb.height,
+        out.display()
+    ))
+}
 
 /// Where the frames come from.
 pub enum Frames {
@@ -328,12 +440,14 @@ fn first_duplicate(ids: &[String]) -> Option<&str> {
         .map(String::as_str)
 }
 
-/// Checks one input frame as `complete` does for a single one.
+/// Checks one input frame (one and batch `complete` alike): sizes that match, and at least one
+/// depth point.
 fn check(rgb: &Rgb, sparse: &DepthMap) -> std::result::Result<(), String> {
-    if (sparse.width, sparse.height) != (rgb.width, rgb.height) {
+    if sparse.size() != rgb.size() {
         return Err(format!(
-            "sparse depth is {}x{} but the image is {}x{} (WxH)",
-            sparse.width, sparse.height, rgb.width, rgb.height
+            "the sparse depth is {} but the image is {} (HxW): they must match",
+            sparse.size(),
+            rgb.size()
         ));
     }
     if sparse.count_valid() == 0 {
@@ -461,7 +575,7 @@ pub fn complete_many(
     let batch = batch.max(1);
     let mut skipped = Vec::new();
     let mut input_error = None;
-    let mut loaded: Option<crate::app::Loaded> = None;
+    let mut loaded: Option<Loaded> = None;
     let mut completed = 0;
     // Reader -> here (network) -> writer, each a bounded queue: the reader decodes the next
     // frames while the network runs, the writer encodes the last ones.
@@ -602,7 +716,7 @@ enum WriteJob {
 /// has stopped (on an error).
 fn flush(
     pending: &mut Vec<Input>,
-    loaded: &crate::app::Loaded,
+    loaded: &Loaded,
     skipped: &mut Vec<(String, String)>,
     write_tx: &std::sync::mpsc::SyncSender<WriteJob>,
     bar: &indicatif::ProgressBar,
@@ -626,8 +740,9 @@ fn flush(
     let results: Vec<std::result::Result<Completion, String>> = match loaded.network() {
         Some(c) if frames.len() > 1 => match c.complete(&frames) {
             Ok(v) => v.into_iter().map(Ok).collect(),
-            // Frames of one size but other cameras: one at a time.
-            Err(_) => frames.iter().map(one_by_one).collect(),
+            // Frames of one size but other cameras, or a bad frame among them: one at a time.
+            Err(Error::Unbatchable(_)) => frames.iter().map(one_by_one).collect(),
+            Err(e) => frames.iter().map(|_| Err(e.to_string())).collect(),
         },
         _ => frames.iter().map(one_by_one).collect(),
     };
@@ -674,7 +789,7 @@ fn write_outputs(
     }
     if completion.std.is_some() {
         let path = out.join(format!("{id}_std.png"));
-        let color_path = color.then(|| crate::app::color_path(&path));
+        let color_path = color.then(|| color_path(&path));
         completion.write_std(&path, color_path.as_deref())?;
     }
     Ok(())

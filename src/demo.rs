@@ -7,21 +7,20 @@
 //! inductive model and Ma et al.'s early fusion from scratch on the synthesised frames first.
 //! No download; minutes on a 2-core CPU.
 
-use crate::app::{self, PredictorSource};
 use crate::checkpoint::Completer;
 use crate::error::Result;
+use crate::eval::{EvalJob, PredictorSource, results_table};
 use crate::eval::{EvalResult, Predictor};
 use crate::loader::Pipeline;
 use crate::model::{Preset, Variant};
 use crate::precision::Precision;
-use crate::scale::ScaleRule;
-use crate::train::TrainConfig;
+use crate::train::{TrainConfig, TrainJob};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::lidar::LidarSpec;
-use depthfuse_core::metrics::Metrics;
+use depthfuse_core::metrics::{Metrics, TABLE_METRICS, metric_label};
 use depthfuse_core::report::{Report, Section};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use depthfuse_core::viz::{
@@ -127,7 +126,7 @@ pub fn run(
         data_dir.display()
     );
     let _ = std::fs::remove_dir_all(&data_dir);
-    let manifest = app::synthesise(&synth, plan.frames, &data_dir, true)?;
+    let manifest = crate::ui::synthesise(&synth, plan.frames, &data_dir, true)?;
     let data_spec = format!("{}:folder", data_dir.display());
 
     // 2. The networks: the shipped model, or the paper's network and the early-fusion
@@ -169,28 +168,20 @@ pub fn run(
     let mut all_results: Vec<(String, Vec<EvalResult>)> = Vec::new();
     for (name, src) in &sources {
         let eval_dir = out.join("eval").join(name);
-        let results = app::evaluate_command(
-            src,
-            &data_spec,
-            &sweep_specs,
-            None,
-            None,
-            0,
-            device,
-            precision,
-            ScaleRule::Auto,
-            &eval_dir,
-            true,
-        )?;
+        let job = EvalJob::new(src.clone(), &data_spec, &sweep_specs).on(device, precision);
+        let results = job.run(&eval_dir)?;
         summary.insert(name.clone(), results[0].metrics);
         summary_uniform.insert(name.clone(), results[1].metrics);
         all_results.push((name.clone(), results));
     }
-    app::print_results(
-        &all_results
-            .iter()
-            .map(|(_, r)| r[0].clone())
-            .collect::<Vec<_>>(),
+    println!(
+        "{}",
+        results_table(
+            &all_results
+                .iter()
+                .map(|(_, r)| r[0].clone())
+                .collect::<Vec<_>>(),
+        )
     );
 
     // 4. Pictures, plot and report.
@@ -240,14 +231,15 @@ pub fn run(
     let mut sweep_rows = Vec::new();
     for (name, rs) in &all_results {
         for r in &rs[2..] {
-            sweep_rows.push(vec![
+            let mut row = vec![
                 name.clone(),
                 r.sparsifier.clone(),
                 format!("{:.0}", r.mean_points),
-                format!("{:.3}", r.metrics.rmse),
-                format!("{:.3}", r.metrics.mae),
-                format!("{:.3}", r.metrics.delta1),
-            ]);
+            ];
+            for m in TABLE_METRICS {
+                row.push(format!("{:.3}", r.metrics.get(m).expect("a metric name")));
+            }
+            sweep_rows.push(row);
         }
     }
     let report = Report {
@@ -284,7 +276,7 @@ pub fn run(
             Section::MetricsTable { heading: "Metrics at 200 uniform points (metres)".into(), rows: summary_uniform.iter().map(|(k, v)| (k.clone(), *v)).collect() },
             Section::Image { heading: "Examples".into(), path: "examples.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | the networks | |error| of inductive".into() },
             Section::Image { heading: "Density sweep".into(), path: "density.png".into(), caption: "RMSE against the number of LIDAR points (angular resolution 4, 2, 1, 0.5 deg)".into() },
-            Section::Table { heading: "Density sweep".into(), header: ["model", "sparsifier", "points", "RMSE", "MAE", "delta1"].map(String::from).to_vec(), rows: sweep_rows },
+            Section::Table { heading: "Density sweep".into(), header: ["model", "sparsifier", "points"].map(String::from).into_iter().chain(TABLE_METRICS.map(metric_label)).collect(), rows: sweep_rows },
         ],
     };
     let mut report = report;
@@ -384,7 +376,7 @@ fn outdoor_part(
         model.display()
     );
     let _ = std::fs::remove_dir_all(&data_dir);
-    let manifest = app::synthesise(&synth, frames, &data_dir, true)?;
+    let manifest = crate::ui::synthesise(&synth, frames, &data_dir, true)?;
     let data_spec = format!("{}:folder", data_dir.display());
     let mut planar = BTreeMap::new();
     let mut uniform = BTreeMap::new();
@@ -396,19 +388,9 @@ fn outdoor_part(
             PredictorSource::Checkpoint(model.to_path_buf()),
         ),
     ] {
-        let results = app::evaluate_command(
-            &src,
-            &data_spec,
-            &[Sparsifier::Dataset, Sparsifier::Uniform(200)],
-            None,
-            None,
-            0,
-            device,
-            precision,
-            ScaleRule::Auto,
-            &out.join("eval_outdoor").join(name),
-            true,
-        )?;
+        let inputs = [Sparsifier::Dataset, Sparsifier::Uniform(200)];
+        let job = EvalJob::new(src, &data_spec, &inputs).on(device, precision);
+        let results = job.run(&out.join("eval_outdoor").join(name))?;
         planar.insert(name.to_string(), results[0].metrics);
         uniform.insert(name.to_string(), results[1].metrics);
     }
@@ -437,18 +419,6 @@ fn train_networks(
     device: Device,
     precision: Precision,
 ) -> Result<Vec<(String, PathBuf)>> {
-    let job = app::TrainJob {
-        data: data_spec.to_string(),
-        sparsifier: Sparsifier::Dataset,
-        size: None,
-        device,
-        resume: false,
-        pretrained: None,
-        allow_partial_init: false,
-        max_steps: None,
-        progress: true,
-        group: None,
-    };
     let mut runs = Vec::new();
     for (i, variant) in [Variant::Inductive, Variant::EarlyMa]
         .into_iter()
@@ -470,7 +440,7 @@ fn train_networks(
             i + 1,
             plan.epochs
         );
-        let summary = app::train_command(&cfg, &job, None, None, None, None, &run)?;
+        let summary = TrainJob::new(data_spec, Sparsifier::Dataset, &run, device).run(&cfg)?;
         eprintln!(
             "      {variant}: best val RMSE {:.3} m after {} steps in {:.0} s",
             summary.best_rmse, summary.steps, summary.seconds
@@ -522,7 +492,7 @@ pub fn examples_panel(
     device: Device,
     precision: Precision,
 ) -> Result<()> {
-    let (ds, _, _) = app::open_dataset(data_spec, Split::Val)?;
+    let (ds, _, _) = depthfuse_core::data::open_with_format(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
     let nets: Vec<(&str, Completer)> = nets
         .iter()

@@ -21,6 +21,31 @@ pub enum Error {
     /// Inputs that do not fit together.
     #[error("{0}")]
     Invalid(String),
+    /// A training step's loss or gradient was not finite; the checkpoints on disk are the
+    /// last good ones.
+    #[error(
+        "training diverged at step {step} (epoch {epoch}): {what}; the last good checkpoint is kept \
+         (lower the learning rate, then --resume or start afresh)"
+    )]
+    Diverged {
+        /// The optimizer step (1-based) that diverged.
+        step: usize,
+        /// Its epoch (1-based).
+        epoch: usize,
+        /// The loss value, or which gradient.
+        what: String,
+    },
+    /// Training stopped after the steps it was asked for (`max_steps`), leaving `RUN/last` to
+    /// resume from.
+    #[error("stopped after {steps} steps as asked (resume with --resume)")]
+    Stopped {
+        /// Steps done in this invocation.
+        steps: usize,
+    },
+    /// Frames that cannot run as one batch (other sizes or cameras, or one frame's own
+    /// problem): callers complete them one by one instead, which reports each frame's error.
+    #[error("{0}")]
+    Unbatchable(String),
 }
 
 impl From<tch::TchError> for Error {

@@ -3,89 +3,25 @@
 //! `metrics.json`, `per_image.csv` and, for several sparsifiers, the density sweep
 //! (`density.csv`, `density.json`, `density.png`).
 
-use crate::checkpoint::{Completer, Completion, FrameRef};
-use crate::error::Result;
-use crate::loader::{Pipeline, Prepared};
-use depthfuse_core::baselines::Baseline;
+use crate::error::{Error, Result};
+use crate::loader::Pipeline;
+use crate::precision::Precision;
+pub use crate::predictor::{Predictor, PredictorSource};
+use crate::scale::ScaleRule;
+use crate::ui::progress_bar;
+use depthfuse_core::Size;
+use depthfuse_core::data::transform::TransformConfig;
+use depthfuse_core::data::{self, Sparsifier, Split};
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
+use depthfuse_core::metrics::{TABLE_METRICS, metric_label};
 use depthfuse_core::uncertainty::{
     self, Calibration, CalibrationSet, UNCERTAINTY_METRIC_NAMES, UncertaintyMetrics,
     UncertaintyScore,
 };
-use depthfuse_core::{DepthMap, Rgb};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-
-/// Something that completes depth.
-pub enum Predictor<'a> {
-    /// A trained network.
-    Network(&'a Completer),
-    /// A learning-free method.
-    Classical(Baseline),
-}
-
-impl Predictor<'_> {
-    /// Name for tables: the variant or the baseline.
-    pub fn name(&self) -> String {
-        match self {
-            Predictor::Network(c) => c.model.config.variant.to_string(),
-            Predictor::Classical(b) => b.name().to_string(),
-        }
-    }
-
-    /// Dense depth for one frame.
-    ///
-    /// # Errors
-    /// Size mismatch, or no valid sparse point for a classical method.
-    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<Completion> {
-        match self {
-            Predictor::Network(c) => c.predict(rgb, sparse),
-            Predictor::Classical(b) => {
-                sparse.check_size(rgb.width, rgb.height, "sparse depth")?;
-                Ok(Completion {
-                    depth: b.complete_frame(sparse)?,
-                    std: None,
-                })
-            }
-        }
-    }
-
-    /// Dense depth for one frame with its camera's intrinsics if known (a network uses them for
-    /// its scale, [`crate::scale`]; a classical method does not need them).
-    ///
-    /// # Errors
-    /// Size mismatch, or no valid sparse point for a classical method.
-    pub fn predict_frame(&self, frame: &FrameRef) -> Result<Completion> {
-        match self {
-            Predictor::Network(c) => Ok(c.complete(&[*frame])?.remove(0)),
-            Predictor::Classical(_) => self.predict(frame.rgb, frame.sparse),
-        }
-    }
-
-    /// Dense depth for prepared frames, in order, each with its own intrinsics (a network runs
-    /// them at its training scale, [`crate::scale`]); a network runs them as one batch when their
-    /// sizes and cameras agree.
-    pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<Completion>> {
-        let frames: Vec<FrameRef> = items
-            .iter()
-            .map(|p| FrameRef {
-                rgb: &p.sample.rgb,
-                sparse: &p.sparse,
-                intrinsics: Some(&p.sample.intrinsics),
-            })
-            .collect();
-        match self {
-            Predictor::Network(c) => c
-                .complete(&frames)
-                .or_else(|_| frames.iter().map(|f| self.predict_frame(f)).collect()),
-            Predictor::Classical(_) => items
-                .iter()
-                .map(|p| self.predict(&p.sample.rgb, &p.sparse))
-                .collect(),
-        }
-    }
-}
+use tch::Device;
 
 /// Metrics of one frame.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -170,6 +106,140 @@ pub struct EvalResult {
     /// Uncertainty scores (a network with an uncertainty head).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<UncertaintyResult>,
+}
+
+/// One evaluation (`depthfuse eval`): a predictor over a dataset's val split at each sparsifier.
+pub struct EvalJob {
+    /// The network or classical method.
+    pub source: PredictorSource,
+    /// Dataset spec (`DIR`, `DIR:nyu|kitti|folder`, `synth:...`).
+    pub data: String,
+    /// One result per sparsifier (several: a density sweep).
+    pub sparsifiers: Vec<Sparsifier>,
+    /// At most this many frames.
+    pub limit: Option<usize>,
+    /// Evaluation crop (None: the dataset's convention).
+    pub size: Option<Size>,
+    /// Seed of the sparse sampling.
+    pub seed: u64,
+    /// Where the network runs.
+    pub device: Device,
+    /// Its arithmetic.
+    pub precision: Precision,
+    /// The scale frames run at ([`crate::scale`]).
+    pub scale: ScaleRule,
+    /// Show progress bars.
+    pub progress: bool,
+}
+
+impl EvalJob {
+    /// `source` on the val split of `data` at `sparsifiers`: every frame, crop by the
+    /// dataset's convention, seed 0, on the CPU in fp32 at the automatic scale, with progress.
+    pub fn new(source: PredictorSource, data: &str, sparsifiers: &[Sparsifier]) -> EvalJob {
+        EvalJob {
+            source,
+            data: data.to_string(),
+            sparsifiers: sparsifiers.to_vec(),
+            limit: None,
+            size: None,
+            seed: 0,
+            device: Device::Cpu,
+            precision: Precision::Fp32,
+            scale: ScaleRule::Auto,
+            progress: true,
+        }
+    }
+
+    /// The same job on `device` in `precision`.
+    pub fn on(self, device: Device, precision: Precision) -> EvalJob {
+        EvalJob {
+            device,
+            precision,
+            ..self
+        }
+    }
+
+    /// Runs it and writes the result files into `out` ([`write_results`]).
+    ///
+    /// # Errors
+    /// An unreadable dataset or model, a sparsifier the data cannot give, a dataset without
+    /// valid ground truth.
+    pub fn run(&self, out: &Path) -> Result<Vec<EvalResult>> {
+        let (ds, format, native) = data::open_with_format(&self.data, Split::Val)?;
+        let loaded = self
+            .source
+            .load(self.device, self.precision, self.scale, None)?;
+        let predictor = loaded.predictor();
+        let (_, val_transform) = TransformConfig::for_format(format, self.size, native);
+        let n = self.limit.map_or(ds.len(), |l| l.min(ds.len()));
+        let mut results = Vec::new();
+        for s in &self.sparsifiers {
+            s.check_for(ds.as_ref())?;
+            let pipeline =
+                Pipeline::new(ds.clone(), val_transform.clone(), s.clone(), self.seed, 2)?;
+            let bar = progress_bar(
+                self.progress,
+                n as u64,
+                &format!("eval {} {s}", predictor.name()),
+            );
+            let r = evaluate(&predictor, &pipeline, self.limit, 4, &|k| bar.inc(k as u64))?;
+            bar.finish_and_clear();
+            if r.images == 0 {
+                return Err(Error::Invalid(format!(
+                    "{}: no frame has valid ground truth",
+                    ds.describe()
+                )));
+            }
+            results.push(r);
+        }
+        write_results(out, &results)?;
+        Ok(results)
+    }
+}
+
+/// The console table of results: one row per result with the columns of [`TABLE_METRICS`],
+/// then, when a model has them, its uncertainty scores (the network's, then the heuristic's).
+pub fn results_table(results: &[EvalResult]) -> String {
+    let mut lines = Vec::new();
+    let mut header = format!("{:<10} {:<22} {:>7}", "model", "sparsifier", "points");
+    for name in TABLE_METRICS {
+        header.push_str(&format!(" {:>8}", metric_label(name)));
+    }
+    header.push_str(&format!(" {:>8}", "images"));
+    lines.push(header);
+    for r in results {
+        let mut line = format!(
+            "{:<10} {:<22} {:>7.0}",
+            r.model, r.sparsifier, r.mean_points
+        );
+        for name in TABLE_METRICS {
+            let v = r.metrics.get(name).expect("TABLE_METRICS are metric names");
+            line.push_str(&format!(" {v:>8.4}"));
+        }
+        line.push_str(&format!(" {:>8}", r.images));
+        lines.push(line);
+    }
+    if results.iter().any(|r| r.uncertainty.is_some()) {
+        let mut header = format!("{:<22} {:<10}", "uncertainty", "of");
+        for n in UNCERTAINTY_METRIC_NAMES {
+            header.push_str(&format!(" {n:>10}"));
+        }
+        lines.push(header);
+        for r in results {
+            let Some(u) = &r.uncertainty else { continue };
+            let rows = std::iter::once(("network", Some(&u.network)))
+                .chain(std::iter::once(("heuristic", u.heuristic.as_ref())));
+            for (who, m) in rows {
+                let Some(m) = m else { continue };
+                let mut line = format!("{:<22} {:<10}", r.sparsifier, who);
+                for v in m.values() {
+                    line.push_str(&format!(" {v:>10.4}"));
+                }
+                lines.push(line);
+            }
+        }
+    }
+    lines.join("\n")
 }
 
 /// Runs `predictor` over the first `limit` frames of `pipeline` (epoch 0: fixed sparse samples),

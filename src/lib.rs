@@ -2,9 +2,10 @@
 //! "Depth Completion via Inductive Fusion of Planar LIDAR and Monocular Camera" (IROS 2020).
 //!
 //! This crate holds what runs on libtorch (through tch): the networks ([`model`]), checkpoints
-//! and the [`Completer`] ([`checkpoint`]), training ([`train`]), evaluation ([`eval`]), batch
-//! completion ([`complete`]), numeric precision ([`precision`]) and the commands ([`app`],
-//! [`demo`], [`reproduce`], [`bench`](mod@bench)). Everything else (datasets, sparsifiers, the planar LIDAR,
+//! and the [`Completer`] ([`checkpoint`]), the shipped models ([`models`]), training
+//! ([`train`]), evaluation ([`eval`]), completion of frames and batches ([`complete`]), numeric
+//! precision ([`precision`]) and the commands ([`cmd`], over [`demo`], [`reproduce`] and
+//! [`bench`](mod@bench)). Everything else (datasets, sparsifiers, the planar LIDAR,
 //! the scene generator, metrics, classical baselines, pictures) is in [`depthfuse_core`],
 //! re-exported as [`core`].
 //!
@@ -34,14 +35,13 @@
 //! # }
 //! ```
 
-pub mod app;
 pub mod bench;
 pub mod checkpoint;
 pub mod cmd;
 pub mod complete;
 pub mod convert;
 pub mod demo;
-pub mod distributed;
+pub mod device;
 pub mod error;
 pub mod eval;
 #[cfg(feature = "fuzz")]
@@ -51,6 +51,7 @@ pub mod model;
 pub mod models;
 pub mod optim;
 pub mod precision;
+pub mod predictor;
 pub mod profile;
 pub mod reproduce;
 pub mod scale;

@@ -41,12 +41,10 @@ impl Precision {
 
     /// Parses `auto`, `fp32` or `bf16` (the CLI's `--precision`); `auto` is [`Precision::auto`].
     pub fn parse(text: &str, device: Device) -> Result<Precision, String> {
-        match text {
-            "auto" => Ok(Precision::auto(device)),
-            "fp32" => Ok(Precision::Fp32),
-            "bf16" => Ok(Precision::Bf16),
-            other => Err(format!(
-                "unknown precision `{other}` (expected auto, fp32 or bf16)"
+        match <PrecisionSpec as clap::ValueEnum>::from_str(text, false) {
+            Ok(spec) => Ok(spec.resolve(device)),
+            Err(_) => Err(format!(
+                "unknown precision `{text}` (expected auto, fp32 or bf16)"
             )),
         }
     }
@@ -67,6 +65,30 @@ impl Precision {
     pub fn run<T>(self, device: Device, f: impl FnOnce() -> T) -> T {
         let _guard = self.enter(device);
         f()
+    }
+}
+
+/// A precision as asked for (`--precision`), before the device is known. The default, `auto`, is bf16 where the hardware has it: a bf16-trained model
+/// scored within 2% of the fp32 one on the reproduction benchmark, and bf16 inference within
+/// 1% of fp32 on the shipped model (docs/speed.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionSpec {
+    /// bf16 where the device computes it natively, else fp32 ([`Precision::auto`]).
+    Auto,
+    /// fp32 throughout.
+    Fp32,
+    /// bf16 autocast.
+    Bf16,
+}
+
+impl PrecisionSpec {
+    /// The precision on `device`.
+    pub fn resolve(self, device: Device) -> Precision {
+        match self {
+            PrecisionSpec::Auto => Precision::auto(device),
+            PrecisionSpec::Fp32 => Precision::Fp32,
+            PrecisionSpec::Bf16 => Precision::Bf16,
+        }
     }
 }
 
@@ -100,12 +122,6 @@ impl Drop for AutocastGuard {
 pub fn autocast_enabled(device: Device) -> bool {
     // SAFETY: reads libtorch's thread-local autocast state.
     unsafe { depthfuse_autocast_is_enabled(i32::from(device.is_cuda())) != 0 }
-}
-
-/// Whether libtorch's autocast is on for this thread on the CPU or on CUDA devices (its state is
-/// per device type, not per device).
-pub fn autocast_enabled_anywhere() -> bool {
-    autocast_enabled(Device::Cpu) || autocast_enabled(Device::Cuda(0))
 }
 
 /// Whether this CPU has native bf16 arithmetic (AMX-BF16 or AVX512-BF16), which oneDNN uses for

@@ -23,18 +23,18 @@
 //! Every step is skipped when its output exists, and an interrupted training resumes from its
 //! `last` checkpoint, so running the same command again continues where it stopped.
 
-use crate::app::{self, PredictorSource, StageKind, TrainJob};
 use crate::error::Result;
 use crate::eval::EvalResult;
+use crate::eval::{EvalJob, PredictorSource};
 use crate::model::{Preset, Prior, Variant};
 use crate::precision::Precision;
-use crate::scale::ScaleRule;
-use crate::train::{TrainConfig, TrainSummary};
+use crate::train::{StageKind, TrainConfig, TrainJob, TrainSummary};
+use depthfuse_core::Size;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::image::write_atomic;
-use depthfuse_core::metrics::Metrics;
+use depthfuse_core::metrics::{Metrics, PAPER_METRICS, metric_label};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -58,10 +58,10 @@ pub enum Budget {
 pub struct Plan {
     /// Frames synthesised (train + val).
     pub frames: usize,
-    /// Indoor frame size (height, width).
-    pub indoor_size: (usize, usize),
-    /// Outdoor frame size (height, width): wider, as KITTI's camera is.
-    pub outdoor_size: (usize, usize),
+    /// Indoor frame size.
+    pub indoor_size: Size,
+    /// Outdoor frame size: wider, as KITTI's camera is.
+    pub outdoor_size: Size,
     /// Network preset.
     pub preset: Preset,
     /// Epochs of each stage (context, depth, fusion).
@@ -79,7 +79,7 @@ pub struct Plan {
 
 impl Plan {
     /// The frame size (height, width) of a kind.
-    pub fn size(&self, kind: SceneKind) -> (usize, usize) {
+    pub fn size(&self, kind: SceneKind) -> Size {
         match kind {
             SceneKind::Indoor => self.indoor_size,
             SceneKind::Outdoor => self.outdoor_size,
@@ -102,8 +102,8 @@ impl Budget {
         match self {
             Budget::Cpu => Plan {
                 frames: 1200,
-                indoor_size: (96, 128),
-                outdoor_size: (80, 256),
+                indoor_size: Size::new(96, 128),
+                outdoor_size: Size::new(80, 256),
                 preset: Preset::Small,
                 stage_epochs: 5,
                 batch: 8,
@@ -113,8 +113,8 @@ impl Budget {
             },
             Budget::Paper => Plan {
                 frames: 20000,
-                indoor_size: (228, 304),
-                outdoor_size: (256, 1216),
+                indoor_size: Size::new(228, 304),
+                outdoor_size: Size::new(256, 1216),
                 preset: Preset::Paper,
                 stage_epochs: 30,
                 batch: 8,
@@ -124,8 +124,8 @@ impl Budget {
             },
             Budget::Smoke => Plan {
                 frames: 24,
-                indoor_size: (32, 48),
-                outdoor_size: (32, 96),
+                indoor_size: Size::new(32, 48),
+                outdoor_size: Size::new(32, 96),
                 preset: Preset::Tiny,
                 stage_epochs: 1,
                 batch: 4,
@@ -283,7 +283,7 @@ fn run_kind(
     let plan = budget.plan(precision);
     std::fs::create_dir_all(dir).map_err(|e| depthfuse_core::Error::io(dir, e))?;
     let data_dir = dir.join("data");
-    let (height, width) = plan.size(kind);
+    let Size { height, width } = plan.size(kind);
     let synth = SynthConfig::new(kind, width, height, data_seed(kind));
     let manifest = match Manifest::read(&data_dir) {
         Ok(m)
@@ -301,7 +301,7 @@ fn run_kind(
                 plan.frames
             );
             let _ = std::fs::remove_dir_all(&data_dir);
-            app::synthesise(&synth, plan.frames, &data_dir, true)?
+            crate::ui::synthesise(&synth, plan.frames, &data_dir, true)?
         }
     };
     let data_spec = format!("{}:folder", data_dir.display());
@@ -392,35 +392,19 @@ fn train_method(
     if let Some(p) = m.prior {
         cfg.model.prior = p;
     }
-    let job = TrainJob {
-        data: data_spec.to_string(),
-        // One model per method for every density: half the frames the planar LIDAR, half
-        // 50-500 uniform points.
-        sparsifier: Sparsifier::Mix { lo: 50, hi: 500 },
-        size: None,
-        device,
-        resume: run
-            .join("last")
-            .join(crate::checkpoint::WEIGHTS_FILE)
-            .is_file(),
-        pretrained: None,
-        allow_partial_init: false,
-        max_steps: None,
-        progress: true,
-        group: None,
-    };
-    match m.training {
-        Training::Scratch(_) => app::train_command(&cfg, &job, None, None, None, None, run),
-        Training::Fusion => app::train_command(
-            &cfg,
-            &job,
-            Some(StageKind::Fusion),
-            Some(&runs.join("rgb").join("last")),
-            Some(&runs.join("sparse").join("last")),
-            None,
-            run,
-        ),
+    // One model per method for every density: half the frames the planar LIDAR, half 50-500
+    // uniform points.
+    let mut job = TrainJob::new(data_spec, Sparsifier::Mix { lo: 50, hi: 500 }, run, device);
+    job.resume = run
+        .join("last")
+        .join(crate::checkpoint::WEIGHTS_FILE)
+        .is_file();
+    if let Training::Fusion = m.training {
+        job.stage = Some(StageKind::Fusion);
+        job.init_context = Some(runs.join("rgb").join("last"));
+        job.init_depth = Some(runs.join("sparse").join("last"));
     }
+    job.run(&cfg)
 }
 
 /// Scores a method at every sparsifier of `kind` (reusing `out/metrics.json` when present).
@@ -441,19 +425,8 @@ fn evaluate(
         return Ok(scores);
     }
     let list: Vec<Sparsifier> = specs.iter().map(|(_, s)| s.clone()).collect();
-    let results: Vec<EvalResult> = app::evaluate_command(
-        source,
-        data_spec,
-        &list,
-        None,
-        None,
-        0,
-        device,
-        precision,
-        ScaleRule::Auto,
-        out,
-        true,
-    )?;
+    let job = EvalJob::new(source.clone(), data_spec, &list).on(device, precision);
+    let results: Vec<EvalResult> = job.run(out)?;
     let scores: Vec<(String, f64, Metrics)> = specs
         .iter()
         .zip(&results)
@@ -478,9 +451,7 @@ fn score<'a>(r: &'a KindResults, method: &str, sparsifier: &str) -> Option<&'a M
 
 /// A paper-style table: one row per method at one sparsifier.
 fn table(r: &KindResults, rows: &[(&str, &str, &str)]) -> String {
-    let mut s = String::from(
-        "| input | #points | method | RMSE (m) | REL | delta1 (%) | delta2 (%) | delta3 (%) |\n|---|---|---|---|---|---|---|---|\n",
-    );
+    let mut s = String::from(&paper_header());
     for (input, sparsifier, method) in rows {
         let Some(m) = score(r, method, sparsifier) else {
             continue;
@@ -497,16 +468,40 @@ fn table(r: &KindResults, rows: &[(&str, &str, &str)]) -> String {
         } else {
             format!("{points:.0}")
         };
-        s.push_str(&format!(
-            "| {input} | {shown} | {method} | {:.3} | {:.3} | {:.1} | {:.1} | {:.1} |\n",
-            m.rmse,
-            m.rel,
-            100.0 * m.delta1,
-            100.0 * m.delta2,
-            100.0 * m.delta3
-        ));
+        s.push_str(&format!("| {input} | {shown} | {method} |"));
+        for name in PAPER_METRICS {
+            s.push_str(&paper_cell(name, m));
+        }
+        s.push('\n');
     }
     s
+}
+
+/// The header of a paper-style table: input, points, method, then [`PAPER_METRICS`] (the
+/// deltas in %, as the paper prints them; RMSE in metres).
+fn paper_header() -> String {
+    let mut h = "| input | #points | method |".to_string();
+    let mut rule = "|---|---|---|".to_string();
+    for name in PAPER_METRICS {
+        let unit = match name {
+            "rmse" => " (m)",
+            n if n.starts_with("delta") => " (%)",
+            _ => "",
+        };
+        h.push_str(&format!(" {}{unit} |", metric_label(name)));
+        rule.push_str("---|");
+    }
+    format!("{h}\n{rule}\n")
+}
+
+/// One cell of that table.
+fn paper_cell(name: &str, m: &Metrics) -> String {
+    let v = m.get(name).expect("PAPER_METRICS are metric names");
+    if name.starts_with("delta") {
+        format!(" {:.1} |", 100.0 * v)
+    } else {
+        format!(" {v:.3} |")
+    }
 }
 
 const LEARNED_ROWS: [&str; 7] = [

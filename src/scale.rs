@@ -18,7 +18,7 @@
 use crate::error::{Error, Result};
 use crate::model::TrainingCamera;
 use depthfuse_core::image::Intrinsics;
-use depthfuse_core::{DepthMap, Rgb};
+use depthfuse_core::{DepthMap, Rgb, Size};
 use std::str::FromStr;
 use tch::{Kind, Tensor};
 
@@ -76,15 +76,15 @@ impl std::fmt::Display for ScaleRule {
     }
 }
 
-/// The size (height, width) a frame of `height` x `width` runs at under `rule`, for a network
-/// trained on `camera`, given the frame's intrinsics if known.
+/// The size a frame of size `frame` runs at under `rule`, for a network trained on `camera`,
+/// given the frame's intrinsics if known.
 pub fn network_size(
     rule: ScaleRule,
     camera: Option<&TrainingCamera>,
-    height: usize,
-    width: usize,
+    frame: Size,
     intrinsics: Option<&Intrinsics>,
-) -> (usize, usize) {
+) -> Size {
+    let Size { height, width } = frame;
     let factor = match (rule, camera) {
         (ScaleRule::Native, _) | (ScaleRule::Auto, None) => 1.0,
         (ScaleRule::Factor(s), _) => s,
@@ -100,10 +100,10 @@ pub fn network_size(
         }
     };
     if (factor - 1.0).abs() <= NATIVE_TOLERANCE {
-        return (height, width);
+        return frame;
     }
     let side = |n: usize| ((n as f64 * factor).round() as usize).max(1);
-    (side(height), side(width))
+    Size::new(side(height), side(width))
 }
 
 /// Resamples images (N, C, H, W) to `height` x `width`: area averaging when shrinking (as
@@ -243,40 +243,40 @@ mod tests {
             cy: 239.5,
         };
         assert_eq!(
-            network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&nyu)),
-            (96, 128)
+            network_size(ScaleRule::Auto, Some(&c), Size::new(480, 640), Some(&nyu)),
+            Size::new(96, 128)
         );
         // Without intrinsics the training field of view: the same here.
         assert_eq!(
-            network_size(ScaleRule::Auto, Some(&c), 480, 640, None),
-            (96, 128)
+            network_size(ScaleRule::Auto, Some(&c), Size::new(480, 640), None),
+            Size::new(96, 128)
         );
         // A longer lens (twice the focal length) shows things twice as large: half the pixels.
         let tele = Intrinsics { fx: 1037.72, ..nyu };
         assert_eq!(
-            network_size(ScaleRule::Auto, Some(&c), 480, 640, Some(&tele)),
-            (48, 64)
+            network_size(ScaleRule::Auto, Some(&c), Size::new(480, 640), Some(&tele)),
+            Size::new(48, 64)
         );
         // The training size itself, or within 10%, runs natively.
         assert_eq!(
-            network_size(ScaleRule::Auto, Some(&c), 96, 128, None),
-            (96, 128)
+            network_size(ScaleRule::Auto, Some(&c), Size::new(96, 128), None),
+            Size::new(96, 128)
         );
         assert_eq!(
-            network_size(ScaleRule::Auto, Some(&c), 100, 136, None),
-            (100, 136)
+            network_size(ScaleRule::Auto, Some(&c), Size::new(100, 136), None),
+            Size::new(100, 136)
         );
         assert_eq!(
-            network_size(ScaleRule::Native, Some(&c), 480, 640, None),
-            (480, 640)
+            network_size(ScaleRule::Native, Some(&c), Size::new(480, 640), None),
+            Size::new(480, 640)
         );
         assert_eq!(
-            network_size(ScaleRule::Auto, None, 480, 640, None),
-            (480, 640)
+            network_size(ScaleRule::Auto, None, Size::new(480, 640), None),
+            Size::new(480, 640)
         );
         assert_eq!(
-            network_size(ScaleRule::Factor(0.5), None, 375, 1242, None),
-            (188, 621)
+            network_size(ScaleRule::Factor(0.5), None, Size::new(375, 1242), None),
+            Size::new(188, 621)
         );
     }
 

@@ -1,6 +1,10 @@
-//! Terminal progress, shared by every long command.
+//! Terminal progress, shared by every long command, and the synthetic datasets written under it.
 
+use crate::error::{Error, Result};
+use depthfuse_core::data::folder::Manifest;
+use depthfuse_core::synth::SynthConfig;
 use indicatif::{ProgressBar, ProgressStyle};
+use std::path::Path;
 
 /// A progress bar, or a hidden one.
 pub fn progress_bar(show: bool, len: u64, prefix: &str) -> ProgressBar {
@@ -29,4 +33,19 @@ pub fn spinner(show: bool, prefix: &str) -> ProgressBar {
     );
     bar.set_prefix(prefix.to_string());
     bar
+}
+
+/// Writes `count` synthetic frames to `out` with a progress bar (`synth`, and the data of the
+/// demo, the reproduction and the benchmarks).
+///
+/// # Errors
+/// A zero count, and the writer's errors.
+pub fn synthesise(cfg: &SynthConfig, count: usize, out: &Path, progress: bool) -> Result<Manifest> {
+    if count == 0 {
+        return Err(Error::Invalid("--count must be at least 1".into()));
+    }
+    let bar = progress_bar(progress, count as u64, "synth");
+    let manifest = depthfuse_core::synth::write_dataset(cfg, count, out, &|n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    Ok(manifest)
 }

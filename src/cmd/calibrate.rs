@@ -6,7 +6,7 @@
 //! angle to the nearest measurement; from them it fits the network's [`Calibration`] and the
 //! [`DistanceHeuristic`] baseline, both by maximum likelihood on the same pixels.
 
-use crate::app::{check_sparsifier, open_dataset, transforms};
+use super::DeviceArgs;
 use crate::checkpoint::{CONFIG_FILE, Completer};
 use crate::error::{Error, Result};
 use crate::eval::Predictor;
@@ -14,15 +14,70 @@ use crate::loader::Pipeline;
 use crate::models::resolve_checkpoint;
 use crate::precision::Precision;
 use crate::ui::progress_bar;
+use clap::Args;
 use depthfuse_core::baselines::nearest;
-use depthfuse_core::data::Split;
-use depthfuse_core::data::sparsify::Sparsifier;
+use depthfuse_core::data::sparsify::{Sparsifier, SparsifierList};
+use depthfuse_core::data::transform::TransformConfig;
+use depthfuse_core::data::{self, Split};
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::uncertainty::{
     Calibration, CalibrationSet, DistanceHeuristic, MAX_FIT_SAMPLES,
 };
 use std::path::{Path, PathBuf};
 use tch::Device;
+
+/// Flags of `depthfuse calibrate`.
+#[derive(Args)]
+pub struct CalibrateArgs {
+    /// The model (run or checkpoint folder, or shipped name), with an uncertainty head.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Calibration data (a dataset spec, e.g. synth:indoor,seed=5): never the data you report.
+    #[arg(long)]
+    data: String,
+    /// Its split (train or val).
+    #[arg(long, default_value = "val")]
+    split: Split,
+    #[arg(long, default_value = "dataset", help = super::sparsifier_help(
+        "Sparse inputs, comma-separated; the calibration is fitted on all of them together"
+    ))]
+    sparsifier: SparsifierList,
+    /// Use at most N frames per sparsifier.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// The standard deviation (m) above which `eval` counts a pixel as untrustworthy
+    /// (kept_share, kept_rmse): 0.5 suits rooms, 2 streets.
+    #[arg(long, default_value_t = crate::eval::DEFAULT_MAX_STD)]
+    max_std: f64,
+    /// Write the calibrated model here (weights copied) instead of into the model's folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    run: DeviceArgs,
+}
+
+impl CalibrateArgs {
+    /// Runs the command.
+    pub fn run(&self) -> anyhow::Result<()> {
+        let (device, precision) = self.run.resolve();
+        let job = CalibrateJob {
+            model: self.checkpoint.clone(),
+            data: self.data.clone(),
+            split: self.split,
+            sparsifiers: self.sparsifier.0.clone(),
+            limit: self.limit,
+            max_std: self.max_std,
+            out: self.out.clone(),
+            device,
+            precision,
+            progress: true,
+        };
+        let (set, out) = calibrate(&job)?;
+        println!("{}", describe(&set));
+        println!("calibrated model -> {}", out.display());
+        Ok(())
+    }
+}
 
 /// What to calibrate on.
 pub struct CalibrateJob {
@@ -81,13 +136,13 @@ pub fn calibrate(job: &CalibrateJob) -> Result<(CalibrationSet, PathBuf)> {
     // The raw Laplace scale: std = sqrt(2) b without a calibration.
     completer.model.config.calibration = None;
     let raw = Calibration::laplace();
-    let (ds, format, native) = open_dataset(&job.data, job.split)?;
-    let (_, transform) = transforms(format, None, native);
+    let (ds, format, native) = data::open_with_format(&job.data, job.split)?;
+    let (_, transform) = TransformConfig::for_format(format, None, native);
     let n = job.limit.map_or(ds.len(), |l| l.min(ds.len()));
     let mut all = Samples::default();
     let predictor = Predictor::Network(&completer);
     for s in &job.sparsifiers {
-        check_sparsifier(s, ds.as_ref())?;
+        s.check_for(ds.as_ref())?;
         let pipeline = Pipeline::new(ds.clone(), transform.clone(), s.clone(), 0, 2)?;
         let bar = progress_bar(job.progress, n as u64, &format!("calibrate {s}"));
         let indices: Vec<usize> = (0..n).collect();

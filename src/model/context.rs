@@ -147,7 +147,7 @@ impl ContextNet {
         let y = y
             .relu()
             .upsample_bilinear2d([h, w], false, None, None)
-            .to_kind(super::layers::activation_kind());
+            .to_kind(super::layers::activation_kind(y.device()));
         self.out.forward(&y)
     }
 }

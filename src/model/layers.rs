@@ -32,8 +32,10 @@ fn add_macs(n: u64) {
 /// otherwise. Autocast's convolutions cast their inputs to bf16 anyway; keeping the work
 /// between them (masks, sums, concatenations) in bf16 spares a cast before every convolution
 /// and another in the backward pass, where an fp32 operand would promote them back to fp32.
-pub fn activation_kind() -> Kind {
-    if crate::precision::autocast_enabled_anywhere() {
+///
+/// `device` is where the activations are: autocast's state is per device type.
+pub fn activation_kind(device: tch::Device) -> Kind {
+    if crate::precision::autocast_enabled(device) {
         Kind::BFloat16
     } else {
         Kind::Float

@@ -266,7 +266,7 @@ impl DepthModel {
         // The networks' inputs in their activations' kind (bf16 under autocast, see
         // layers::activation_kind) and layout (channels-last, see layers::channels_last); the
         // prior and scale stay fp32 for the output.
-        let act = layers::activation_kind();
+        let act = layers::activation_kind(d.device());
         let (d, mask) = (d.to_kind(act), mask.to_kind(act));
         // (N, PRIOR_CHANNELS, H, W): the raw points and their mask beside the prior.
         let dense = prior.as_ref().map(|p| {

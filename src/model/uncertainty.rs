@@ -16,7 +16,7 @@ use tch::{Kind, Tensor, nn};
 const WIDTH: i64 = 32;
 
 /// The relative scale at initialisation, ln 0.1.
-const LOG_SCALE_AT_INIT: f64 = -2.302_585_092_994_046;
+const LOG_SCALE_AT_INIT: f64 = -std::f64::consts::LN_10;
 
 /// Bound of the head's log-scale around [`LOG_SCALE_AT_INIT`] (a factor e^5 either way).
 const LOG_SCALE_LIMIT: f64 = 5.0;

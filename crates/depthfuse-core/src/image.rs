@@ -11,6 +11,59 @@ use std::path::{Path, PathBuf};
 /// Metres per unit of a 16-bit depth PNG (KITTI convention).
 pub const PNG16_SCALE: f32 = 256.0;
 
+/// An image size in pixels, height first (as `HxW` on the command line: `228x304`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Size {
+    /// Rows.
+    pub height: usize,
+    /// Columns.
+    pub width: usize,
+}
+
+impl Size {
+    /// `height` rows of `width` pixels.
+    pub const fn new(height: usize, width: usize) -> Size {
+        Size { height, width }
+    }
+
+    /// height x width.
+    pub fn pixels(self) -> usize {
+        self.height * self.width
+    }
+}
+
+impl std::fmt::Display for Size {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{}", self.height, self.width)
+    }
+}
+
+impl std::str::FromStr for Size {
+    type Err = Error;
+
+    /// Parses `HxW` (height first).
+    ///
+    /// # Errors
+    /// [`Error::Spec`] naming `height` or `width` when a part is missing, not a number or zero.
+    fn from_str(spec: &str) -> Result<Size> {
+        let (h, w) = spec
+            .split_once(['x', 'X'])
+            .ok_or_else(|| Error::spec(spec, "size", "expected HEIGHTxWIDTH, e.g. 228x304"))?;
+        let part = |s: &str, field: &str| -> Result<usize> {
+            match s.trim().parse::<usize>() {
+                Ok(0) => Err(Error::spec(spec, field, "must be > 0")),
+                Ok(v) => Ok(v),
+                Err(_) => Err(Error::spec(
+                    spec,
+                    field,
+                    format!("`{s}` is not a whole number"),
+                )),
+            }
+        };
+        Ok(Size::new(part(h, "height")?, part(w, "width")?))
+    }
+}
+
 /// An RGB image, planar (C x H x W), values in [0, 1].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rgb {
@@ -62,6 +115,11 @@ pub struct Sample {
 }
 
 impl Rgb {
+    /// Its size.
+    pub fn size(&self) -> Size {
+        Size::new(self.height, self.width)
+    }
+
     /// An image from planar data; fails when the length is not 3 * height * width.
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         if data.len() != 3 * width * height {
@@ -141,6 +199,11 @@ impl Rgb {
 }
 
 impl DepthMap {
+    /// Its size.
+    pub fn size(&self) -> Size {
+        Size::new(self.height, self.width)
+    }
+
     /// A depth map from row-major data; fails when the length is not height * width.
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         if data.len() != width * height {

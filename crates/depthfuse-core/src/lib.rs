@@ -21,5 +21,5 @@ pub mod uncertainty;
 pub mod viz;
 
 pub use error::{Error, Result};
-pub use image::{DepthMap, Intrinsics, Rgb, Sample};
+pub use image::{DepthMap, Intrinsics, Rgb, Sample, Size};
 pub use rng::Rng;

@@ -21,6 +21,21 @@ pub const METRIC_NAMES: [&str; 9] = [
     "rmse", "mae", "rel", "lg10", "delta1", "delta2", "delta3", "irmse", "imae",
 ];
 
+/// The columns of a console table of results: a subset of [`METRIC_NAMES`], in its order.
+pub const TABLE_METRICS: [&str; 4] = ["rmse", "mae", "rel", "delta1"];
+
+/// The columns of the paper's Tables I and II.
+pub const PAPER_METRICS: [&str; 5] = ["rmse", "rel", "delta1", "delta2", "delta3"];
+
+/// The label of metric `name` in a table header: `RMSE`, `MAE`, `REL`, `log10`, `delta1`, ...
+pub fn metric_label(name: &str) -> String {
+    match name {
+        "lg10" => "log10".to_string(),
+        n if n.starts_with("delta") => n.to_string(),
+        n => n.to_uppercase(),
+    }
+}
+
 /// Predictions below this (metres) are raised to it before log10, ratios and inverses.
 pub const MIN_PRED: f64 = 1e-3;
 

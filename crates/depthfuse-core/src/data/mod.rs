@@ -13,7 +13,7 @@ pub mod sparsify;
 pub mod transform;
 
 use crate::error::{Error, Result};
-use crate::image::{DepthMap, Intrinsics, Sample};
+use crate::image::{DepthMap, Intrinsics, Sample, Size};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub use folder::{FolderDataset, FolderWriter, Manifest};
 pub use kitti::KittiDataset;
 pub use nyu::NyuDataset;
-pub use sparsify::Sparsifier;
+pub use sparsify::{Sparsifier, SparsifierList};
 pub use transform::{CropAnchor, TransformConfig};
 
 /// Which part of a dataset.
@@ -32,6 +32,19 @@ pub enum Split {
     Train,
     /// Validation frames.
     Val,
+}
+
+impl std::str::FromStr for Split {
+    type Err = Error;
+
+    /// `train` or `val`.
+    fn from_str(s: &str) -> Result<Split> {
+        match s {
+            "train" => Ok(Split::Train),
+            "val" => Ok(Split::Val),
+            other => Err(Error::spec(other, "split", "expected train or val")),
+        }
+    }
 }
 
 impl Split {
@@ -202,26 +215,31 @@ pub fn open(spec: &str, split: Split) -> Result<Box<dyn Dataset>> {
     })
 }
 
-/// Parses an image size `HxW` (height first, as in `228x304`).
+/// Parses an image size `HxW` (height first, as in `228x304`): [`Size`]'s `FromStr`.
 ///
 /// # Errors
 /// [`Error::Spec`] naming `height` or `width` when a part is missing, not a number or zero.
-pub fn parse_size(spec: &str) -> Result<(usize, usize)> {
-    let (h, w) = spec
-        .split_once(['x', 'X'])
-        .ok_or_else(|| Error::spec(spec, "size", "expected HEIGHTxWIDTH, e.g. 228x304"))?;
-    let part = |s: &str, field: &str| -> Result<usize> {
-        match s.trim().parse::<usize>() {
-            Ok(0) => Err(Error::spec(spec, field, "must be > 0")),
-            Ok(v) => Ok(v),
-            Err(_) => Err(Error::spec(
-                spec,
-                field,
-                format!("`{s}` is not a whole number"),
-            )),
-        }
+pub fn parse_size(spec: &str) -> Result<Size> {
+    spec.parse()
+}
+
+/// A dataset `spec` ([`open`]) with its format and the size of its first frame. Rendered
+/// frames (`synth:`) count as folder data: they come at their own size.
+///
+/// # Errors
+/// As [`open`], and a dataset whose first frame cannot be read.
+pub fn open_with_format(
+    spec: &str,
+    split: Split,
+) -> Result<(std::sync::Arc<dyn Dataset>, Format, Size)> {
+    let format = if crate::synth::dataset::SynthSpec::is_synth(spec) {
+        Format::Folder
+    } else {
+        resolve(spec)?.1
     };
-    Ok((part(h, "height")?, part(w, "width")?))
+    let ds: std::sync::Arc<dyn Dataset> = std::sync::Arc::from(open(spec, split)?);
+    let first = ds.get(0)?;
+    Ok((ds, format, first.rgb.size()))
 }
 
 /// Reads a camera matrix file: the 9 floats of K row-major (whitespace separated, any lines), as in
@@ -369,8 +387,8 @@ mod tests {
 
     #[test]
     fn parse_size_reads_height_first_and_names_bad_fields() {
-        assert_eq!(parse_size("228x304").unwrap(), (228, 304));
-        assert_eq!(parse_size("352X1216").unwrap(), (352, 1216));
+        assert_eq!(parse_size("228x304").unwrap(), Size::new(228, 304));
+        assert_eq!(parse_size("352X1216").unwrap(), Size::new(352, 1216));
         let e = parse_size("228").unwrap_err().to_string();
         assert!(e.contains("`228`") && e.contains("size"), "{e}");
         let e = parse_size("0x304").unwrap_err().to_string();

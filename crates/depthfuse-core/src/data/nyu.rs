@@ -5,12 +5,12 @@
 
 use super::{Dataset, InvalidDepth, Split, dataset_err, has_ext, sorted_entries, stem};
 use crate::error::{Error, Result};
-use crate::image::{DepthMap, Intrinsics, Rgb, Sample};
+use crate::image::{DepthMap, Intrinsics, Rgb, Sample, Size};
 use hdf5::types::{FloatSize, IntSize, TypeDescriptor};
 use std::path::{Path, PathBuf};
 
-/// Size of the original NYU frames (width, height).
-pub const NYU_SIZE: (usize, usize) = (640, 480);
+/// Size of the original NYU frames (480 rows of 640).
+pub const NYU_SIZE: Size = Size::new(480, 640);
 
 /// The NYU Kinect colour camera at 640x480 (the values sparse-to-dense uses).
 pub const NYU_INTRINSICS: Intrinsics = Intrinsics {
@@ -22,12 +22,12 @@ pub const NYU_INTRINSICS: Intrinsics = Intrinsics {
 
 /// The NYU intrinsics for frames of `width` x `height` (scaled from 640x480 like any resize).
 pub fn nyu_intrinsics(width: usize, height: usize) -> Intrinsics {
-    if (width, height) == NYU_SIZE {
+    if Size::new(height, width) == NYU_SIZE {
         return NYU_INTRINSICS;
     }
     NYU_INTRINSICS.scaled(
-        width as f32 / NYU_SIZE.0 as f32,
-        height as f32 / NYU_SIZE.1 as f32,
+        width as f32 / NYU_SIZE.width as f32,
+        height as f32 / NYU_SIZE.height as f32,
     )
 }
 

@@ -270,6 +270,68 @@ impl std::str::FromStr for Sparsifier {
     }
 }
 
+impl Sparsifier {
+    /// Parses a comma-separated list of specs. Commas also separate the fields of one spec
+    /// (`band:200,16`, `lidar:pitch=1,fov=90`), so a piece that does not start with a
+    /// sparsifier name continues the previous spec.
+    ///
+    /// # Errors
+    /// The first spec that does not parse ([`Sparsifier::parse`]).
+    pub fn parse_list(list: &str) -> Result<Vec<Sparsifier>> {
+        let is_name = |n: &str| {
+            Sparsifier::SPECS
+                .iter()
+                .any(|(spec, _)| spec.split([':', '[']).next() == Some(n))
+        };
+        let mut specs: Vec<String> = Vec::new();
+        for piece in list.split(',') {
+            let name = piece.split(':').next().unwrap_or("").trim();
+            match specs.last_mut() {
+                Some(prev) if !is_name(name) => {
+                    prev.push(',');
+                    prev.push_str(piece);
+                }
+                _ => specs.push(piece.trim().to_string()),
+            }
+        }
+        specs.iter().map(|s| Sparsifier::parse(s)).collect()
+    }
+
+    /// The spec names, as a flag's help lists them: `dataset, uniform:N, ...`.
+    pub fn spec_list() -> String {
+        Sparsifier::SPECS
+            .iter()
+            .map(|(spec, _)| *spec)
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Checks that this sparsifier can run on `ds` (`dataset` needs a sparse channel).
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming the dataset.
+    pub fn check_for(&self, ds: &dyn crate::data::Dataset) -> Result<()> {
+        if matches!(self, Sparsifier::Dataset) && !ds.has_sparse() {
+            return Err(Error::Invalid(format!(
+                "sparsifier `dataset`: {} has no sparse channel; choose e.g. uniform:200 or lidar",
+                ds.describe()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A comma-separated list of sparsifiers as one flag value ([`Sparsifier::parse_list`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SparsifierList(pub Vec<Sparsifier>);
+
+impl std::str::FromStr for SparsifierList {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Sparsifier::parse_list(s).map(SparsifierList)
+    }
+}
+
 /// The map `band` and `lines` sample from: the sample's sparse depth if any, else the ground truth.
 fn source(sample: &Sample) -> Result<(&DepthMap, &'static str)> {
     match &sample.sparse {
@@ -382,6 +444,21 @@ fn keep(src: &DepthMap, indices: &[usize]) -> DepthMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sparsifier_lists_keep_commas_inside_specs() {
+        let v = Sparsifier::parse_list("uniform:50,uniform:100,band:200,16,lines:4").unwrap();
+        let names: Vec<String> = v.iter().map(|s| s.to_string()).collect();
+        assert_eq!(names.len(), 4, "{names:?}");
+        assert_eq!(names[0], "uniform:50");
+        assert!(names[2].starts_with("band:200"), "{names:?}");
+        assert!(
+            Sparsifier::parse_list("uniform:abc")
+                .unwrap_err()
+                .to_string()
+                .contains("uniform:abc")
+        );
+    }
     use crate::image::{Intrinsics, Rgb};
 
     /// 20x10 ground truth, valid (value 1 + index / 1000) except pixels with index % 4 == 0, and

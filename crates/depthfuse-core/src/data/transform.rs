@@ -18,8 +18,9 @@
 //! Everything is a pure function of an explicit [`Rng`]: [`TransformConfig::draw`] makes the
 //! random choices ([`TransformParams`]), [`TransformConfig::apply_params`] applies them.
 
+use super::Format;
 use crate::error::{Error, Result};
-use crate::image::{DepthMap, Rgb, Sample};
+use crate::image::{DepthMap, Rgb, Sample, Size};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -94,17 +95,17 @@ impl TransformParams {
     }
 }
 
-/// Output size of the NYU presets (height, width).
-pub const NYU_CROP: (usize, usize) = (228, 304);
-/// The usual KITTI crop (height, width), as in `val_selection_cropped`.
-pub const KITTI_CROP: (usize, usize) = (352, 1216);
+/// Output size of the NYU presets.
+pub const NYU_CROP: Size = Size::new(228, 304);
+/// The usual KITTI crop, as in `val_selection_cropped`.
+pub const KITTI_CROP: Size = Size::new(352, 1216);
 
 impl TransformConfig {
     /// sparse-to-dense's NYU pipeline on 480x640 frames. Train: resize to 250/480, rotate
     /// U(-5, 5) deg, scale s ~ U(1, 1.5) (depth / s), centre crop 228x304, flip p = 0.5, colour
     /// jitter 0.4. Val: resize to 240/480, centre crop 228x304.
     pub fn nyu(train: bool) -> Self {
-        let (height, width) = NYU_CROP;
+        let Size { height, width } = NYU_CROP;
         let base = if train { 250.0 / 480.0 } else { 240.0 / 480.0 };
         TransformConfig {
             height,
@@ -140,6 +141,36 @@ impl TransformConfig {
             base_scale: None,
             anchor,
             ..Self::augment(train)
+        }
+    }
+
+    /// The field's transforms for a dataset format: (train, val; None = frames untouched).
+    /// NYU: [`TransformConfig::nyu`]; KITTI: [`TransformConfig::kitti`] at [`KITTI_CROP`]. An
+    /// explicit `size` uses a covering resize + crop (bottom-anchored for KITTI, whose top rows
+    /// have no LIDAR). Folder data at its own `native` size is augmented in training and
+    /// evaluated untouched.
+    pub fn for_format(format: Format, size: Option<Size>, native: Size) -> (Self, Option<Self>) {
+        match (format, size) {
+            (Format::Nyu, None) => (Self::nyu(true), Some(Self::nyu(false))),
+            (Format::Kitti, None) => {
+                let Size { height, width } = KITTI_CROP;
+                (
+                    Self::kitti(true, height, width),
+                    Some(Self::kitti(false, height, width)),
+                )
+            }
+            (Format::Kitti, Some(s)) => (
+                Self::fit(s.height, s.width, true, CropAnchor::Bottom),
+                Some(Self::fit(s.height, s.width, false, CropAnchor::Bottom)),
+            ),
+            (_, Some(s)) => (
+                Self::fit(s.height, s.width, true, CropAnchor::Center),
+                Some(Self::fit(s.height, s.width, false, CropAnchor::Center)),
+            ),
+            (Format::Folder, None) => (
+                Self::fit(native.height, native.width, true, CropAnchor::Center),
+                None,
+            ),
         }
     }
 

@@ -15,7 +15,7 @@
 
 use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
-use crate::image::{Rgb, Sample};
+use crate::image::{Rgb, Sample, Size};
 use crate::rng::Rng;
 use crate::synth::{SceneKind, SynthConfig, try_render};
 
@@ -69,7 +69,7 @@ impl SynthSpec {
             .ok_or_else(|| Error::spec(spec, "synth", "expected synth:KIND[,key=value...]"))?;
         let mut parts = body.split(',');
         let kind: SceneKind = parts.next().unwrap_or("").parse()?;
-        let (height, width) = default_size(kind);
+        let Size { height, width } = default_size(kind);
         let mut s = SynthSpec {
             kind,
             height,
@@ -96,7 +96,10 @@ impl SynthSpec {
             };
             match key {
                 "size" => {
-                    let (h, w) = crate::data::parse_size(value)?;
+                    let Size {
+                        height: h,
+                        width: w,
+                    } = crate::data::parse_size(value)?;
                     if h > 4096 || w > 4096 {
                         return Err(Error::spec(spec, "size", "at most 4096 per side"));
                     }
@@ -129,11 +132,11 @@ impl SynthSpec {
     }
 }
 
-/// The training size of each kind (height, width): the shipped models' frames.
-pub fn default_size(kind: SceneKind) -> (usize, usize) {
+/// The training size of each kind: the shipped models' frames.
+pub fn default_size(kind: SceneKind) -> Size {
     match kind {
-        SceneKind::Indoor => (96, 128),
-        SceneKind::Outdoor => (80, 256),
+        SceneKind::Indoor => Size::new(96, 128),
+        SceneKind::Outdoor => Size::new(80, 256),
     }
 }
 

@@ -28,8 +28,8 @@ pub struct SynthStats {
     pub kind: SceneKind,
     /// Frames measured.
     pub frames: usize,
-    /// Image size (height, width).
-    pub size: (usize, usize),
+    /// Image size.
+    pub size: crate::image::Size,
     /// Mean valid depth over all valid pixels, metres.
     pub mean_depth: f64,
     /// Share of pixels with valid ground truth.
@@ -250,7 +250,7 @@ pub fn compute(
     Ok(SynthStats {
         kind: cfg.kind,
         frames,
-        size: (cfg.height, cfg.width),
+        size: crate::image::Size::new(cfg.height, cfg.width),
         mean_depth: total.depth_sum / valid,
         valid_share: total.valid as f64 / total.pixels.max(1) as f64,
         depth_histogram: edges
@@ -282,7 +282,7 @@ impl SynthStats {
         let mut rows: Vec<(String, String)> = vec![
             (
                 "frames (HxW)".into(),
-                format!("{} ({}x{})", self.frames, self.size.0, self.size.1),
+                format!("{} ({})", self.frames, self.size),
             ),
             ("mean depth".into(), format!("{:.2} m", self.mean_depth)),
             (

@@ -1,0 +1,61 @@
+//! `depthfuse bench`: speed tables ([`crate::bench`]).
+
+use super::DeviceArg;
+use crate::bench::{self, Filter, Target};
+use crate::model::{Preset, Variant};
+use crate::precision::PrecisionSpec;
+use anyhow::Context;
+use clap::Args;
+use depthfuse_core::Size;
+use std::path::PathBuf;
+
+/// Flags of `depthfuse bench`.
+#[derive(Args)]
+pub struct BenchArgs {
+    /// What to measure.
+    #[arg(value_enum, default_value_t = Target::All)]
+    target: Target,
+    /// Precisions to time side by side (comma-separated: fp32, bf16; auto = the device's own).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "fp32,bf16")]
+    precision: Vec<PrecisionSpec>,
+    /// Only this network variant.
+    #[arg(long, value_enum)]
+    variant: Option<Variant>,
+    /// Only this preset.
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Only this input size HxW (network rows).
+    #[arg(long)]
+    size: Option<Size>,
+    #[command(flatten)]
+    device: DeviceArg,
+    /// Also profile each network row (3 more calls under libtorch's operator profiler): print
+    /// the operators that take the time, and write a Chrome trace and a CSV of self time per
+    /// operator and input shapes per row into this folder.
+    #[arg(long)]
+    profile: Option<PathBuf>,
+}
+
+impl BenchArgs {
+    /// Runs the command.
+    pub fn run(&self) -> anyhow::Result<()> {
+        let device = self.device.device;
+        let precisions: Vec<_> = self.precision.iter().map(|p| p.resolve(device)).collect();
+        let filter = Filter {
+            variant: self.variant,
+            preset: self.preset,
+            size: self.size,
+        };
+        if let Some(dir) = &self.profile {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        bench::run(
+            self.target,
+            device,
+            &precisions,
+            &filter,
+            self.profile.as_deref(),
+        )
+    }
+}

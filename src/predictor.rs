@@ -1,0 +1,153 @@
+//! What completes depth: a trained network or a classical method ([`Predictor`]), and the
+//! choice a command makes between them before anything is loaded ([`PredictorSource`]).
+
+use crate::checkpoint::{Completer, Completion, FrameRef};
+use crate::error::{Error, Result};
+use crate::loader::Prepared;
+use crate::models::resolve_checkpoint;
+use crate::precision::Precision;
+use crate::scale::ScaleRule;
+use depthfuse_core::baselines::Baseline;
+use depthfuse_core::{DepthMap, Rgb};
+use std::path::PathBuf;
+use tch::Device;
+
+/// Something that completes depth.
+pub enum Predictor<'a> {
+    /// A trained network.
+    Network(&'a Completer),
+    /// A learning-free method.
+    Classical(Baseline),
+}
+
+impl Predictor<'_> {
+    /// Name for tables: the variant or the baseline.
+    pub fn name(&self) -> String {
+        match self {
+            Predictor::Network(c) => c.model.config.variant.to_string(),
+            Predictor::Classical(b) => b.name().to_string(),
+        }
+    }
+
+    /// Dense depth for one frame.
+    ///
+    /// # Errors
+    /// Size mismatch, or no valid sparse point for a classical method.
+    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<Completion> {
+        match self {
+            Predictor::Network(c) => c.predict(rgb, sparse),
+            Predictor::Classical(b) => {
+                sparse.check_size(rgb.width, rgb.height, "sparse depth")?;
+                Ok(Completion {
+                    depth: b.complete_frame(sparse)?,
+                    std: None,
+                })
+            }
+        }
+    }
+
+    /// Dense depth for one frame with its camera's intrinsics if known (a network uses them for
+    /// its scale, [`crate::scale`]; a classical method does not need them).
+    ///
+    /// # Errors
+    /// Size mismatch, or no valid sparse point for a classical method.
+    pub fn predict_frame(&self, frame: &FrameRef) -> Result<Completion> {
+        match self {
+            Predictor::Network(c) => Ok(c.complete(&[*frame])?.remove(0)),
+            Predictor::Classical(_) => self.predict(frame.rgb, frame.sparse),
+        }
+    }
+
+    /// Dense depth for prepared frames, in order, each with its own intrinsics (a network runs
+    /// them at its training scale, [`crate::scale`]); a network runs them as one batch when their
+    /// sizes and cameras agree.
+    pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<Completion>> {
+        let frames: Vec<FrameRef> = items
+            .iter()
+            .map(|p| FrameRef {
+                rgb: &p.sample.rgb,
+                sparse: &p.sparse,
+                intrinsics: Some(&p.sample.intrinsics),
+            })
+            .collect();
+        match self {
+            Predictor::Network(c) => match c.complete(&frames) {
+                Err(Error::Unbatchable(_)) => {
+                    frames.iter().map(|f| self.predict_frame(f)).collect()
+                }
+                other => other,
+            },
+            Predictor::Classical(_) => items
+                .iter()
+                .map(|p| self.predict(&p.sample.rgb, &p.sparse))
+                .collect(),
+        }
+    }
+}
+
+/// A network checkpoint or a classical method.
+#[derive(Clone, Debug)]
+pub enum PredictorSource {
+    /// A run or checkpoint folder, or a shipped model's name.
+    Checkpoint(PathBuf),
+    /// Nearest-neighbour fill or IP-Basic.
+    Classical(Baseline),
+    /// The shipped model that suits the input ([`crate::models::name_for_input`]; `complete`).
+    Shipped,
+}
+
+impl PredictorSource {
+    /// Loads the network, if any; `sparse` is the input a [`PredictorSource::Shipped`] model
+    /// is chosen for.
+    pub(crate) fn load(
+        &self,
+        device: Device,
+        precision: Precision,
+        scale: ScaleRule,
+        sparse: Option<&DepthMap>,
+    ) -> Result<Loaded> {
+        Ok(match self {
+            PredictorSource::Checkpoint(p) => Loaded::Network(Box::new(
+                Completer::load(&resolve_checkpoint(p)?, device)?
+                    .with_precision(precision)
+                    .with_scale(scale),
+            )),
+            PredictorSource::Classical(b) => Loaded::Classical(*b),
+            PredictorSource::Shipped => {
+                let sparse = sparse.ok_or_else(|| {
+                    Error::Invalid(
+                        "a shipped model is chosen per input: give --checkpoint NAME".into(),
+                    )
+                })?;
+                let dir = crate::models::require(crate::models::name_for_input(sparse)?)?;
+                Loaded::Network(Box::new(
+                    Completer::load(&dir, device)?
+                        .with_precision(precision)
+                        .with_scale(scale),
+                ))
+            }
+        })
+    }
+}
+
+/// A loaded [`PredictorSource`].
+pub(crate) enum Loaded {
+    Network(Box<Completer>),
+    Classical(Baseline),
+}
+
+impl Loaded {
+    pub(crate) fn predictor(&self) -> Predictor<'_> {
+        match self {
+            Loaded::Network(c) => Predictor::Network(c),
+            Loaded::Classical(b) => Predictor::Classical(*b),
+        }
+    }
+
+    pub(crate) fn network(&self) -> Option<&Completer> {
+        match self {
+            Loaded::Network(c) => Some(c),
+            Loaded::Classical(_) => None,
+        }
+    }
+}
