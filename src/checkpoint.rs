@@ -68,7 +68,9 @@ impl Completion {
         let std = self.std.as_ref()?;
         let mut d = self.depth.clone();
         for (v, s) in d.data.iter_mut().zip(&std.data) {
-            if !(*s as f64 <= max_std) {
+            let s = f64::from(*s);
+            // Above the threshold, or NaN: not trusted.
+            if s.is_nan() || s > max_std {
                 *v = 0.0;
             }
         }

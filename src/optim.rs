@@ -55,11 +55,8 @@ impl Default for OptimizerConfig {
 impl OptimizerConfig {
     /// The step schedule: lr x gamma^(epoch / step), epochs counted from 0.
     pub fn learning_rate(&self, epoch: usize) -> f64 {
-        let decays = if self.lr_step_epochs == 0 {
-            0
-        } else {
-            epoch / self.lr_step_epochs
-        };
+        // lr_step_epochs = 0: no decay.
+        let decays = epoch.checked_div(self.lr_step_epochs).unwrap_or(0);
         self.lr * self.lr_gamma.powi(decays as i32)
     }
 }
