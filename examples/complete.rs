@@ -24,7 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let sparse = DepthMap::read_png16(Path::new(sparse))?;
             let dense = completer.predict(&rgb, &sparse)?.depth;
             dense.write_png16(Path::new(out))?;
-            println!("{}x{} -> {out}", dense.width, dense.height);
+            println!("{}x{} -> {out}", dense.width(), dense.height());
         }
         [] => {
             let frame = try_render(&SynthConfig::new(SceneKind::Indoor, 128, 96, 2026), 0)?;
@@ -37,8 +37,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!(
                 "{} LIDAR points -> {}x{} dense depth, RMSE {:.3} m",
                 lidar.count_valid(),
-                dense.width,
-                dense.height,
+                dense.width(),
+                dense.height(),
                 m.rmse
             );
         }

@@ -69,8 +69,8 @@ fn main() -> Result<()> {
         let mut row = vec![
             Tile::from_rgb(rgb, format!("camera {t}")),
             Tile::new(
-                rgb.width,
-                rgb.height,
+                rgb.width(),
+                rgb.height(),
                 overlay_points(rgb, &s, lo, hi, Colormap::Turbo)?,
                 "scan projected",
             )?,

@@ -340,7 +340,7 @@ pub fn run(
             let ds: Arc<dyn depthfuse_core::data::Dataset> =
                 Arc::from(depthfuse_core::data::open(spec, Split::Train)?);
             let first = ds.get(0)?;
-            let (h, w) = (first.rgb.height, first.rgb.width);
+            let (h, w) = (first.rgb.height(), first.rgb.width());
             let transform = TransformConfig::fit(h, w, true, CropAnchor::Center);
             let p = Pipeline::new(
                 ds,

@@ -67,7 +67,7 @@ impl Completion {
     pub fn trusted(&self, max_std: f64) -> Option<DepthMap> {
         let std = self.std.as_ref()?;
         let mut d = self.depth.clone();
-        for (v, s) in d.data.iter_mut().zip(&std.data) {
+        for (v, s) in d.data_mut().iter_mut().zip(std.data()) {
             let s = f64::from(*s);
             // Above the threshold, or NaN: not trusted.
             if s.is_nan() || s > max_std {
@@ -93,8 +93,8 @@ impl Completion {
             let (_, hi) = depthfuse_core::viz::depth_range(&[std]);
             depthfuse_core::image::write_png_rgb8(
                 c,
-                std.width,
-                std.height,
+                std.width(),
+                std.height(),
                 &depthfuse_core::viz::colorize(
                     std,
                     0.0,
@@ -385,14 +385,15 @@ impl Completer {
         let Some(first) = frames.first() else {
             return Ok(Vec::new());
         };
-        let (h, w) = (first.rgb.height, first.rgb.width);
+        let (h, w) = (first.rgb.height(), first.rgb.width());
         let camera = self.model.config.camera.as_ref();
         let size = scale::network_size(self.scale, camera, Size::new(h, w), first.intrinsics);
         for (i, f) in frames.iter().enumerate() {
-            if (f.rgb.width, f.rgb.height) != (w, h) {
+            if (f.rgb.width(), f.rgb.height()) != (w, h) {
                 return Err(Error::Unbatchable(format!(
                     "a batch holds frames of one size: {w}x{h} and {}x{} (WxH)",
-                    f.rgb.width, f.rgb.height
+                    f.rgb.width(),
+                    f.rgb.height()
                 )));
             }
             match scale::check_frame(f.rgb, f.sparse) {
@@ -450,7 +451,7 @@ impl Completer {
                 let std = match &spread {
                     Some(b) => {
                         let mut m = tensor_to_depth(&b.get(i as i64))?;
-                        for v in &mut m.data {
+                        for v in m.data_mut() {
                             *v = calibration.std(*v as f64) as f32;
                         }
                         Some(m)

@@ -127,16 +127,16 @@ pub fn complete_one(
         let (lo, hi) = depth_range(&[&dense]);
         depthfuse_core::image::write_png_rgb8(
             c,
-            dense.width,
-            dense.height,
+            dense.width(),
+            dense.height(),
             &colorize(&dense, lo, hi, Colormap::Turbo),
         )?;
     }
     Ok(format!(
         "{}: {}x{} from {points} points -> {}",
         predictor.name(),
-        rgb.width,
-        rgb.height,
+        rgb.width(),
+        rgb.height(),
         out.display()
     ))
 }
@@ -351,12 +351,12 @@ impl Frames {
                             }
                             let rgb = Rgb::read_png(path).map_err(|e| e.to_string())?;
                             let cam = &seq.camera;
-                            if (rgb.width, rgb.height) != (cam.width, cam.height) {
+                            if (rgb.width(), rgb.height()) != (cam.width, cam.height) {
                                 return Err(format!(
                                     "{}: the image is {}x{} but {} says {}x{}",
                                     path.display(),
-                                    rgb.width,
-                                    rgb.height,
+                                    rgb.width(),
+                                    rgb.height(),
                                     sequence::CAMERA_INFO,
                                     cam.width,
                                     cam.height
@@ -633,7 +633,12 @@ pub fn complete_many(
                     loaded = Some(l);
                 }
                 let l = loaded.as_ref().expect("loaded above");
-                let size = |i: &Input| i.frame.as_ref().map(|(r, _, _)| (r.width, r.height)).ok();
+                let size = |i: &Input| {
+                    i.frame
+                        .as_ref()
+                        .map(|(r, _, _)| (r.width(), r.height()))
+                        .ok()
+                };
                 if pending.first().is_some_and(|p| size(p) != size(&input)) {
                     // None: the writer stopped on an error, which the join below reports.
                     let Some(n) = flush(&mut pending, l, &mut skipped, &write_tx, &bar) else {
@@ -782,8 +787,8 @@ fn write_outputs(
         let (lo, hi) = depth_range(&[&dense]);
         depthfuse_core::image::write_png_rgb8(
             &out.join(format!("{id}_color.png")),
-            dense.width,
-            dense.height,
+            dense.width(),
+            dense.height(),
             &colorize(&dense, lo, hi, Colormap::Turbo),
         )?;
     }

@@ -7,12 +7,12 @@ use tch::{Device, Kind, Tensor};
 
 /// (3, H, W) float tensor of an image.
 pub fn rgb_tensor(rgb: &Rgb) -> Tensor {
-    Tensor::from_slice(&rgb.data).view([3, rgb.height as i64, rgb.width as i64])
+    Tensor::from_slice(rgb.data()).view([3, rgb.height() as i64, rgb.width() as i64])
 }
 
 /// (1, H, W) float tensor of a depth map.
 pub fn depth_tensor(d: &DepthMap) -> Tensor {
-    Tensor::from_slice(&d.data).view([1, d.height as i64, d.width as i64])
+    Tensor::from_slice(d.data()).view([1, d.height() as i64, d.width() as i64])
 }
 
 /// A depth map from a (1, H, W) or (H, W) tensor.

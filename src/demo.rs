@@ -507,7 +507,7 @@ pub fn examples_panel(
     let mut grid = Vec::new();
     for k in 0..rows.min(ds.len()) {
         let p = pipeline.prepare(0, k * step)?;
-        let (w, h) = (p.sample.rgb.width, p.sample.rgb.height);
+        let (w, h) = (p.sample.rgb.width(), p.sample.rgb.height());
         let gt = &p.sample.depth;
         let (lo, hi) = depth_range(&[gt]);
         let tile = |rgb8: Vec<u8>, label: &str| Tile {

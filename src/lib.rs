@@ -25,11 +25,11 @@
 //! let completer = Completer::open("indoor", Device::cuda_if_available())?;
 //! let completion = completer.predict(&frame.rgb, lidar)?;
 //! let dense = &completion.depth;
-//! assert_eq!((dense.width, dense.height), (128, 96));
-//! assert!(dense.data.iter().all(|&d| d > 0.0));
+//! assert_eq!((dense.width(), dense.height()), (128, 96));
+//! assert!(dense.data().iter().all(|&d| d > 0.0));
 //! // A model with an uncertainty head also gives each pixel's standard deviation (metres).
 //! if let Some(std) = &completion.std {
-//!     assert!(std.data.iter().all(|&s| s > 0.0));
+//!     assert!(std.data().iter().all(|&s| s > 0.0));
 //! }
 //! # Ok(())
 //! # }

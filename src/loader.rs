@@ -126,12 +126,14 @@ pub fn collate(items: &[Prepared]) -> Result<Batch> {
     let first = items
         .first()
         .ok_or_else(|| Error::Invalid("empty batch".into()))?;
-    let (w, h) = (first.sample.rgb.width, first.sample.rgb.height);
+    let (w, h) = (first.sample.rgb.width(), first.sample.rgb.height());
     for p in items {
-        if p.sample.rgb.width != w || p.sample.rgb.height != h {
+        if p.sample.rgb.width() != w || p.sample.rgb.height() != h {
             return Err(Error::Invalid(format!(
                 "frame {} is {}x{}, others {w}x{h}: give a fixed --size to batch frames of different sizes",
-                p.sample.id, p.sample.rgb.width, p.sample.rgb.height
+                p.sample.id,
+                p.sample.rgb.width(),
+                p.sample.rgb.height()
             )));
         }
     }

@@ -62,7 +62,7 @@ pub fn find(name: &str) -> Option<PathBuf> {
 /// [`Error::Invalid`] when the input has no observed depth.
 pub fn name_for_input(sparse: &DepthMap) -> Result<&'static str> {
     let mut d: Vec<f32> = sparse
-        .data
+        .data()
         .iter()
         .copied()
         .filter(|v| v.is_finite() && *v > 0.0)
@@ -244,9 +244,9 @@ mod tests {
         for ((rgb, sparse), b) in pairs.iter().zip(&batch) {
             let one = c.predict(rgb, sparse).unwrap().depth;
             let diff = one
-                .data
+                .data()
                 .iter()
-                .zip(&b.depth.data)
+                .zip(b.depth.data())
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0f32, f32::max);
             assert!(diff < 1e-3, "{diff}");
@@ -286,8 +286,8 @@ mod tests {
             };
             let pa = auto.complete(&[frame]).unwrap().remove(0).depth;
             let pn = native.complete(&[frame]).unwrap().remove(0).depth;
-            assert_eq!((pa.width, pa.height), (640, 480));
-            for (p, m) in pa.data.iter().zip(&sparse.data) {
+            assert_eq!((pa.width(), pa.height()), (640, 480));
+            for (p, m) in pa.data().iter().zip(sparse.data()) {
                 assert!(*m == 0.0 || p == m, "measured depth kept");
                 assert!(*p > 0.0);
             }

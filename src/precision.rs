@@ -73,7 +73,8 @@ impl Precision {
 /// 1% of fp32 on the shipped model (docs/speed.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PrecisionSpec {
-    /// bf16 where the device computes it natively, else fp32 ([`Precision::auto`]).
+    /// bf16 where the device computes it natively (a CUDA GPU, a CPU with AVX512-BF16/AMX), else
+    /// fp32.
     Auto,
     /// fp32 throughout.
     Fp32,

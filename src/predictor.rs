@@ -37,7 +37,7 @@ impl Predictor<'_> {
         match self {
             Predictor::Network(c) => c.predict(rgb, sparse),
             Predictor::Classical(b) => {
-                sparse.check_size(rgb.width, rgb.height, "sparse depth")?;
+                sparse.check_size(rgb.width(), rgb.height(), "sparse depth")?;
                 Ok(Completion {
                     depth: b.complete_frame(sparse)?,
                     std: None,

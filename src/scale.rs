@@ -125,17 +125,17 @@ pub fn resample_images(images: &Tensor, height: usize, width: usize) -> Tensor {
 /// that covers its centre at the new size; where several meet, the nearest depth is kept (the
 /// surface in front, as a LIDAR sees it).
 pub fn resample_sparse(sparse: &DepthMap, height: usize, width: usize) -> DepthMap {
-    if (sparse.height, sparse.width) == (height, width) {
+    if (sparse.height(), sparse.width()) == (height, width) {
         return sparse.clone();
     }
     let (sx, sy) = (
-        width as f64 / sparse.width as f64,
-        height as f64 / sparse.height as f64,
+        width as f64 / sparse.width() as f64,
+        height as f64 / sparse.height() as f64,
     );
     let mut out = DepthMap::zeros(width, height);
-    for y in 0..sparse.height {
+    for y in 0..sparse.height() {
         let ty = (((y as f64 + 0.5) * sy) as usize).min(height - 1);
-        for x in 0..sparse.width {
+        for x in 0..sparse.width() {
             let d = sparse.get(x, y);
             if !(d.is_finite() && d > 0.0) {
                 continue;
@@ -197,7 +197,7 @@ pub fn guided_upsample(
 
 /// `dense` with the measured depths of `sparse` (same size) written back where they were measured.
 pub fn keep_measured(dense: &mut DepthMap, sparse: &DepthMap) {
-    for (d, s) in dense.data.iter_mut().zip(&sparse.data) {
+    for (d, s) in dense.data_mut().iter_mut().zip(sparse.data()) {
         if s.is_finite() && *s > 0.0 {
             *d = *s;
         }
@@ -207,7 +207,7 @@ pub fn keep_measured(dense: &mut DepthMap, sparse: &DepthMap) {
 /// Checks a frame before it is resampled.
 pub(crate) fn check_frame(rgb: &Rgb, sparse: &DepthMap) -> Result<()> {
     sparse
-        .check_size(rgb.width, rgb.height, "sparse depth")
+        .check_size(rgb.width(), rgb.height(), "sparse depth")
         .map_err(Error::Core)
 }
 
@@ -288,7 +288,7 @@ mod tests {
         s.set(7, 3, 5.0);
         s.set(5, 0, f32::NAN);
         let low = resample_sparse(&s, 2, 4);
-        assert_eq!((low.width, low.height), (4, 2));
+        assert_eq!((low.width(), low.height()), (4, 2));
         assert_eq!(low.get(0, 0), 2.0);
         assert_eq!(low.get(3, 1), 5.0);
         assert_eq!(low.count_valid(), 2);
@@ -352,6 +352,6 @@ mod tests {
         let mut dense = DepthMap::new(2, 1, vec![1.0, 1.0]).unwrap();
         let sparse = DepthMap::new(2, 1, vec![0.0, 3.5]).unwrap();
         keep_measured(&mut dense, &sparse);
-        assert_eq!(dense.data, vec![1.0, 3.5]);
+        assert_eq!(dense.data(), vec![1.0, 3.5]);
     }
 }

@@ -111,15 +111,15 @@ fn bag_id(stamp: &str) -> String {
 /// Share of `a`'s points with a point of `b` within 1 px and 1 cm.
 fn matched(a: &DepthMap, b: &DepthMap) -> (usize, usize) {
     let (mut hit, mut total) = (0, 0);
-    for y in 0..a.height {
-        for x in 0..a.width {
+    for y in 0..a.height() {
+        for x in 0..a.width() {
             let z = a.get(x, y);
             if z == 0.0 {
                 continue;
             }
             total += 1;
-            let near = (y.saturating_sub(1)..=(y + 1).min(a.height - 1)).any(|yy| {
-                (x.saturating_sub(1)..=(x + 1).min(a.width - 1)).any(|xx| {
+            let near = (y.saturating_sub(1)..=(y + 1).min(a.height() - 1)).any(|yy| {
+                (x.saturating_sub(1)..=(x + 1).min(a.width() - 1)).any(|xx| {
                     let v = b.get(xx, yy);
                     v > 0.0 && (v - z).abs() <= 0.01
                 })
@@ -189,7 +189,7 @@ fn a_bag_from_an_independent_writer_projects_onto_the_simulators_own_points() {
             let (b, s) = matched(&sim, &ours);
             (hit, total, back, sim_total) = (hit + h, total + t, back + b, sim_total + s);
             let dense = DepthMap::read_png16(&d.join(&out_dir).join(format!("{id}.png"))).unwrap();
-            assert_eq!((dense.width, dense.height), (W, H));
+            assert_eq!((dense.width(), dense.height()), (W, H));
             assert_eq!(
                 dense.count_valid(),
                 W * H,
@@ -320,7 +320,7 @@ fn the_output_bag_reads_back_in_the_independent_library_and_holds_what_complete_
             .remove(0);
         let worst = c
             .depth
-            .data
+            .data()
             .iter()
             .zip(&depth)
             .map(|(a, b)| (a - b).abs())
@@ -332,7 +332,7 @@ fn the_output_bag_reads_back_in_the_independent_library_and_holds_what_complete_
         let std = read_f32(on("/depthfuse/depth_std")["file"].as_str().unwrap());
         let cs = c.std.expect("indoor has an uncertainty head");
         let worst = cs
-            .data
+            .data()
             .iter()
             .zip(&std)
             .map(|(a, b)| (a - b).abs())

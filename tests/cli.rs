@@ -1993,18 +1993,18 @@ fn the_uncertainty_stage_trains_the_head_alone_then_calibrates_evaluates_and_com
     );
     let read = |name: &str| depthfuse::core::DepthMap::read_png16(&d.join(name)).unwrap();
     let (depth, std) = (read("depth.png"), read("std.png"));
-    assert_eq!((std.width, std.height), (70, 45));
-    assert!(std.data.iter().all(|&s| s > 0.0));
+    assert_eq!((std.width(), std.height()), (70, 45));
+    assert!(std.data().iter().all(|&s| s > 0.0));
     assert!(d.join("std_color.png").is_file());
     complete("all.png", &["--max-std", "1000"]);
     assert_eq!(read("all.png"), depth);
     // Halfway up the map's standard deviations: the pixels above are 0, the others kept.
-    let mut sorted = std.data.clone();
+    let mut sorted = std.data().to_vec();
     sorted.sort_by(f32::total_cmp);
     let mid = sorted[sorted.len() / 2];
     complete("half.png", &["--max-std", &mid.to_string()]);
     let half = read("half.png");
-    for ((h, d), s) in half.data.iter().zip(&depth.data).zip(&std.data) {
+    for ((h, d), s) in half.data().iter().zip(depth.data()).zip(std.data()) {
         // PNG16 rounds to 1/256 m: compare with a margin of one step at the threshold.
         if *s < mid - 1.0 / 256.0 {
             assert_eq!(h, d);

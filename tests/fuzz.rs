@@ -317,7 +317,7 @@ fn nan_gradients_are_detected_and_nan_input_depth_is_masked() {
         depthfuse::core::data::NyuDataset::open(dir.path(), depthfuse::core::data::Split::Train)
             .unwrap();
     let s = ds.get(0).unwrap();
-    assert_eq!(s.depth.data, vec![1.0, 0.0, 0.0, 0.0, 3.0, 0.0, 4.0, 5.0]);
+    assert_eq!(s.depth.data(), vec![1.0, 0.0, 0.0, 0.0, 3.0, 0.0, 4.0, 5.0]);
     assert_eq!(ds.invalid_depth_count(), 3);
     assert!(
         ds.describe()

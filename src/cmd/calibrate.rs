@@ -154,14 +154,14 @@ pub fn calibrate(job: &CalibrateJob) -> Result<(CalibrationSet, PathBuf)> {
                     continue;
                 };
                 let fx = item.sample.intrinsics.fx as f64;
-                for (i, &t) in item.sample.depth.data.iter().enumerate() {
+                for (i, &t) in item.sample.depth.data().iter().enumerate() {
                     if !(t.is_finite() && t > 0.0) {
                         continue;
                     }
-                    let p = c.depth.data[i];
+                    let p = c.depth.data()[i];
                     all.abs_err.push((p - t).abs());
                     all.raw_scale
-                        .push((std.data[i] as f64 / raw.std_factor) as f32);
+                        .push((std.data()[i] as f64 / raw.std_factor) as f32);
                     all.theta.push((dist[i] as f64 / fx) as f32);
                     all.depth.push(p);
                 }

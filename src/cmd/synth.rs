@@ -155,7 +155,7 @@ fn preview(cfg: &SynthConfig, rows: usize, path: &Path) -> Result<()> {
         let sparse = s
             .sparse
             .clone()
-            .unwrap_or_else(|| DepthMap::zeros(s.depth.width, s.depth.height));
+            .unwrap_or_else(|| DepthMap::zeros(s.depth.width(), s.depth.height()));
         let points = sparse.count_valid();
         grid.push(vec![
             Tile::from_rgb(&s.rgb, format!("rgb {}", s.id)),
@@ -167,8 +167,8 @@ fn preview(cfg: &SynthConfig, rows: usize, path: &Path) -> Result<()> {
                 format!("depth {lo:.1}-{hi:.1} m"),
             ),
             Tile::new(
-                s.rgb.width,
-                s.rgb.height,
+                s.rgb.width(),
+                s.rgb.height(),
                 overlay_points(&s.rgb, &sparse, lo, hi, Colormap::Turbo)?,
                 format!("LIDAR {points} points"),
             )?,

@@ -185,43 +185,47 @@ fn rejected(e: impl std::fmt::Display, dir: &Path) -> Check {
 /// Values a reader may hand on: sizes that agree, colours in [0, 1], depths finite and >= 0,
 /// a camera with finite parameters and positive focal lengths.
 fn check_sample(s: &Sample) -> std::result::Result<(), String> {
-    let (w, h) = (s.rgb.width, s.rgb.height);
+    let (w, h) = (s.rgb.width(), s.rgb.height());
     check_rgb(&s.rgb)?;
     for (what, d) in [("depth", Some(&s.depth)), ("sparse", s.sparse.as_ref())] {
         let Some(d) = d else { continue };
         check_depth(d)?;
-        if (d.width, d.height) != (w, h) {
-            return Err(format!("{what} is {}x{}, rgb {w}x{h}", d.width, d.height));
+        if (d.width(), d.height()) != (w, h) {
+            return Err(format!(
+                "{what} is {}x{}, rgb {w}x{h}",
+                d.width(),
+                d.height()
+            ));
         }
     }
     check_intrinsics_value(&s.intrinsics)
 }
 
 fn check_rgb(rgb: &Rgb) -> std::result::Result<(), String> {
-    if rgb.data.len() != 3 * rgb.width * rgb.height || rgb.width == 0 || rgb.height == 0 {
+    if rgb.data().len() != 3 * rgb.width() * rgb.height() || rgb.width() == 0 || rgb.height() == 0 {
         return Err(format!(
             "rgb {}x{} with {} values",
-            rgb.width,
-            rgb.height,
-            rgb.data.len()
+            rgb.width(),
+            rgb.height(),
+            rgb.data().len()
         ));
     }
-    if rgb.data.iter().any(|v| !(0.0..=1.0).contains(v)) {
+    if rgb.data().iter().any(|v| !(0.0..=1.0).contains(v)) {
         return Err("rgb value outside [0, 1]".into());
     }
     Ok(())
 }
 
 fn check_depth(d: &DepthMap) -> std::result::Result<(), String> {
-    if d.data.len() != d.width * d.height || d.width == 0 || d.height == 0 {
+    if d.data().len() != d.width() * d.height() || d.width() == 0 || d.height() == 0 {
         return Err(format!(
             "depth {}x{} with {} values",
-            d.width,
-            d.height,
-            d.data.len()
+            d.width(),
+            d.height(),
+            d.data().len()
         ));
     }
-    if d.data.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+    if d.data().iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
         return Err("depth value NaN, infinite or negative".into());
     }
     Ok(())
@@ -600,7 +604,7 @@ fn check_scans(dir: &Path) -> Check {
     let tf = Transform::new([0.0, 0.1, 0.0], [0.5, -0.5, 0.5, 0.5]).map_err(|e| e.to_string())?;
     for scan in &scans {
         if let Ok((d, _)) = project_scan(scan, &camera, &tf, Occlusion::default())
-            && d.data.iter().any(|v| !v.is_finite() || *v < 0.0)
+            && d.data().iter().any(|v| !v.is_finite() || *v < 0.0)
         {
             return Err("a projected depth is negative or not finite".into());
         }
@@ -770,7 +774,7 @@ fn check_bag(dir: &Path) -> Check {
             Ok(BagItem::Frame(f)) => {
                 check_rgb(&f.rgb)?;
                 check_depth(&f.sparse)?;
-                if (f.sparse.width, f.sparse.height) != (f.rgb.width, f.rgb.height) {
+                if (f.sparse.width(), f.sparse.height()) != (f.rgb.width(), f.rgb.height()) {
                     return Err("a frame's scan and image differ in size".into());
                 }
             }
@@ -870,8 +874,12 @@ fn spec_sample() -> Sample {
 /// finite non-negative ranges).
 fn check_sparse(sample: &Sample, sparse: &DepthMap) -> std::result::Result<(), String> {
     check_depth(sparse)?;
-    if (sparse.width, sparse.height) != (sample.depth.width, sample.depth.height) {
-        return Err(format!("sparse map is {}x{}", sparse.width, sparse.height));
+    if (sparse.width(), sparse.height()) != (sample.depth.width(), sample.depth.height()) {
+        return Err(format!(
+            "sparse map is {}x{}",
+            sparse.width(),
+            sparse.height()
+        ));
     }
     Ok(())
 }
@@ -1046,8 +1054,8 @@ fn check_checkpoint(dir: &Path) -> Check {
         .predict(&sample.rgb, sample.sparse.as_ref().expect("lidar"))
         .map_err(|e| format!("a loaded checkpoint does not complete a frame: {e}"))?
         .depth;
-    if (out.width, out.height) != (sample.rgb.width, sample.rgb.height) {
-        return Err(format!("prediction is {}x{}", out.width, out.height));
+    if (out.width(), out.height()) != (sample.rgb.width(), sample.rgb.height()) {
+        return Err(format!("prediction is {}x{}", out.width(), out.height()));
     }
     Ok(Verdict::Accepted)
 }

@@ -19,7 +19,7 @@ use tch::{Device, Kind, Tensor};
 /// # Panics
 /// When `sparse` is not 4-d with one channel (a programming error: the model builds it).
 pub fn nearest_fill(sparse: &Tensor) -> Tensor {
-    per_image(sparse, |map| nearest::fill(map).ok().map(|d| d.data))
+    per_image(sparse, |map| nearest::fill(map).ok().map(|d| d.into_data()))
 }
 
 /// The distance in pixels from every pixel of `sparse` (N, 1, H, W) to its nearest observed

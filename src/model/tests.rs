@@ -664,7 +664,7 @@ fn the_nearest_prior_is_the_nearest_baseline_fill() {
     assert_eq!(p.size(), vec![2, 1, 4, 6]);
     let want = nearest::fill(&map).unwrap();
     let got = Vec::<f32>::try_from(p.get(0).view([-1])).unwrap();
-    assert_eq!(got, want.data);
+    assert_eq!(got, want.data());
     // By hand: the first row is 2 2 2 7 7 7 ((3, 0) is sqrt(5) from (5, 1), 3 from (0, 0)),
     // the last row 4 4 4 4 4 7 ((5, 3) is 2 from (5, 1), 3 from (2, 3)).
     assert_eq!(&got[0..6], &[2.0, 2.0, 2.0, 7.0, 7.0, 7.0]);
@@ -722,12 +722,12 @@ fn a_prior_network_predicts_frames_trains_and_keeps_the_lidar_scale_invariance()
     }
     let dense = c.predict(&rgb, &sparse).unwrap().depth;
     let want = nearest::fill(&sparse).unwrap();
-    for (a, b) in dense.data.iter().zip(&want.data) {
+    for (a, b) in dense.data().iter().zip(want.data()) {
         assert!((a - b).abs() <= 1e-5 * b, "{a} vs {b}");
     }
     // An image without observations gets the unit depth, finite.
     let none = c.predict(&rgb, &DepthMap::zeros(w, h)).unwrap().depth;
-    assert!(none.data.iter().all(|&v| (v - 10.0).abs() < 1e-4));
+    assert!(none.data().iter().all(|&v| (v - 10.0).abs() < 1e-4));
 
     // Training path: a step moves the prediction off the prior and then every parameter learns.
     let mut cfg = with_prior(Variant::Inductive);

@@ -483,7 +483,7 @@ fn training_camera(val: &Pipeline) -> Result<TrainingCamera> {
     for i in 0..val.dataset.len().min(16) {
         let s = val.prepare(0, i)?.sample;
         if i == 0 {
-            size = (s.rgb.height, s.rgb.width);
+            size = (s.rgb.height(), s.rgb.width());
         }
         focals.push(f64::from(s.intrinsics.fx));
     }

@@ -68,22 +68,22 @@ impl std::str::FromStr for Size {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rgb {
     /// Width in pixels.
-    pub width: usize,
+    width: usize,
     /// Height in pixels.
-    pub height: usize,
+    height: usize,
     /// 3 * height * width values, channel-major.
-    pub data: Vec<f32>,
+    data: Vec<f32>,
 }
 
 /// A depth map in metres; 0 marks a pixel without depth.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DepthMap {
     /// Width in pixels.
-    pub width: usize,
+    width: usize,
     /// Height in pixels.
-    pub height: usize,
+    height: usize,
     /// height * width values, row-major.
-    pub data: Vec<f32>,
+    data: Vec<f32>,
 }
 
 /// Pinhole intrinsics in pixels.
@@ -115,6 +115,31 @@ pub struct Sample {
 }
 
 impl Rgb {
+    /// Width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The values, row-major (planes of height x width values for RGB).
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// The values, to change in place (the size stays).
+    pub fn data_mut(&mut self) -> &mut [f32] {
+        &mut self.data
+    }
+
+    /// The values, taken out.
+    pub fn into_data(self) -> Vec<f32> {
+        self.data
+    }
+
     /// Its size.
     pub fn size(&self) -> Size {
         Size::new(self.height, self.width)
@@ -199,6 +224,31 @@ impl Rgb {
 }
 
 impl DepthMap {
+    /// Width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The values, row-major (planes of height x width values for RGB).
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// The values, to change in place (the size stays).
+    pub fn data_mut(&mut self) -> &mut [f32] {
+        &mut self.data
+    }
+
+    /// The values, taken out.
+    pub fn into_data(self) -> Vec<f32> {
+        self.data
+    }
+
     /// Its size.
     pub fn size(&self) -> Size {
         Size::new(self.height, self.width)

@@ -633,7 +633,8 @@ pub fn count_visible(
         .iter()
         .filter(|p| p.iter().all(|v| v.is_finite()))
         .filter_map(|&p| {
-            pixel_of(intrinsics, depth.width, depth.height, p).map(|(x, y)| (p[2], depth.get(x, y)))
+            pixel_of(intrinsics, depth.width(), depth.height(), p)
+                .map(|(x, y)| (p[2], depth.get(x, y)))
         })
         .filter(|&(z, visible)| {
             visible > 0.0
@@ -668,7 +669,7 @@ impl<'a> DepthMapCaster<'a> {
     #[inline]
     fn behind(&self, o: [f32; 3], d: [f32; 3], t: f32) -> bool {
         let p = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
-        match pixel_of(&self.intrinsics, self.depth.width, self.depth.height, p) {
+        match pixel_of(&self.intrinsics, self.depth.width(), self.depth.height(), p) {
             Some((x, y)) => {
                 let v = self.depth.get(x, y);
                 v > 0.0 && p[2] >= v
@@ -687,10 +688,10 @@ impl<'a> DepthMapCaster<'a> {
         let k = &self.intrinsics;
         let u = (k.fx * p[0] / p[2] + k.cx + 0.5)
             .floor()
-            .clamp(0.0, (self.depth.width - 1) as f32);
+            .clamp(0.0, (self.depth.width() - 1) as f32);
         let v = (k.fy * p[1] / p[2] + k.cy + 0.5)
             .floor()
-            .clamp(0.0, (self.depth.height - 1) as f32);
+            .clamp(0.0, (self.depth.height() - 1) as f32);
         let visible = self.depth.get(u as usize, v as usize);
         visible > 0.0 && p[2] >= visible
     }
@@ -698,7 +699,7 @@ impl<'a> DepthMapCaster<'a> {
     /// The part [t0, t1] of [0, max_range] where the ray lies inside the camera frustum.
     fn frustum_interval(&self, o: [f32; 3], d: [f32; 3], max_range: f32) -> Option<(f32, f32)> {
         let k = &self.intrinsics;
-        let (w, h) = (self.depth.width as f32, self.depth.height as f32);
+        let (w, h) = (self.depth.width() as f32, self.depth.height() as f32);
         // Each side of the frustum as a half-space a . p + b >= 0, linear along the ray.
         let sides: [([f32; 3], f32); 5] = [
             ([0.0, 0.0, 1.0], -NEAR),
@@ -730,7 +731,7 @@ impl RayCaster for DepthMapCaster<'_> {
     /// pixel is skipped) and 5% of the depth, then bisects the step where the ray passes behind
     /// the surface.
     fn cast(&self, o: [f32; 3], d: [f32; 3], max_range: f32) -> Option<f32> {
-        if !(max_range > 0.0) || self.depth.width == 0 || self.depth.height == 0 {
+        if !(max_range > 0.0) || self.depth.width() == 0 || self.depth.height() == 0 {
             return None;
         }
         let (t0, t1) = self.frustum_interval(o, d, max_range)?;
@@ -795,8 +796,8 @@ pub fn simulate_from_depth(
     project(
         &points,
         intrinsics,
-        depth.width,
-        depth.height,
+        depth.width(),
+        depth.height(),
         Some(depth),
         Tolerance::for_spec(spec),
     )
@@ -1035,7 +1036,7 @@ mod tests {
         let n = a.count_valid();
         assert!((60..=130).contains(&n), "{n}");
         assert!(
-            a.data
+            a.data()
                 .iter()
                 .filter(|&&d| d > 0.0)
                 .all(|&d| (d - 3.0).abs() < 0.25)

@@ -81,28 +81,31 @@ impl Metrics {
     /// infinity anywhere (the first such pixel and the count are named): a non-finite prediction
     /// is a bug upstream and must not be averaged away.
     pub fn compute(pred: &DepthMap, gt: &DepthMap) -> Result<Option<Metrics>> {
-        if pred.width != gt.width || pred.height != gt.height {
+        if pred.width() != gt.width() || pred.height() != gt.height() {
             return Err(Error::Invalid(format!(
                 "metrics: prediction is {}x{} but ground truth is {}x{} (WxH)",
-                pred.width, pred.height, gt.width, gt.height
+                pred.width(),
+                pred.height(),
+                gt.width(),
+                gt.height()
             )));
         }
-        let bad: Vec<usize> = (0..pred.data.len())
-            .filter(|&i| !pred.data[i].is_finite())
+        let bad: Vec<usize> = (0..pred.data().len())
+            .filter(|&i| !pred.data()[i].is_finite())
             .collect();
         if let Some(&first) = bad.first() {
             return Err(Error::Invalid(format!(
                 "metrics: prediction has {} non-finite values, first {} at (x={}, y={})",
                 bad.len(),
-                pred.data[first],
-                first % pred.width,
-                first / pred.width
+                pred.data()[first],
+                first % pred.width(),
+                first / pred.width()
             )));
         }
         let mut acc = [0.0f64; 9];
         let mut n = 0usize;
         let thresholds = [1.25f64, 1.25 * 1.25, 1.25 * 1.25 * 1.25];
-        for (&p, &t) in pred.data.iter().zip(&gt.data) {
+        for (&p, &t) in pred.data().iter().zip(gt.data()) {
             if !(t.is_finite() && t > 0.0) {
                 continue;
             }

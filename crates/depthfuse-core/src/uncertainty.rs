@@ -288,13 +288,13 @@ impl DistanceHeuristic {
         let dist = crate::baselines::nearest::distances(sparse)?;
         let data = dist
             .iter()
-            .zip(&pred.data)
+            .zip(pred.data())
             .map(|(&d, &p)| {
                 self.calibration
                     .std(self.raw_scale(d as f64 / focal_px, p as f64)) as f32
             })
             .collect();
-        DepthMap::new(pred.width, pred.height, data).ok()
+        DepthMap::new(pred.width(), pred.height(), data).ok()
     }
 }
 
@@ -444,29 +444,32 @@ pub fn score(
     max_std: f64,
 ) -> Result<Option<UncertaintyScore>> {
     for (m, name) in [(pred, "prediction"), (std, "standard deviation")] {
-        if (m.width, m.height) != (gt.width, gt.height) {
+        if (m.width(), m.height()) != (gt.width(), gt.height()) {
             return Err(Error::Invalid(format!(
                 "uncertainty: {name} is {}x{} but ground truth is {}x{} (WxH)",
-                m.width, m.height, gt.width, gt.height
+                m.width(),
+                m.height(),
+                gt.width(),
+                gt.height()
             )));
         }
     }
     let mut err = Vec::new();
     let mut sd = Vec::new();
-    for i in 0..gt.data.len() {
-        let t = gt.data[i];
+    for i in 0..gt.data().len() {
+        let t = gt.data()[i];
         if !(t.is_finite() && t > 0.0) {
             continue;
         }
-        let s = std.data[i];
+        let s = std.data()[i];
         if !(s.is_finite() && s >= 0.0) {
             return Err(Error::Invalid(format!(
                 "uncertainty: standard deviation {s} at (x={}, y={})",
-                i % gt.width,
-                i / gt.width
+                i % gt.width(),
+                i / gt.width()
             )));
         }
-        err.push((pred.data[i] as f64 - t as f64).abs());
+        err.push((pred.data()[i] as f64 - t as f64).abs());
         sd.push(s as f64);
     }
     if err.is_empty() {
@@ -782,12 +785,12 @@ mod tests {
         assert!((h.calibration.scale - 1.0).abs() < 0.01);
         // std_map: the distance transform over the focal length.
         let mut sparse = DepthMap::zeros(3, 1);
-        sparse.data[0] = 2.0;
+        sparse.data_mut()[0] = 2.0;
         let p = map(3, 1, vec![2.0; 3]);
         let s = h.std_map(&p, &sparse, 10.0).unwrap();
         let expect = h.calibration.std(h.raw_scale(0.2, 2.0));
-        assert!((s.data[2] as f64 - expect).abs() < 1e-6);
-        assert!(s.data[0] < s.data[1] && s.data[1] < s.data[2]);
+        assert!((s.data()[2] as f64 - expect).abs() < 1e-6);
+        assert!(s.data()[0] < s.data()[1] && s.data()[1] < s.data()[2]);
         assert!(h.std_map(&p, &DepthMap::zeros(3, 1), 10.0).is_none());
     }
 }

@@ -53,7 +53,7 @@ impl Default for IpBasicConfig {
 /// every observation).
 pub fn inversion_depth(sparse: &DepthMap) -> f32 {
     sparse
-        .data
+        .data()
         .iter()
         .copied()
         .filter(|d| d.is_finite())
@@ -86,10 +86,10 @@ pub fn complete(sparse: &DepthMap, cfg: &IpBasicConfig) -> Result<DepthMap> {
             cfg.max_depth
         )));
     }
-    let (w, h) = (sparse.width, sparse.height);
+    let (w, h) = (sparse.width(), sparse.height());
     let observed = |d: f32| d.is_finite() && d > EPS;
     let max_obs = sparse
-        .data
+        .data()
         .iter()
         .copied()
         .filter(|&d| observed(d))
@@ -100,7 +100,7 @@ pub fn complete(sparse: &DepthMap, cfg: &IpBasicConfig) -> Result<DepthMap> {
     // Inverted values are then in [1, C - EPS), never mistaken for empty.
     let c = cfg.max_depth.max(max_obs + 1.0);
     let inv: Vec<f32> = sparse
-        .data
+        .data()
         .iter()
         .map(|&d| if observed(d) { c - d } else { 0.0 })
         .collect();
@@ -434,9 +434,9 @@ mod tests {
         }
         let d = complete(&s, &IpBasicConfig::default()).unwrap();
         assert!(
-            d.data.iter().all(|&v| (v - 12.5).abs() < 1e-4),
+            d.data().iter().all(|&v| (v - 12.5).abs() < 1e-4),
             "{:?}",
-            &d.data[..8]
+            &d.data()[..8]
         );
     }
 
@@ -480,7 +480,7 @@ mod tests {
         s.set(190, 45, 30.0);
         let d = complete(&s, &IpBasicConfig::for_max_depth(10.0)).unwrap();
         assert!(
-            d.data
+            d.data()
                 .iter()
                 .all(|&v| (3.0 - 1e-3..=30.0 + 1e-3).contains(&v))
         );
@@ -516,7 +516,7 @@ mod tests {
         assert!(err.contains("NaN"), "{err}");
         // A one-pixel map works (edge handling with n = 1).
         assert_eq!(
-            complete(&s, &IpBasicConfig::default()).unwrap().data,
+            complete(&s, &IpBasicConfig::default()).unwrap().data(),
             vec![2.0]
         );
     }

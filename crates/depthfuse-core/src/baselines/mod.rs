@@ -108,10 +108,10 @@ mod tests {
         sparse.set(15, 7, 9.0);
         for b in Baseline::ALL {
             let dense = b.complete(&sparse, 80.0).unwrap();
-            assert_eq!((dense.width, dense.height), (20, 10));
+            assert_eq!((dense.width(), dense.height()), (20, 10));
             assert!(
                 dense
-                    .data
+                    .data()
                     .iter()
                     .all(|&d| d >= 5.0 - 1e-3 && d <= 9.0 + 1e-3),
                 "{b}"

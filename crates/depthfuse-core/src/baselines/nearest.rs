@@ -18,14 +18,14 @@ use rayon::prelude::*;
 /// [`Error::Invalid`] "no valid depth points" when no pixel is observed.
 pub fn fill(sparse: &DepthMap) -> Result<DepthMap> {
     let observed: Vec<bool> = sparse
-        .data
+        .data()
         .iter()
         .map(|&d| d.is_finite() && d > 0.0)
         .collect();
-    let src =
-        nearest_sources(sparse.width, sparse.height, &observed).ok_or_else(|| no_points(sparse))?;
-    let data = src.iter().map(|&i| sparse.data[i as usize]).collect();
-    DepthMap::new(sparse.width, sparse.height, data)
+    let src = nearest_sources(sparse.width(), sparse.height(), &observed)
+        .ok_or_else(|| no_points(sparse))?;
+    let data = src.iter().map(|&i| sparse.data()[i as usize]).collect();
+    DepthMap::new(sparse.width(), sparse.height(), data)
 }
 
 /// The Euclidean distance in pixels from every pixel of `sparse` to the nearest observed (finite,
@@ -33,12 +33,12 @@ pub fn fill(sparse: &DepthMap) -> Result<DepthMap> {
 /// distance transform as [`fill`], so the distance is that of the depth [`fill`] copies.
 pub fn distances(sparse: &DepthMap) -> Option<Vec<f32>> {
     let observed: Vec<bool> = sparse
-        .data
+        .data()
         .iter()
         .map(|&d| d.is_finite() && d > 0.0)
         .collect();
-    let w = sparse.width;
-    let src = nearest_sources(w, sparse.height, &observed)?;
+    let w = sparse.width();
+    let src = nearest_sources(w, sparse.height(), &observed)?;
     Some(
         src.iter()
             .enumerate()
@@ -56,7 +56,8 @@ pub fn distances(sparse: &DepthMap) -> Option<Vec<f32>> {
 pub(crate) fn no_points(sparse: &DepthMap) -> Error {
     Error::Invalid(format!(
         "no valid depth points in the {}x{} sparse map",
-        sparse.width, sparse.height
+        sparse.width(),
+        sparse.height()
     ))
 }
 
@@ -179,7 +180,7 @@ mod tests {
             let h = 1 + (rng.next_u64() % 11) as usize;
             let density = [0.02, 0.1, 0.3, 0.9][trial % 4];
             let mut sparse = DepthMap::zeros(w, h);
-            for d in &mut sparse.data {
+            for d in sparse.data_mut() {
                 if rng.uniform() < density {
                     // Quantised depths make ties in value as well as in distance likely.
                     *d = 1.0 + (rng.next_u64() % 50) as f32;
@@ -195,7 +196,7 @@ mod tests {
                 assert!(distances(&sparse).is_none());
                 continue;
             }
-            let obs: Vec<bool> = sparse.data.iter().map(|&d| d > 0.0).collect();
+            let obs: Vec<bool> = sparse.data().iter().map(|&d| d > 0.0).collect();
             let src = nearest_sources(w, h, &obs).unwrap();
             let dense = fill(&sparse).unwrap();
             let dist = distances(&sparse).unwrap();
@@ -214,7 +215,7 @@ mod tests {
                     brute_min_d2(w, &obs, i),
                     "trial {trial} {w}x{h} pixel {i}"
                 );
-                assert_eq!(dense.data[i], sparse.data[j]);
+                assert_eq!(dense.data()[i], sparse.data()[j]);
                 let brute = (brute_min_d2(w, &obs, i) as f64).sqrt();
                 assert!(
                     (dist[i] as f64 - brute).abs() < 1e-5,
@@ -234,18 +235,18 @@ mod tests {
         s.set(0, 0, 1.0);
         s.set(4, 0, 5.0);
         let d = fill(&s).unwrap();
-        assert_eq!(d.data, [1.0, 1.0, 1.0, 5.0, 5.0].repeat(3));
+        assert_eq!(d.data(), [1.0, 1.0, 1.0, 5.0, 5.0].repeat(3));
         // Vertical tie: (0, 0) = 1 and (0, 2) = 3; pixel (0, 1) takes the upper one.
         let mut s = DepthMap::zeros(1, 3);
         s.set(0, 0, 1.0);
         s.set(0, 2, 3.0);
-        assert_eq!(fill(&s).unwrap().data, vec![1.0, 1.0, 3.0]);
+        assert_eq!(fill(&s).unwrap().data(), vec![1.0, 1.0, 3.0]);
     }
 
     #[test]
     fn nan_and_negative_are_not_observed() {
         let s = DepthMap::new(3, 1, vec![f32::NAN, -2.0, 4.0]).unwrap();
-        assert_eq!(fill(&s).unwrap().data, vec![4.0; 3]);
+        assert_eq!(fill(&s).unwrap().data(), vec![4.0; 3]);
         assert!(fill(&DepthMap::zeros(0, 0)).is_err());
     }
 }

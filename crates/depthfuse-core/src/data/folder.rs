@@ -113,10 +113,11 @@ impl FolderWriter {
             )));
         }
         let (w, h) = (self.manifest.width, self.manifest.height);
-        if sample.rgb.width != w || sample.rgb.height != h {
+        if sample.rgb.width() != w || sample.rgb.height() != h {
             return Err(Error::Invalid(format!(
                 "sample {id}: rgb is {}x{} but the manifest says {w}x{h} (WxH)",
-                sample.rgb.width, sample.rgb.height
+                sample.rgb.width(),
+                sample.rgb.height()
             )));
         }
         sample
@@ -312,7 +313,7 @@ impl Dataset for FolderDataset {
     fn get(&self, index: usize) -> Result<Sample> {
         let f = super::frame_at(&self.frames, index, self)?;
         let rgb = Rgb::read_png(&f.rgb)?;
-        let (w, h) = (rgb.width, rgb.height);
+        let (w, h) = (rgb.width(), rgb.height());
         let mut depth = DepthMap::read_png16(&f.depth)?;
         check_same_size(&f.depth, "depth", &depth, w, h)?;
         self.invalid.sanitize(&mut depth);

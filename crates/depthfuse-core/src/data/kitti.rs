@@ -307,7 +307,7 @@ impl Dataset for KittiDataset {
     fn get(&self, index: usize) -> Result<Sample> {
         let f = super::frame_at(&self.frames, index, self)?;
         let rgb = Rgb::read_png(&f.rgb)?;
-        let (w, h) = (rgb.width, rgb.height);
+        let (w, h) = (rgb.width(), rgb.height());
         let mut depth = DepthMap::read_png16(&f.depth)?;
         check_same_size(&f.depth, "groundtruth depth", &depth, w, h)?;
         self.invalid.sanitize(&mut depth);

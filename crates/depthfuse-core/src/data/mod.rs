@@ -369,12 +369,13 @@ pub(crate) fn check_same_size(
     width: usize,
     height: usize,
 ) -> Result<()> {
-    if map.width != width || map.height != height {
+    if map.width() != width || map.height() != height {
         return Err(Error::format(
             path,
             format!(
                 "{what} is {}x{} but the rgb image is {width}x{height} (WxH)",
-                map.width, map.height
+                map.width(),
+                map.height()
             ),
         ));
     }

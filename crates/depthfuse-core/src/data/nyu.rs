@@ -127,11 +127,11 @@ pub fn read_h5(path: &Path) -> Result<(Rgb, DepthMap)> {
 /// # Errors
 /// [`Error::Invalid`] when the sizes differ, [`Error::Io`]/[`Error::Format`] when writing fails.
 pub fn write_h5(path: &Path, rgb: &Rgb, depth: &DepthMap) -> Result<()> {
-    depth.check_size(rgb.width, rgb.height, "depth")?;
+    depth.check_size(rgb.width(), rgb.height(), "depth")?;
     let tmp = crate::image::temp_sibling(path)?;
-    let (h, w) = (rgb.height, rgb.width);
+    let (h, w) = (rgb.height(), rgb.width());
     let bytes: Vec<u8> = rgb
-        .data
+        .data()
         .iter()
         .map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
         .collect();
@@ -144,7 +144,7 @@ pub fn write_h5(path: &Path, rgb: &Rgb, depth: &DepthMap) -> Result<()> {
         file.new_dataset::<f32>()
             .shape([h, w])
             .create("depth")?
-            .write_raw(&depth.data[..])?;
+            .write_raw(depth.data())?;
         file.close()
     })();
     let result = written
@@ -234,7 +234,7 @@ impl Dataset for NyuDataset {
         let (id, path) = super::frame_at(&self.frames, index, self)?;
         let (rgb, mut depth) = read_h5(path)?;
         self.invalid.sanitize(&mut depth);
-        let intrinsics = nyu_intrinsics(rgb.width, rgb.height);
+        let intrinsics = nyu_intrinsics(rgb.width(), rgb.height());
         Ok(Sample {
             rgb,
             depth,
@@ -343,12 +343,12 @@ mod tests {
     fn nan_and_negative_depth_become_zero_and_are_counted() {
         let dir = tempfile::tempdir().unwrap();
         let (rgb, mut depth) = frame(3, 2, 1);
-        depth.data[0] = f32::NAN;
-        depth.data[4] = -2.0;
+        depth.data_mut()[0] = f32::NAN;
+        depth.data_mut()[4] = -2.0;
         write_h5(&dir.path().join("val/s/0.h5"), &rgb, &depth).unwrap();
         let ds = NyuDataset::open(dir.path(), Split::Val).unwrap();
         let s = ds.get(0).unwrap();
-        assert_eq!(s.depth.data, vec![0.0, 1.625, 1.75, 1.875, 0.0, 2.125]);
+        assert_eq!(s.depth.data(), vec![0.0, 1.625, 1.75, 1.875, 0.0, 2.125]);
         assert_eq!(ds.invalid_depth_count(), 2);
         ds.get(0).unwrap();
         assert_eq!(ds.invalid_depth_count(), 4);
@@ -474,7 +474,7 @@ mod tests {
                 .create("depth")?
                 .write_raw(&[2.5f64; 8][..])
         });
-        assert_eq!(read_h5(&p).unwrap().1.data, vec![2.5; 8]);
+        assert_eq!(read_h5(&p).unwrap().1.data(), vec![2.5; 8]);
 
         let e = write_h5(&p, &Rgb::zeros(4, 2), &DepthMap::zeros(4, 3))
             .unwrap_err()

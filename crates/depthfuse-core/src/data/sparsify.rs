@@ -183,19 +183,19 @@ impl Sparsifier {
                     Error::Invalid(format!("sample {}: the `dataset` sparsifier needs the dataset's own sparse depth, and this frame has none", sample.id))
                 })?;
                 s.check_size(
-                    gt.width,
-                    gt.height,
+                    gt.width(),
+                    gt.height(),
                     &format!("sample {}: sparse depth", sample.id),
                 )?;
                 Ok(s.clone())
             }
             Sparsifier::Uniform(n) => {
-                let valid = valid_indices(gt, 0, gt.height);
+                let valid = valid_indices(gt, 0, gt.height());
                 no_valid(&valid, sample, "ground truth")?;
                 Ok(keep(gt, &choose(valid, *n, rng)))
             }
             Sparsifier::Bernoulli(n) => {
-                let valid = valid_indices(gt, 0, gt.height);
+                let valid = valid_indices(gt, 0, gt.height());
                 no_valid(&valid, sample, "ground truth")?;
                 let p = *n as f64 / valid.len() as f64;
                 let kept: Vec<usize> = valid.into_iter().filter(|_| rng.chance(p)).collect();
@@ -207,8 +207,8 @@ impl Sparsifier {
             Sparsifier::Band { points, rows } => {
                 let (src, what) = source(sample)?;
                 let (lo, hi) = row_extent(src).ok_or_else(|| no_valid_err(sample, what))?;
-                let r = rows.unwrap_or(src.height / 8).clamp(1, src.height);
-                let centre = ((lo + hi) / 2).saturating_sub(r / 2).min(src.height - r);
+                let r = rows.unwrap_or(src.height() / 8).clamp(1, src.height());
+                let centre = ((lo + hi) / 2).saturating_sub(r / 2).min(src.height() - r);
                 let y0 = band_start(src, r, centre);
                 let valid = valid_indices(src, y0, y0 + r);
                 Ok(keep(src, &choose(valid, *points, rng)))
@@ -229,10 +229,10 @@ impl Sparsifier {
             Sparsifier::Lines(k) => {
                 let (src, what) = source(sample)?;
                 let (lo, hi) = row_extent(src).ok_or_else(|| no_valid_err(sample, what))?;
-                let mut out = DepthMap::zeros(src.width, src.height);
+                let mut out = DepthMap::zeros(src.width(), src.height());
                 for y in line_rows(lo, hi, *k) {
-                    let row = y * src.width..(y + 1) * src.width;
-                    out.data[row.clone()].copy_from_slice(&src.data[row]);
+                    let row = y * src.width()..(y + 1) * src.width();
+                    out.data_mut()[row.clone()].copy_from_slice(&src.data()[row]);
                 }
                 Ok(out)
             }
@@ -337,8 +337,8 @@ fn source(sample: &Sample) -> Result<(&DepthMap, &'static str)> {
     match &sample.sparse {
         Some(s) => {
             s.check_size(
-                sample.depth.width,
-                sample.depth.height,
+                sample.depth.width(),
+                sample.depth.height(),
                 &format!("sample {}: sparse depth", sample.id),
             )?;
             Ok((s, "sparse"))
@@ -364,8 +364,8 @@ fn no_valid(valid: &[usize], sample: &Sample, what: &str) -> Result<()> {
 
 /// Indices of valid pixels in rows `y0..y1`.
 fn valid_indices(map: &DepthMap, y0: usize, y1: usize) -> Vec<usize> {
-    let (a, b) = (y0 * map.width, y1 * map.width);
-    (a..b).filter(|&i| map.data[i] > 0.0).collect()
+    let (a, b) = (y0 * map.width(), y1 * map.width());
+    (a..b).filter(|&i| map.data()[i] > 0.0).collect()
 }
 
 /// The first row of the `r`-row band: `centre` when that band holds valid depth, else the band
@@ -374,15 +374,15 @@ fn valid_indices(map: &DepthMap, y0: usize, y1: usize) -> Vec<usize> {
 /// valid depth always gets points.) `map` must hold a valid pixel.
 fn band_start(map: &DepthMap, r: usize, centre: usize) -> usize {
     let per_row: Vec<usize> = map
-        .data
-        .chunks(map.width.max(1))
+        .data()
+        .chunks(map.width().max(1))
         .map(|row| row.iter().filter(|&&d| d > 0.0).count())
         .collect();
     let count = |y: usize| per_row[y..y + r].iter().sum::<usize>();
     if count(centre) > 0 {
         return centre;
     }
-    (0..=map.height - r)
+    (0..=map.height() - r)
         .max_by_key(|&y| {
             (
                 count(y),
@@ -396,12 +396,12 @@ fn band_start(map: &DepthMap, r: usize, centre: usize) -> usize {
 /// First and last row holding a valid pixel.
 fn row_extent(map: &DepthMap) -> Option<(usize, usize)> {
     let has = |y: &usize| {
-        map.data[y * map.width..(y + 1) * map.width]
+        map.data()[y * map.width()..(y + 1) * map.width()]
             .iter()
             .any(|&d| d > 0.0)
     };
-    let lo = (0..map.height).find(has)?;
-    let hi = (0..map.height).rev().find(has)?;
+    let lo = (0..map.height()).find(has)?;
+    let hi = (0..map.height()).rev().find(has)?;
     Some((lo, hi))
 }
 
@@ -434,9 +434,9 @@ fn choose(mut pool: Vec<usize>, n: usize, rng: &mut Rng) -> Vec<usize> {
 
 /// A map holding `src` at `indices` and 0 elsewhere.
 fn keep(src: &DepthMap, indices: &[usize]) -> DepthMap {
-    let mut out = DepthMap::zeros(src.width, src.height);
+    let mut out = DepthMap::zeros(src.width(), src.height());
     for &i in indices {
-        out.data[i] = src.data[i];
+        out.data_mut()[i] = src.data()[i];
     }
     out
 }
@@ -489,7 +489,7 @@ mod tests {
     }
 
     fn assert_subset_of(out: &DepthMap, src: &DepthMap) {
-        for (o, s) in out.data.iter().zip(&src.data) {
+        for (o, s) in out.data().iter().zip(src.data()) {
             assert!(*o == 0.0 || o == s, "kept {o} where the source has {s}");
         }
     }
@@ -549,7 +549,7 @@ mod tests {
         let m = run("band:10,3", &s, 5);
         assert_eq!(m.count_valid(), 10);
         assert_subset_of(&m, &s.depth);
-        for (i, &d) in m.data.iter().enumerate() {
+        for (i, &d) in m.data().iter().enumerate() {
             assert!(
                 d == 0.0 || (4..=6).contains(&(i / 20)),
                 "point in row {}",
@@ -562,7 +562,7 @@ mod tests {
         let one = run("band:100", &s, 5);
         assert_eq!(one.count_valid(), 15);
         assert!(
-            one.data
+            one.data()
                 .iter()
                 .enumerate()
                 .all(|(i, &d)| d == 0.0 || i / 20 == 5)
@@ -608,8 +608,8 @@ mod tests {
         let m = run("lines:4", &s, 0);
         assert_eq!(m.count_valid(), 60);
         for y in 0..10 {
-            let row = &m.data[y * 20..(y + 1) * 20];
-            let want = &s.depth.data[y * 20..(y + 1) * 20];
+            let row = &m.data()[y * 20..(y + 1) * 20];
+            let want = &s.depth.data()[y * 20..(y + 1) * 20];
             if [2, 4, 6, 8].contains(&y) {
                 assert_eq!(row, want, "row {y}");
             } else {
@@ -670,7 +670,7 @@ mod tests {
         };
         let sp = Sparsifier::parse("lidar").unwrap();
         let a = sp.apply(&s, &mut Rng::new(1)).unwrap();
-        assert_eq!((a.width, a.height), (w, h));
+        assert_eq!((a.width(), a.height()), (w, h));
         assert!(a.count_valid() > 10, "{}", a.count_valid());
         assert_eq!(a, sp.apply(&s, &mut Rng::new(1)).unwrap());
     }
@@ -734,7 +734,7 @@ mod tests {
     #[test]
     fn mix_draws_the_dataset_channel_or_a_uniform_count_in_range() {
         let mut gt = DepthMap::zeros(40, 30);
-        for v in &mut gt.data {
+        for v in gt.data_mut() {
             *v = 3.0;
         }
         let mut own = DepthMap::zeros(40, 30);

@@ -271,7 +271,7 @@ impl TransformConfig {
     /// sample, or depth / sparse maps whose size differs from the rgb image's (naming the sample).
     pub fn apply_params(&self, sample: Sample, params: &TransformParams) -> Result<Sample> {
         self.validate()?;
-        let (w0, h0) = (sample.rgb.width, sample.rgb.height);
+        let (w0, h0) = (sample.rgb.width(), sample.rgb.height());
         if w0 == 0 || h0 == 0 {
             return Err(Error::Invalid(format!("sample {}: empty image", sample.id)));
         }
@@ -406,14 +406,18 @@ impl Affine {
 }
 
 fn warp_rgb(src: &Rgb, m: &Affine, w: usize, h: usize) -> Rgb {
-    let (w0, h0) = (src.width, src.height);
+    let (w0, h0) = (src.width(), src.height());
     let n0 = w0 * h0;
     let (wf, hf) = (w0 as f32, h0 as f32);
     let mut out = Rgb::zeros(w, h);
     let n = w * h;
-    let (r, rest) = out.data.split_at_mut(n);
+    let (r, rest) = out.data_mut().split_at_mut(n);
     let (g, b) = rest.split_at_mut(n);
-    let (sr, sg, sb) = (&src.data[..n0], &src.data[n0..2 * n0], &src.data[2 * n0..]);
+    let (sr, sg, sb) = (
+        &src.data()[..n0],
+        &src.data()[n0..2 * n0],
+        &src.data()[2 * n0..],
+    );
     for v in 0..h {
         let rx = m.o.0 + m.dv.0 * v as f64;
         let ry = m.o.1 + m.dv.1 * v as f64;
@@ -447,17 +451,17 @@ fn warp_rgb(src: &Rgb, m: &Affine, w: usize, h: usize) -> Rgb {
 }
 
 fn warp_depth(src: &DepthMap, m: &Affine, w: usize, h: usize, inv_s: f32) -> DepthMap {
-    let (w0, h0) = (src.width as f64, src.height as f64);
+    let (w0, h0) = (src.width() as f64, src.height() as f64);
     let mut out = DepthMap::zeros(w, h);
     for v in 0..h {
         let rx = m.o.0 + m.dv.0 * v as f64 + 0.5;
         let ry = m.o.1 + m.dv.1 * v as f64 + 0.5;
-        let row = &mut out.data[v * w..(v + 1) * w];
+        let row = &mut out.data_mut()[v * w..(v + 1) * w];
         for (u, d) in row.iter_mut().enumerate() {
             let x = (rx + m.du.0 * u as f64).floor();
             let y = (ry + m.du.1 * u as f64).floor();
             if x >= 0.0 && x < w0 && y >= 0.0 && y < h0 {
-                *d = src.data[y as usize * src.width + x as usize] * inv_s;
+                *d = src.data()[y as usize * src.width() + x as usize] * inv_s;
             }
         }
     }
@@ -470,7 +474,7 @@ fn splat_sparse(src: &DepthMap, m: &Affine, w: usize, h: usize, inv_s: f32) -> D
     let (px, py) = (m.forward(1.0, 0.0), m.forward(0.0, 1.0));
     let (fx, fy) = ((px.0 - fo.0, px.1 - fo.1), (py.0 - fo.0, py.1 - fo.1));
     let mut out = DepthMap::zeros(w, h);
-    for (y, row) in src.data.chunks_exact(src.width).enumerate() {
+    for (y, row) in src.data().chunks_exact(src.width()).enumerate() {
         let (ru, rv) = (fo.0 + fy.0 * y as f64 + 0.5, fo.1 + fy.1 * y as f64 + 0.5);
         for (x, &d) in row.iter().enumerate() {
             if d <= 0.0 {
@@ -479,7 +483,7 @@ fn splat_sparse(src: &DepthMap, m: &Affine, w: usize, h: usize, inv_s: f32) -> D
             let u = (ru + fx.0 * x as f64).floor();
             let v = (rv + fx.1 * x as f64).floor();
             if u >= 0.0 && u < w as f64 && v >= 0.0 && v < h as f64 {
-                let t = &mut out.data[v as usize * w + u as usize];
+                let t = &mut out.data_mut()[v as usize * w + u as usize];
                 let d = d * inv_s;
                 if *t == 0.0 || d < *t {
                     *t = d;
@@ -496,18 +500,18 @@ fn grey(r: f32, g: f32, b: f32) -> f32 {
 }
 
 fn jitter(img: &mut Rgb, op: ColorOp, f: f32) {
-    let n = img.width * img.height;
-    let (r, rest) = img.data.split_at_mut(n);
+    let n = img.width() * img.height();
+    let (r, rest) = img.data_mut().split_at_mut(n);
     let (g, b) = rest.split_at_mut(n);
     match op {
         ColorOp::Brightness => img
-            .data
+            .data_mut()
             .iter_mut()
             .for_each(|v| *v = (*v * f).clamp(0.0, 1.0)),
         ColorOp::Contrast => {
             let mean =
                 (0..n).map(|i| grey(r[i], g[i], b[i]) as f64).sum::<f64>() as f32 / n.max(1) as f32;
-            img.data
+            img.data_mut()
                 .iter_mut()
                 .for_each(|v| *v = ((*v - mean) * f + mean).clamp(0.0, 1.0));
         }
@@ -562,10 +566,10 @@ mod tests {
             .unwrap();
         assert_eq!(
             (
-                out.rgb.width,
-                out.rgb.height,
-                out.depth.width,
-                out.depth.height
+                out.rgb.width(),
+                out.rgb.height(),
+                out.depth.width(),
+                out.depth.height()
             ),
             (304, 228, 304, 228)
         );
@@ -789,7 +793,7 @@ mod tests {
         let c = cfg.apply(ramp(640, 480), &mut Rng::new(10)).unwrap();
         assert_eq!((a.rgb.clone(), a.depth.clone()), (b.rgb, b.depth));
         assert_ne!(a.rgb, c.rgb);
-        assert!(a.rgb.data.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert!(a.rgb.data().iter().all(|v| (0.0..=1.0).contains(v)));
         let p = cfg.draw(&mut Rng::new(9));
         assert_eq!(p.jitter.len(), 3);
         assert!((1.0..1.5).contains(&p.scale) && p.angle_deg.abs() < 5.0);
@@ -801,21 +805,21 @@ mod tests {
         // Brightness 0.5 halves, saturation 0 turns grey, contrast 0 gives the mean grey.
         let mut img = Rgb::new(2, 1, vec![0.2, 0.8, 0.4, 0.4, 0.6, 0.0]).unwrap();
         jitter(&mut img, ColorOp::Brightness, 0.5);
-        assert_eq!(img.data, vec![0.1, 0.4, 0.2, 0.2, 0.3, 0.0]);
+        assert_eq!(img.data(), vec![0.1, 0.4, 0.2, 0.2, 0.3, 0.0]);
         jitter(&mut img, ColorOp::Saturation, 0.0);
         let g0 = 0.299 * 0.1 + 0.587 * 0.2 + 0.114 * 0.3;
         assert!(
-            (img.data[0] - g0).abs() < 1e-6
-                && (img.data[2] - g0).abs() < 1e-6
-                && (img.data[4] - g0).abs() < 1e-6
+            (img.data()[0] - g0).abs() < 1e-6
+                && (img.data()[2] - g0).abs() < 1e-6
+                && (img.data()[4] - g0).abs() < 1e-6
         );
         jitter(&mut img, ColorOp::Contrast, 0.0);
         let g1 = 0.299 * 0.4 + 0.587 * 0.2;
         let mean = (g0 + g1) / 2.0;
         assert!(
-            img.data.iter().all(|v| (v - mean).abs() < 1e-6),
+            img.data().iter().all(|v| (v - mean).abs() < 1e-6),
             "{:?}",
-            img.data
+            img.data()
         );
     }
 
@@ -862,7 +866,7 @@ mod tests {
         let mut s = ramp(640, 480);
         let mut sp = DepthMap::zeros(640, 480);
         for i in (0..640 * 480).step_by(50) {
-            sp.data[i] = 3.0;
+            sp.data_mut()[i] = 3.0;
         }
         s.sparse = Some(sp);
         let cfg = TransformConfig::nyu(true);
@@ -875,7 +879,7 @@ mod tests {
             let t = std::time::Instant::now();
             let out = cfg.apply(input, &mut rng).unwrap();
             busy += t.elapsed();
-            assert_eq!(out.depth.width, 304);
+            assert_eq!(out.depth.width(), 304);
         }
         let rate = n as f64 / busy.as_secs_f64();
         println!(

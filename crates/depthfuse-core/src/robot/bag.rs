@@ -653,11 +653,11 @@ impl BagFrames {
             Ok(d) => d,
             Err(e) => return skipped(format!("{topic}: {e}")),
         };
-        if (rgb.width, rgb.height) != (info.width as usize, info.height as usize) {
+        if (rgb.width(), rgb.height()) != (info.width as usize, info.height as usize) {
             return skipped(format!(
                 "{topic}: the image is {}x{} but its CameraInfo on {} says {}x{}",
-                rgb.width,
-                rgb.height,
+                rgb.width(),
+                rgb.height(),
                 self.topic_of(Role::CameraInfo),
                 info.width,
                 info.height
@@ -1163,7 +1163,7 @@ mod tests {
         let (mut agree, mut total) = (0, 0);
         for f in &frames {
             let gt = &truth[&f.header.stamp];
-            for (p, g) in f.sparse.data.iter().zip(&gt.data) {
+            for (p, g) in f.sparse.data().iter().zip(gt.data()) {
                 if *p > 0.0 && *g > 0.0 {
                     total += 1;
                     agree += usize::from((p - g).abs() <= 0.03 * g + 0.05);

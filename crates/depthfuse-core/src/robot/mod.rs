@@ -691,7 +691,7 @@ mod tests {
         let (mut found, mut total) = (0, 0);
         for i in 0..4 {
             let s = try_render(&SynthConfig::new(SceneKind::Indoor, 160, 120, 4), i).unwrap();
-            let (w, h, k) = (s.depth.width, s.depth.height, s.intrinsics);
+            let (w, h, k) = (s.depth.width(), s.depth.height(), s.intrinsics);
             let points = lidar::scan(
                 &spec,
                 &DepthMapCaster::new(&s.depth, &k).unwrap(),

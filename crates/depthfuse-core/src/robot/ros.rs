@@ -553,12 +553,12 @@ impl Image {
     pub fn from_depth(header: Header, depth: &crate::DepthMap) -> Image {
         Image {
             header,
-            height: depth.height as u32,
-            width: depth.width as u32,
+            height: depth.height() as u32,
+            width: depth.width() as u32,
             encoding: "32FC1".into(),
             is_bigendian: false,
-            step: depth.width as u32 * 4,
-            data: depth.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            step: depth.width() as u32 * 4,
+            data: depth.data().iter().flat_map(|v| v.to_le_bytes()).collect(),
         }
     }
 
@@ -566,11 +566,11 @@ impl Image {
     pub fn from_rgb(header: Header, rgb: &crate::Rgb) -> Image {
         Image {
             header,
-            height: rgb.height as u32,
-            width: rgb.width as u32,
+            height: rgb.height() as u32,
+            width: rgb.width() as u32,
             encoding: "rgb8".into(),
             is_bigendian: false,
-            step: rgb.width as u32 * 3,
+            step: rgb.width() as u32 * 3,
             data: rgb.to_rgb8(),
         }
     }
@@ -903,30 +903,30 @@ mod tests {
         let img = Image::from_rgb(header(3, "cam"), &rgb);
         let back = decode_image(&encode_image(&img)).unwrap();
         assert_eq!(back, img);
-        assert_eq!(back.to_rgb().unwrap().data, rgb.data);
+        assert_eq!(back.to_rgb().unwrap().data(), rgb.data());
         let mut bgr = img.clone();
         bgr.encoding = "bgr8".into();
         bgr.data = vec![0, 0, 255, 255, 0, 0];
-        assert_eq!(bgr.to_rgb().unwrap().data, rgb.data);
+        assert_eq!(bgr.to_rgb().unwrap().data(), rgb.data());
         // rgba8 and bgra8 drop alpha; mono8 is grey in all three; rows may be padded (step).
         let mut rgba = img.clone();
         rgba.encoding = "bgra8".into();
         rgba.step = 12;
         rgba.data = vec![0, 0, 255, 9, 255, 0, 0, 9, 7, 7, 7, 7];
-        assert_eq!(rgba.to_rgb().unwrap().data, rgb.data);
+        assert_eq!(rgba.to_rgb().unwrap().data(), rgb.data());
         let mut mono = img.clone();
         mono.encoding = "mono8".into();
         mono.step = 4;
         mono.data = vec![255, 51, 0, 0];
         let grey = mono.to_rgb().unwrap();
-        assert_eq!(grey.data, vec![1.0, 0.2, 1.0, 0.2, 1.0, 0.2]);
+        assert_eq!(grey.data(), vec![1.0, 0.2, 1.0, 0.2, 1.0, 0.2]);
         let mut odd = img.clone();
         odd.encoding = "yuv422".into();
         assert!(odd.to_rgb().unwrap_err().to_string().contains("yuv422"));
 
         let d = crate::DepthMap::new(2, 1, vec![1.25, 0.0]).unwrap();
         let back = decode_image(&encode_image(&Image::from_depth(header(1, "cam"), &d))).unwrap();
-        assert_eq!(back.to_depth().unwrap().data, d.data);
+        assert_eq!(back.to_depth().unwrap().data(), d.data());
 
         let k = crate::Intrinsics {
             fx: 500.0,
@@ -970,7 +970,7 @@ mod tests {
             .unwrap()
             .to_rgb()
             .unwrap();
-        assert_eq!((back.width, back.height), (16, 8));
+        assert_eq!((back.width(), back.height()), (16, 8));
         for (c, want) in [200.0f32, 40.0, 90.0].iter().enumerate() {
             let got = back.get(c, 5, 3) * 255.0;
             assert!((got - want).abs() < 4.0, "channel {c}: {got} vs {want}");

@@ -336,7 +336,7 @@ mod tests {
             )
             .unwrap();
             assert!(stats.pixels > 10, "{kind}: {stats:?}");
-            for (p, g) in d.data.iter().zip(&s.depth.data) {
+            for (p, g) in d.data().iter().zip(s.depth.data()) {
                 if *p > 0.0 && *g > 0.0 {
                     assert!((p - g).abs() <= 0.02 * g + 0.05, "{kind}: {p} vs {g}");
                 }

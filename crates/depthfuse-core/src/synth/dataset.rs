@@ -256,7 +256,7 @@ pub fn randomize_camera(cfg: &mut SynthConfig, rng: &mut Rng) {
 /// the frames, 3x3 binomial), then sensor noise (Gaussian sigma U(0, 0.02) plus shot noise up to
 /// 0.03 sqrt(v)); values clamped to [0, 1].
 pub fn randomize_image(rgb: &mut Rgb, rng: &mut Rng) {
-    let (w, h) = (rgb.width, rgb.height);
+    let (w, h) = (rgb.width(), rgb.height());
     let plane = w * h;
     let gains: [f32; 3] = std::array::from_fn(|_| rng.range(-0.15, 0.15).exp() as f32);
     let exposure = rng.range(-0.5, 0.4).exp() as f32;
@@ -272,7 +272,7 @@ pub fn randomize_image(rgb: &mut Rgb, rng: &mut Rng) {
     let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
     let r2_corner = (cx * cx + cy * cy).max(1e-6);
     for c in 0..3 {
-        let channel = &mut rgb.data[c * plane..(c + 1) * plane];
+        let channel = &mut rgb.data_mut()[c * plane..(c + 1) * plane];
         for y in 0..h {
             for x in 0..w {
                 let (dx, dy) = (x as f32 - cx, y as f32 - cy);
@@ -401,7 +401,7 @@ mod tests {
         let mut img = Rgb::new(8, 6, (0..144).map(|i| i as f32 / 143.0).collect()).unwrap();
         let before = img.clone();
         randomize_image(&mut img, &mut rng);
-        assert!(img.data.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert!(img.data().iter().all(|v| (0.0..=1.0).contains(v)));
         assert_ne!(img, before);
     }
 

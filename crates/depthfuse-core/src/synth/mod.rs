@@ -289,7 +289,7 @@ fn promising(scene: &Scene, view: &View, kind: SceneKind) -> Result<bool> {
     };
     let f = scene.render(&small, None, false, &mut Rng::new(0))?;
     let valid = f.depth.count_valid();
-    let mean = f.depth.data.iter().sum::<f32>() / valid.max(1) as f32;
+    let mean = f.depth.data().iter().sum::<f32>() / valid.max(1) as f32;
     Ok(f.largest_surface_share() <= MAX_SURFACE_SHARE - 0.1
         && valid as f32 >= 0.5 * (w * h) as f32
         && mean >= kind.min_mean_view_depth())
@@ -502,17 +502,17 @@ mod tests {
                 assert_eq!(a.rgb, b.rgb);
                 assert_eq!(a.depth, b.depth);
                 assert_eq!(a.sparse, b.sparse);
-                assert!(a.rgb.data.iter().all(|v| (0.0..=1.0).contains(v)));
+                assert!(a.rgb.data().iter().all(|v| (0.0..=1.0).contains(v)));
                 let (lo, hi) = kind.depth_range();
                 assert!(
                     a.depth
-                        .data
+                        .data()
                         .iter()
                         .all(|&d| d == 0.0 || (lo..=hi).contains(&d)),
                     "{kind}"
                 );
                 assert!(
-                    a.depth.count_valid() > a.depth.data.len() / 3,
+                    a.depth.count_valid() > a.depth.data().len() / 3,
                     "{kind} frame {i}: {}",
                     a.depth.count_valid()
                 );
@@ -520,7 +520,7 @@ mod tests {
                     a.sparse
                         .as_ref()
                         .unwrap()
-                        .data
+                        .data()
                         .iter()
                         .all(|d| d.is_finite())
                 );
@@ -680,7 +680,7 @@ mod tests {
                 &mut Rng::new(0),
             )
             .unwrap();
-        assert!(f.depth.data.iter().all(|&d| (d - 4.0).abs() < 1e-5));
+        assert!(f.depth.data().iter().all(|&d| (d - 4.0).abs() < 1e-5));
         // The LIDAR 0.2 m below the camera: its plane meets the wall on row cy + fy * 0.2 / 4 = 32.5,
         // i.e. pixel rows 32 or 33, every return at 4 m.
         let sparse = f.sparse.unwrap();
@@ -741,9 +741,9 @@ mod tests {
             )
             .unwrap();
         assert!(
-            f.depth.data.iter().all(|&d| (d - 2.0).abs() < 1e-4),
+            f.depth.data().iter().all(|&d| (d - 2.0).abs() < 1e-4),
             "{:?}",
-            &f.depth.data[..4]
+            &f.depth.data()[..4]
         );
     }
 
@@ -760,7 +760,7 @@ mod tests {
             for i in 0..8 {
                 let s = render(&cfg, i);
                 let sparse = s.sparse.unwrap();
-                for (sv, dv) in sparse.data.iter().zip(&s.depth.data) {
+                for (sv, dv) in sparse.data().iter().zip(s.depth.data()) {
                     if *sv > 0.0 {
                         total += 1;
                         assert!(
@@ -839,9 +839,9 @@ mod tests {
         )
         .unwrap();
         let hidden = raw
-            .data
+            .data()
             .iter()
-            .zip(&f.depth.data)
+            .zip(f.depth.data())
             .filter(|(r, d)| **r > **d * 1.02)
             .count();
         assert!(hidden >= 2, "{hidden}");
@@ -849,9 +849,9 @@ mod tests {
         assert!(sparse.count_valid() > 20);
         assert!(
             sparse
-                .data
+                .data()
                 .iter()
-                .zip(&f.depth.data)
+                .zip(f.depth.data())
                 .all(|(s, d)| *s == 0.0 || (s - d).abs() <= 0.02 * d)
         );
     }

@@ -1004,7 +1004,7 @@ impl Scene {
         }
         auto_expose(&mut rgb);
         if sensor_noise {
-            for v in &mut rgb.data {
+            for v in rgb.data_mut() {
                 // Approximately normal (sum of four uniforms from one draw, scaled to unit
                 // variance): Box-Muller per value was a tenth of the frame time.
                 let bits = rng.next_u64();
@@ -1014,7 +1014,7 @@ impl Scene {
                 *v += 0.015 * (sum - 2.0) * 3f32.sqrt();
             }
         }
-        for v in &mut rgb.data {
+        for v in rgb.data_mut() {
             *v = v.clamp(0.0, 1.0);
         }
         let (mut beams_in_view, mut returns_in_view) = (0, 0);
@@ -1031,7 +1031,7 @@ impl Scene {
                 beams_in_view = lidar::beams_in_view(spec, &k, w, h);
                 returns_in_view = lidar::count_visible(&points, &k, &depth, tol);
                 let mut s = lidar::project(&points, &k, w, h, Some(&depth), tol)?;
-                for (sv, &dv) in s.data.iter_mut().zip(&depth.data) {
+                for (sv, &dv) in s.data_mut().iter_mut().zip(depth.data()) {
                     if *sv > 0.0
                         && (dv == 0.0 || (*sv - dv).abs() > tol.relative * dv + tol.absolute)
                     {
@@ -1423,7 +1423,7 @@ mod tests {
 /// 0.9 (gain limited to 0.5..4), since a room lit by one lamp renders too dark to learn from.
 fn auto_expose(rgb: &mut Rgb) {
     let mut values: Vec<f32> = rgb
-        .data
+        .data()
         .iter()
         .step_by(7)
         .copied()
@@ -1439,7 +1439,7 @@ fn auto_expose(rgb: &mut Rgb) {
     } else {
         1.0
     };
-    for v in &mut rgb.data {
+    for v in rgb.data_mut() {
         *v *= gain;
     }
 }

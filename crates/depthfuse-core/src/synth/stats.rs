@@ -114,7 +114,7 @@ pub fn histogram_edges(kind: SceneKind) -> Vec<f32> {
 /// The number of valid pixels of `depth` within [`EDGE_RADIUS`] px of a depth discontinuity: a
 /// pair of 4-neighbours, both valid, differing by more than [`EDGE_JUMP`] of the nearer.
 pub fn near_edge_count(depth: &DepthMap) -> usize {
-    let (w, h) = (depth.width, depth.height);
+    let (w, h) = (depth.width(), depth.height());
     let mut edge = vec![false; w * h];
     let jump = |a: f32, b: f32| a > 0.0 && b > 0.0 && (a - b).abs() > EDGE_JUMP * a.min(b);
     for y in 0..h {
@@ -159,11 +159,11 @@ fn measure(cfg: &SynthConfig, index: usize, edges: &[f32]) -> Result<FrameStats>
     let gt = &frame.depth;
     let mut s = FrameStats {
         hist: vec![0; edges.len() - 1],
-        pixels: gt.data.len(),
+        pixels: gt.data().len(),
         min_return_share: frame.return_share() as f64,
         ..FrameStats::default()
     };
-    for &d in gt.data.iter().filter(|&&d| d > 0.0) {
+    for &d in gt.data().iter().filter(|&&d| d > 0.0) {
         s.depth_sum += d as f64;
         s.valid += 1;
         let bin = edges.partition_point(|&e| e <= d).clamp(1, edges.len() - 1) - 1;
@@ -174,7 +174,7 @@ fn measure(cfg: &SynthConfig, index: usize, edges: &[f32]) -> Result<FrameStats>
     let lidar = frame
         .sparse
         .clone()
-        .unwrap_or_else(|| DepthMap::zeros(gt.width, gt.height));
+        .unwrap_or_else(|| DepthMap::zeros(gt.width(), gt.height()));
     s.lidar_points.push(lidar.count_valid());
     let max_depth = cfg.kind.depth_range().1;
     let sample = Sample {
@@ -198,15 +198,15 @@ fn measure(cfg: &SynthConfig, index: usize, edges: &[f32]) -> Result<FrameStats>
     }
     score(2, Baseline::Nearest.complete(&lidar, max_depth).ok());
     score(3, Baseline::IpBasic.complete(&lidar, max_depth).ok());
-    let observed: Vec<f32> = lidar.data.iter().copied().filter(|&d| d > 0.0).collect();
+    let observed: Vec<f32> = lidar.data().iter().copied().filter(|&d| d > 0.0).collect();
     if !observed.is_empty() {
         let mean = observed.iter().sum::<f32>() / observed.len() as f32;
         score(
             4,
             Some(DepthMap::new(
-                gt.width,
-                gt.height,
-                vec![mean; gt.data.len()],
+                gt.width(),
+                gt.height(),
+                vec![mean; gt.data().len()],
             )?),
         );
     }

@@ -160,8 +160,8 @@ fn scale(d: f32, min: f32, max: f32) -> f32 {
 /// Interleaved RGB8 of `depth` on the fixed scale `min`..`max` metres (`min` maps to the start of
 /// `cmap`, values outside are clamped); invalid pixels (0, negative, non-finite) are black.
 pub fn colorize(depth: &DepthMap, min: f32, max: f32, cmap: Colormap) -> Vec<u8> {
-    let mut out = vec![0u8; 3 * depth.data.len()];
-    for (px, &d) in out.chunks_exact_mut(3).zip(&depth.data) {
+    let mut out = vec![0u8; 3 * depth.data().len()];
+    for (px, &d) in out.chunks_exact_mut(3).zip(depth.data()) {
         if is_valid(d) {
             px.copy_from_slice(&cmap.rgb8(scale(d, min, max)));
         }
@@ -174,7 +174,7 @@ pub fn colorize(depth: &DepthMap, min: f32, max: f32, cmap: Colormap) -> Vec<u8>
 pub fn depth_range(maps: &[&DepthMap]) -> (f32, f32) {
     let mut v: Vec<f32> = maps
         .iter()
-        .flat_map(|m| m.data.iter().copied())
+        .flat_map(|m| m.data().iter().copied())
         .filter(|&d| is_valid(d))
         .collect();
     if v.is_empty() {
@@ -202,14 +202,14 @@ pub fn depth_range(maps: &[&DepthMap]) -> (f32, f32) {
 /// # Errors
 /// [`Error::Invalid`] when the sizes differ or `max_err` is not positive and finite.
 pub fn error_map(pred: &DepthMap, gt: &DepthMap, max_err: f32) -> Result<Vec<u8>> {
-    pred.check_size(gt.width, gt.height, "error map: prediction")?;
+    pred.check_size(gt.width(), gt.height(), "error map: prediction")?;
     if !(max_err.is_finite() && max_err > 0.0) {
         return Err(Error::Invalid(format!(
             "error map: max_err must be positive and finite, got {max_err}"
         )));
     }
-    let mut out = vec![0u8; 3 * gt.data.len()];
-    for ((px, &p), &t) in out.chunks_exact_mut(3).zip(&pred.data).zip(&gt.data) {
+    let mut out = vec![0u8; 3 * gt.data().len()];
+    for ((px, &p), &t) in out.chunks_exact_mut(3).zip(pred.data()).zip(gt.data()) {
         if is_valid(t) {
             let e = if p.is_finite() {
                 (p - t).abs() / max_err
@@ -237,15 +237,15 @@ pub fn overlay_points(
     max: f32,
     cmap: Colormap,
 ) -> Result<Vec<u8>> {
-    sparse.check_size(rgb.width, rgb.height, "overlay: sparse depth")?;
-    let (w, h) = (rgb.width, rgb.height);
+    sparse.check_size(rgb.width(), rgb.height(), "overlay: sparse depth")?;
+    let (w, h) = (rgb.width(), rgb.height());
     let mut out: Vec<u8> = rgb
         .to_rgb8()
         .iter()
         .map(|&v| (v as f32 * OVERLAY_DIM).round() as u8)
         .collect();
     let mut points: Vec<(usize, f32)> = sparse
-        .data
+        .data()
         .iter()
         .copied()
         .enumerate()

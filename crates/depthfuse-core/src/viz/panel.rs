@@ -49,8 +49,8 @@ impl Tile {
     /// A camera image as a tile.
     pub fn from_rgb(rgb: &Rgb, label: impl Into<String>) -> Tile {
         Tile {
-            width: rgb.width,
-            height: rgb.height,
+            width: rgb.width(),
+            height: rgb.height(),
             rgb8: rgb.to_rgb8(),
             label: label.into(),
         }
@@ -65,8 +65,8 @@ impl Tile {
         label: impl Into<String>,
     ) -> Tile {
         Tile {
-            width: depth.width,
-            height: depth.height,
+            width: depth.width(),
+            height: depth.height(),
             rgb8: super::colorize(depth, min, max, cmap),
             label: label.into(),
         }
