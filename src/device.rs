@@ -15,7 +15,7 @@ pub fn parse_device(s: &str) -> Result<Device> {
             Some(n) => Device::Cuda(n),
             None => {
                 return Err(Error::Invalid(format!(
-                    "--device `{s}`: expected cpu, cuda or cuda:N"
+                    "`{s}`: expected cpu, cuda or cuda:N"
                 )));
             }
         },
@@ -24,7 +24,7 @@ pub fn parse_device(s: &str) -> Result<Device> {
         && (!tch::Cuda::is_available() || n as i64 >= tch::Cuda::device_count())
     {
         return Err(Error::Invalid(format!(
-            "--device {s}: CUDA device not available ({} found)",
+            "`{s}`: CUDA device not available ({} found)",
             tch::Cuda::device_count()
         )));
     }

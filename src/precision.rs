@@ -68,9 +68,10 @@ impl Precision {
     }
 }
 
-/// A precision as asked for (`--precision`), before the device is known. The default, `auto`, is bf16 where the hardware has it: a bf16-trained model
-/// scored within 2% of the fp32 one on the reproduction benchmark, and bf16 inference within
-/// 1% of fp32 on the shipped model (docs/speed.md).
+/// A precision as asked for (`--precision`), before the device is known. The default, `auto`,
+/// is bf16 where the hardware has it: a bf16-trained model scored within 2% of the fp32 one on
+/// the reproduction benchmark, and bf16 inference within 1% of fp32 on the shipped model
+/// (docs/speed.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PrecisionSpec {
     /// bf16 where the device computes it natively (a CUDA GPU, a CPU with AVX512-BF16/AMX), else

@@ -4,7 +4,8 @@
 //!
 //! Flags are typed once, by clap, into the library's own types: a fixed set of names through
 //! `ValueEnum` (variants, presets, stages, precision), anything with structure through the
-//! type's `FromStr` (sizes, sparsifiers, scale rules, baselines, scene kinds, splits), and the
+//! type's `FromStr` (sizes, sparsifiers, scale rules, baselines, scene kinds, splits, LIDAR
+//! specs), and the
 //! device through [`parse_device`](crate::device::parse_device). Flag groups that several
 //! commands share are flattened from here ([`DeviceArgs`]).
 

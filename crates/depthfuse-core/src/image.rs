@@ -11,8 +11,10 @@ use std::path::{Path, PathBuf};
 /// Metres per unit of a 16-bit depth PNG (KITTI convention).
 pub const PNG16_SCALE: f32 = 256.0;
 
-/// An image size in pixels, height first (as `HxW` on the command line: `228x304`).
+/// An image size in pixels, height first (as `HxW` on the command line: `228x304`). In JSON
+/// it is `[height, width]`, as the files written before it existed have it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(from = "(usize, usize)", into = "(usize, usize)")]
 pub struct Size {
     /// Rows.
     pub height: usize,
@@ -25,10 +27,19 @@ impl Size {
     pub const fn new(height: usize, width: usize) -> Size {
         Size { height, width }
     }
+}
 
-    /// height x width.
-    pub fn pixels(self) -> usize {
-        self.height * self.width
+impl From<(usize, usize)> for Size {
+    /// From `(height, width)`.
+    fn from((height, width): (usize, usize)) -> Size {
+        Size { height, width }
+    }
+}
+
+impl From<Size> for (usize, usize) {
+    /// `(height, width)`.
+    fn from(s: Size) -> (usize, usize) {
+        (s.height, s.width)
     }
 }
 
@@ -125,7 +136,7 @@ impl Rgb {
         self.height
     }
 
-    /// The values, row-major (planes of height x width values for RGB).
+    /// The values: three planes (R, G, B) of height x width values, each row-major.
     pub fn data(&self) -> &[f32] {
         &self.data
     }
@@ -234,7 +245,7 @@ impl DepthMap {
         self.height
     }
 
-    /// The values, row-major (planes of height x width values for RGB).
+    /// The values, height x width, row-major.
     pub fn data(&self) -> &[f32] {
         &self.data
     }
@@ -516,6 +527,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_size_reads_height_first_prints_as_it_reads_and_is_a_pair_in_json() {
+        let s: Size = "228x304".parse().unwrap();
+        assert_eq!((s.height, s.width), (228, 304));
+        assert_eq!(s.to_string(), "228x304");
+        assert_eq!(serde_json::to_string(&s).unwrap(), "[228,304]");
+        assert_eq!(serde_json::from_str::<Size>("[228,304]").unwrap(), s);
+        assert_eq!(DepthMap::zeros(5, 3).size(), Size::new(3, 5));
+        for bad in ["228", "0x304", "228xabc"] {
+            assert!(bad.parse::<Size>().is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn png16_round_trip_is_exact_on_the_256_grid() {
