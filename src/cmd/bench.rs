@@ -16,7 +16,7 @@ pub struct BenchArgs {
     #[arg(value_enum, default_value_t = Target::All)]
     target: Target,
     /// Precisions to time side by side (comma-separated: fp32, bf16; auto = the device's own).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "fp32,bf16")]
+    #[arg(long, value_delimiter = ',', default_value = "fp32,bf16", value_parser = precision_spec)]
     precision: Vec<PrecisionSpec>,
     /// Only this network variant.
     #[arg(long, value_enum)]
@@ -34,6 +34,12 @@ pub struct BenchArgs {
     /// operator and input shapes per row into this folder.
     #[arg(long)]
     profile: Option<PathBuf>,
+}
+
+/// One precision of the list, spaces around it allowed (`fp32, bf16`).
+fn precision_spec(s: &str) -> Result<PrecisionSpec, String> {
+    <PrecisionSpec as clap::ValueEnum>::from_str(s.trim(), false)
+        .map_err(|_| format!("`{}`: expected auto, fp32 or bf16", s.trim()))
 }
 
 impl BenchArgs {
