@@ -97,6 +97,18 @@ pub enum PredictorSource {
 }
 
 impl PredictorSource {
+    /// The choice of a command's `--checkpoint` / `--model` flags: the checkpoint, else the
+    /// baseline; None when neither is given.
+    pub fn from_flags(
+        checkpoint: Option<&PathBuf>,
+        baseline: Option<Baseline>,
+    ) -> Option<PredictorSource> {
+        match (checkpoint, baseline) {
+            (Some(c), _) => Some(PredictorSource::Checkpoint(c.clone())),
+            (None, b) => b.map(PredictorSource::Classical),
+        }
+    }
+
     /// Loads the network, if any; `sparse` is the input a [`PredictorSource::Shipped`] model
     /// is chosen for.
     pub(crate) fn load(

@@ -106,11 +106,9 @@ impl CompleteArgs {
     /// Runs the command.
     pub fn run(&self) -> anyhow::Result<()> {
         let (device, precision) = self.run.resolve();
-        let source = match (&self.checkpoint, self.model) {
-            (Some(c), _) => PredictorSource::Checkpoint(c.clone()),
-            (None, Some(b)) => PredictorSource::Classical(b),
-            (None, None) => PredictorSource::Shipped,
-        };
+        // Without either flag, the shipped model that suits the input.
+        let source = PredictorSource::from_flags(self.checkpoint.as_ref(), self.model)
+            .unwrap_or(PredictorSource::Shipped);
         match self.batch_frames() {
             Some(frames) => self.run_batch(&source, &frames, device, precision),
             None => self.run_one(&source, device, precision),

@@ -52,10 +52,8 @@ impl EvalArgs {
     /// Runs the command.
     pub fn run(&self) -> anyhow::Result<()> {
         let (device, precision) = self.run.resolve();
-        let source = match (&self.checkpoint, self.model) {
-            (Some(c), _) => PredictorSource::Checkpoint(c.clone()),
-            (None, Some(b)) => PredictorSource::Classical(b),
-            (None, None) => anyhow::bail!("give --checkpoint RUN or --model nearest|ipbasic"),
+        let Some(source) = PredictorSource::from_flags(self.checkpoint.as_ref(), self.model) else {
+            anyhow::bail!("give --checkpoint RUN or --model nearest|ipbasic");
         };
         let sparsifiers = match &self.sparsifier {
             Some(list) => list.0.clone(),

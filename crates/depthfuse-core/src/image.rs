@@ -125,37 +125,51 @@ pub struct Sample {
     pub id: String,
 }
 
+/// The read side of an image type with `width`, `height` and `data` fields: the fields stay
+/// private so that every image is built through its size check.
+macro_rules! image_accessors {
+    ($ty:ty, $data_doc:literal) => {
+        impl $ty {
+            /// Width in pixels.
+            pub fn width(&self) -> usize {
+                self.width
+            }
+
+            /// Height in pixels.
+            pub fn height(&self) -> usize {
+                self.height
+            }
+
+            #[doc = $data_doc]
+            pub fn data(&self) -> &[f32] {
+                &self.data
+            }
+
+            /// The values, to change in place (the size stays).
+            pub fn data_mut(&mut self) -> &mut [f32] {
+                &mut self.data
+            }
+
+            /// The values, taken out.
+            pub fn into_data(self) -> Vec<f32> {
+                self.data
+            }
+
+            /// Its size.
+            pub fn size(&self) -> Size {
+                Size::new(self.height, self.width)
+            }
+        }
+    };
+}
+
+image_accessors!(
+    Rgb,
+    "The values: three planes (R, G, B) of height x width values, each row-major."
+);
+image_accessors!(DepthMap, "The values, height x width, row-major.");
+
 impl Rgb {
-    /// Width in pixels.
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    /// Height in pixels.
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// The values: three planes (R, G, B) of height x width values, each row-major.
-    pub fn data(&self) -> &[f32] {
-        &self.data
-    }
-
-    /// The values, to change in place (the size stays).
-    pub fn data_mut(&mut self) -> &mut [f32] {
-        &mut self.data
-    }
-
-    /// The values, taken out.
-    pub fn into_data(self) -> Vec<f32> {
-        self.data
-    }
-
-    /// Its size.
-    pub fn size(&self) -> Size {
-        Size::new(self.height, self.width)
-    }
-
     /// An image from planar data; fails when the length is not 3 * height * width.
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         if data.len() != 3 * width * height {
@@ -235,36 +249,6 @@ impl Rgb {
 }
 
 impl DepthMap {
-    /// Width in pixels.
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    /// Height in pixels.
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// The values, height x width, row-major.
-    pub fn data(&self) -> &[f32] {
-        &self.data
-    }
-
-    /// The values, to change in place (the size stays).
-    pub fn data_mut(&mut self) -> &mut [f32] {
-        &mut self.data
-    }
-
-    /// The values, taken out.
-    pub fn into_data(self) -> Vec<f32> {
-        self.data
-    }
-
-    /// Its size.
-    pub fn size(&self) -> Size {
-        Size::new(self.height, self.width)
-    }
-
     /// A depth map from row-major data; fails when the length is not height * width.
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         if data.len() != width * height {
