@@ -1,7 +1,7 @@
 //! Fuzzes every reader of outside input (see `depthfuse::fuzz`):
 //!
-//!     cargo run --release --example fuzz -- --iters 10000 [--seed 1] [--only png8,checkpoint] [--out fuzz-out]
-//!     cargo run --release --example fuzz -- --replay fuzz-out/crashes/TARGET-ITER
+//!     cargo run --release --features fuzz --example fuzz -- --iters 10000 [--seed 1] [--only png8,checkpoint] [--out fuzz-out]
+//!     cargo run --release --features fuzz --example fuzz -- --replay fuzz-out/crashes/TARGET-ITER
 //!
 //! Prints a table per target and writes `OUT/report.json`; inputs that gave a finding are saved
 //! under `OUT/crashes/`. Exits non-zero when there is a finding.
