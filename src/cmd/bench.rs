@@ -65,3 +65,17 @@ impl BenchArgs {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn precision_list_items_may_carry_spaces_and_unknown_ones_are_named() {
+        assert_eq!(precision_spec(" bf16"), Ok(PrecisionSpec::Bf16));
+        assert_eq!(precision_spec("fp32 "), Ok(PrecisionSpec::Fp32));
+        assert_eq!(precision_spec("auto"), Ok(PrecisionSpec::Auto));
+        let err = precision_spec(" fp16").unwrap_err();
+        assert!(err.contains("`fp16`") && err.contains("bf16"), "{err}");
+    }
+}
