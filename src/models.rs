@@ -9,6 +9,7 @@
 
 use crate::checkpoint::{CONFIG_FILE, Completer, WEIGHTS_FILE};
 use crate::error::{Error, Result};
+use crate::model::ModelConfig;
 use depthfuse_core::DepthMap;
 use depthfuse_core::image::write_atomic;
 use std::path::{Path, PathBuf};
@@ -107,18 +108,7 @@ pub fn require(name: &str) -> Result<PathBuf> {
 /// An unreadable checkpoint or a failed write.
 pub fn export_half(from: &Path, to: &Path) -> Result<u64> {
     let c = Completer::load(from, Device::Cpu)?;
-    std::fs::create_dir_all(to).map_err(|e| depthfuse_core::Error::io(to, e))?;
-    let mut named: Vec<(String, Tensor)> =
-        c.vs.variables()
-            .into_iter()
-            .map(|(k, v)| (k, v.to_kind(Kind::Half)))
-            .collect();
-    named.sort_by(|a, b| a.0.cmp(&b.0));
-    // The temp name keeps the .safetensors suffix; rename makes the write atomic.
-    let tmp = to.join(format!(".tmp-{}-{WEIGHTS_FILE}", std::process::id()));
-    Tensor::write_safetensors(&named, &tmp)?;
-    let weights = to.join(WEIGHTS_FILE);
-    std::fs::rename(&tmp, &weights).map_err(|e| depthfuse_core::Error::io(&weights, e))?;
+    let bytes = write_half(c.vs.variables(), to)?;
     let config = std::fs::read(from.join(CONFIG_FILE))
         .map_err(|e| depthfuse_core::Error::io(from.join(CONFIG_FILE), e))?;
     write_atomic(&to.join(CONFIG_FILE), &config)?;
@@ -129,6 +119,105 @@ pub fn export_half(from: &Path, to: &Path) -> Result<u64> {
             }
         }
     }
+    Ok(bytes)
+}
+
+/// The file beside an averaged model that says what it averages.
+pub const AVERAGE_FILE: &str = "average.json";
+
+/// Writes the weighted mean of several checkpoints of one network to `to` as a shipped model
+/// (fp16): a weight-space ensemble, as a model and its fine-tuned successor (WiSE-FT, Wortsman
+/// et al. 2022, which keeps more of the first's robustness to new domains) or the epochs of one
+/// run (SWA). `weights` (one per checkpoint, positive) are normalised to sum 1; empty means
+/// equal. Every variable is averaged, BatchNorm's running statistics too (as model soups do;
+/// sound for networks of one lineage, whose statistics are close). The config is the first's
+/// without its uncertainty calibration, which does not hold for the new network (refit it: `depthfuse calibrate`); `average.json` lists the
+/// sources and weights. Returns the weights' size in bytes.
+///
+/// # Errors
+/// No checkpoint, a weight count that does not match, a weight that is not positive and finite,
+/// an unreadable checkpoint, networks of different configs, or a failed write.
+pub fn export_average(from: &[PathBuf], weights: &[f64], to: &Path) -> Result<u64> {
+    if from.is_empty() {
+        return Err(Error::Invalid("nothing to average: no checkpoint".into()));
+    }
+    let weights = if weights.is_empty() {
+        vec![1.0; from.len()]
+    } else {
+        weights.to_vec()
+    };
+    if weights.len() != from.len() {
+        return Err(Error::Invalid(format!(
+            "{} weights for {} checkpoints",
+            weights.len(),
+            from.len()
+        )));
+    }
+    if let Some(w) = weights.iter().find(|w| !(w.is_finite() && **w > 0.0)) {
+        return Err(Error::Invalid(format!(
+            "weight {w}: weights must be positive and finite"
+        )));
+    }
+    let total: f64 = weights.iter().sum();
+    let uncalibrated = |c: &ModelConfig| ModelConfig {
+        calibration: None,
+        ..c.clone()
+    };
+    let first = Completer::load(&from[0], Device::Cpu)?;
+    let config = uncalibrated(&first.model.config);
+    let mut sum: Vec<(String, Tensor)> = first
+        .vs
+        .variables()
+        .into_iter()
+        .map(|(k, v)| (k, v.to_kind(Kind::Double) * (weights[0] / total)))
+        .collect();
+    for (dir, w) in from.iter().zip(&weights).skip(1) {
+        let c = Completer::load(dir, Device::Cpu)?;
+        if uncalibrated(&c.model.config) != config {
+            return Err(Error::Model(format!(
+                "{}: another network than {} (configs differ): only checkpoints of one network average",
+                dir.display(),
+                from[0].display()
+            )));
+        }
+        let vars = c.vs.variables();
+        for (name, acc) in &mut sum {
+            *acc += vars[name.as_str()].to_kind(Kind::Double) * (w / total);
+        }
+    }
+    let bytes = write_half(sum.into_iter().collect(), to)?;
+    let json = serde_json::to_vec_pretty(&config).expect("config serialises");
+    write_atomic(&to.join(CONFIG_FILE), &json)?;
+    let sources: Vec<serde_json::Value> = from
+        .iter()
+        .zip(&weights)
+        .map(|(d, w)| serde_json::json!({"checkpoint": d.display().to_string(), "weight": w / total}))
+        .collect();
+    let note = serde_json::json!({
+        "average": "weighted mean of every variable of the networks (BatchNorm statistics too), fp16",
+        "sources": sources,
+    });
+    write_atomic(
+        &to.join(AVERAGE_FILE),
+        &serde_json::to_vec_pretty(&note).expect("json serialises"),
+    )?;
+    Ok(bytes)
+}
+
+/// Writes `vars` as fp16 `to/model.safetensors` (temp file + rename), creating `to`. Returns
+/// the file's size in bytes.
+fn write_half(vars: std::collections::HashMap<String, Tensor>, to: &Path) -> Result<u64> {
+    std::fs::create_dir_all(to).map_err(|e| depthfuse_core::Error::io(to, e))?;
+    let mut named: Vec<(String, Tensor)> = vars
+        .into_iter()
+        .map(|(k, v)| (k, v.to_kind(Kind::Half)))
+        .collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    // The temp name keeps the .safetensors suffix; rename makes the write atomic.
+    let tmp = to.join(format!(".tmp-{}-{WEIGHTS_FILE}", std::process::id()));
+    Tensor::write_safetensors(&named, &tmp)?;
+    let weights = to.join(WEIGHTS_FILE);
+    std::fs::rename(&tmp, &weights).map_err(|e| depthfuse_core::Error::io(&weights, e))?;
     Ok(std::fs::metadata(&weights)
         .map_err(|e| depthfuse_core::Error::io(&weights, e))?
         .len())
@@ -302,6 +391,59 @@ mod tests {
             auto.predict(&s.rgb, sparse).unwrap().depth,
             native.predict(&s.rgb, sparse).unwrap().depth
         );
+    }
+
+    #[test]
+    fn an_average_is_the_weighted_mean_of_every_variable_and_refuses_other_networks() {
+        let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+        let dir = tempfile::tempdir().unwrap();
+        let mut nets = Vec::new();
+        for (seed, name) in [(1, "a"), (2, "b")] {
+            tch::manual_seed(seed);
+            let c = Completer::new(&cfg, Device::Cpu).unwrap();
+            c.save(&dir.path().join(name)).unwrap();
+            nets.push(c);
+        }
+        let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+        let out = dir.path().join("mean");
+        // Weights 1 and 3 are 0.25 and 0.75.
+        export_average(&[a.clone(), b.clone()], &[1.0, 3.0], &out).unwrap();
+        let mean = Completer::load(&out, Device::Cpu).unwrap();
+        let (va, vb) = (nets[0].vs.variables(), nets[1].vs.variables());
+        let mut differ = 0;
+        for (k, v) in mean.vs.variables() {
+            let want = &va[&k] * 0.25 + &vb[&k] * 0.75;
+            let err = (&v - &want).abs().max().double_value(&[]);
+            let scale = want.abs().max().double_value(&[]).max(1e-3);
+            assert!(err <= 1e-3 * scale, "{k}: {err} of {scale}");
+            if (&va[&k] - &vb[&k]).abs().max().double_value(&[]) > 1e-3 * scale {
+                differ += 1;
+            }
+        }
+        assert!(differ > 10, "the two networks must differ for the test to mean anything");
+        let note: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(AVERAGE_FILE)).unwrap()).unwrap();
+        assert_eq!(note["sources"][1]["weight"], 0.75);
+        assert_eq!(mean.model.config, cfg);
+
+        let check = |r: Result<u64>, want: &str| {
+            let e = r.unwrap_err().to_string();
+            assert!(e.contains(want), "{e}");
+        };
+        let other_dir = dir.path().join("other");
+        let mut other = cfg.clone();
+        other.uncertainty = true;
+        Completer::new(&other, Device::Cpu)
+            .unwrap()
+            .save(&other_dir)
+            .unwrap();
+        check(
+            export_average(&[a.clone(), other_dir], &[], &out),
+            "configs differ",
+        );
+        check(export_average(&[a.clone(), b.clone()], &[1.0], &out), "1 weights for 2");
+        check(export_average(&[a, b], &[1.0, 0.0], &out), "positive");
+        check(export_average(&[], &[], &out), "no checkpoint");
     }
 
     #[test]
