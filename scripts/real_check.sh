@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The real-frames check: every shipped model (or the checkpoints given) and both classical
 # baselines on the real RGB-D dev frames, at each frame's native size, at the dataset's planar
-# LIDAR line and at 200 uniform points. Prints a markdown table (mean RMSE in metres, and each
+# LIDAR line and at 200 and 500 uniform points. Prints a markdown table (mean RMSE in metres, and each
 # model's ratio to the better classical fill) and writes OUT/real_check.json.
 #
 #   bash scripts/real_check.sh [REAL_DIR] [OUT] [ROOMS_MODEL] [STREETS_MODEL] [SCALE]
@@ -20,10 +20,10 @@ bin=./target/release/depthfuse
 for kind in rooms streets; do
   [ -d "$real/$kind" ] || { echo "$real/$kind: missing (see ../shared/data/real/README.md)" >&2; exit 1; }
   model=$rooms_model; [ "$kind" = streets ] && model=$streets_model
-  "$bin" eval --checkpoint "$model" --data "$real/$kind" --sparsifier dataset,uniform:200 \
+  "$bin" eval --checkpoint "$model" --data "$real/$kind" --sparsifier dataset,uniform:200,uniform:500 \
     --scale "$scale" --out "$out/$kind/model" >/dev/null
   for baseline in nearest ipbasic; do
-    "$bin" eval --model "$baseline" --data "$real/$kind" --sparsifier dataset,uniform:200 \
+    "$bin" eval --model "$baseline" --data "$real/$kind" --sparsifier dataset,uniform:200,uniform:500 \
       --out "$out/$kind/$baseline" >/dev/null
   done
 done
@@ -35,7 +35,7 @@ print(f"| real frames (native size) | input | model (--scale {scale}) | nearest 
 print("|---|---|---|---|---|---|")
 for kind, model in [("rooms", rooms_model), ("streets", streets_model)]:
     scores = {m: json.load(open(f"{out}/{kind}/{m}/metrics.json"))["sweep"] for m in ["model", "nearest", "ipbasic"]}
-    for i, name in enumerate(["planar line", "uniform:200"]):
+    for i, name in enumerate(["planar line", "uniform:200", "uniform:500"]):
         m, n, b = (scores[k][i]["rmse"] for k in ["model", "nearest", "ipbasic"])
         frames = scores["model"][i]["images"]
         ratio = m / min(n, b)
