@@ -131,8 +131,9 @@ pub const AVERAGE_FILE: &str = "average.json";
 /// run (SWA). `weights` (one per checkpoint, positive) are normalised to sum 1; empty means
 /// equal. Every variable is averaged, BatchNorm's running statistics too (as model soups do;
 /// sound for networks of one lineage, whose statistics are close). The config is the first's
-/// without its uncertainty calibration, which does not hold for the new network (refit it: `depthfuse calibrate`); `average.json` lists the
-/// sources and weights. Returns the weights' size in bytes.
+/// without its uncertainty calibration, which does not hold for the new network (refit it:
+/// `depthfuse calibrate`); `average.json` lists the sources and weights. Every source is read
+/// before anything is written, so `to` may be one of them. Returns the weights' size in bytes.
 ///
 /// # Errors
 /// No checkpoint, a weight count that does not match, a weight that is not positive and finite,
@@ -420,11 +421,24 @@ mod tests {
                 differ += 1;
             }
         }
-        assert!(differ > 10, "the two networks must differ for the test to mean anything");
+        assert!(
+            differ > 10,
+            "the two networks must differ for the test to mean anything"
+        );
         let note: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join(AVERAGE_FILE)).unwrap()).unwrap();
         assert_eq!(note["sources"][1]["weight"], 0.75);
         assert_eq!(mean.model.config, cfg);
+        // Into one of its own sources (equal weights): every source is read first.
+        export_average(&[a.clone(), b.clone()], &[], &a).unwrap();
+        for (k, v) in Completer::load(&a, Device::Cpu).unwrap().vs.variables() {
+            let want = (&va[&k] + &vb[&k]) * 0.5;
+            let err = (&v - &want).abs().max().double_value(&[]);
+            assert!(
+                err <= 1e-3 * want.abs().max().double_value(&[]).max(1e-3),
+                "{k}"
+            );
+        }
 
         let check = |r: Result<u64>, want: &str| {
             let e = r.unwrap_err().to_string();
@@ -441,7 +455,10 @@ mod tests {
             export_average(&[a.clone(), other_dir], &[], &out),
             "configs differ",
         );
-        check(export_average(&[a.clone(), b.clone()], &[1.0], &out), "1 weights for 2");
+        check(
+            export_average(&[a.clone(), b.clone()], &[1.0], &out),
+            "1 weights for 2",
+        );
         check(export_average(&[a, b], &[1.0, 0.0], &out), "positive");
         check(export_average(&[], &[], &out), "no checkpoint");
     }
