@@ -6,7 +6,7 @@ use crate::ui::progress_bar;
 use clap::Args;
 use depthfuse_core::DepthMap;
 use depthfuse_core::Size;
-use depthfuse_core::synth::{SceneKind, SynthConfig};
+use depthfuse_core::synth::{SceneKind, SynthConfig, parse_range};
 use depthfuse_core::viz::{Colormap, Tile, depth_range, overlay_points, write_panel};
 use std::path::{Path, PathBuf};
 
@@ -34,6 +34,12 @@ pub struct SynthArgs {
     /// Fraction of scenes held out for val.
     #[arg(long, default_value_t = 0.2)]
     val_fraction: f32,
+    /// Rooms: the camera's height above the floor, metres, LOW..HIGH (default 0.6..1.8).
+    #[arg(long, value_parser = |v: &str| parse_range(v, "camera-height"))]
+    camera_height: Option<(f32, f32)>,
+    /// Rooms: the camera's pitch, degrees looking down, LOW..HIGH (default -10..25).
+    #[arg(long, value_parser = |v: &str| parse_range(v, "camera-pitch"), allow_hyphen_values = true)]
+    camera_pitch: Option<(f32, f32)>,
     /// Also write a picture of a few frames (rgb | depth | LIDAR points) to this PNG.
     #[arg(long)]
     preview: Option<PathBuf>,
@@ -72,6 +78,13 @@ impl SynthArgs {
         if let Some(spec) = &self.lidar {
             cfg.lidar = spec.clone();
         }
+        if let Some(h) = self.camera_height {
+            cfg.camera.height = h;
+        }
+        if let Some(p) = self.camera_pitch {
+            cfg.camera.pitch = p;
+        }
+        cfg.validate()?;
         if self.bag {
             let b = depthfuse_core::robot::bag::write_synthetic(
                 &cfg,

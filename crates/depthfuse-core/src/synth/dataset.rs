@@ -17,7 +17,7 @@ use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
 use crate::image::{Rgb, Sample, Size};
 use crate::rng::Rng;
-use crate::synth::{SceneKind, SynthConfig, try_render};
+use crate::synth::{CameraRange, SceneKind, SynthConfig, parse_range, try_render};
 
 /// The spec prefix of synthetic datasets.
 pub const PREFIX: &str = "synth:";
@@ -49,6 +49,8 @@ pub struct SynthSpec {
     pub val: usize,
     /// Domain randomisation on.
     pub randomize: bool,
+    /// The range camera poses are drawn from (indoor; `height=LOW..HIGH`, `pitch=LOW..HIGH`).
+    pub camera: CameraRange,
 }
 
 impl SynthSpec {
@@ -57,8 +59,10 @@ impl SynthSpec {
         spec.trim().starts_with(PREFIX)
     }
 
-    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1]`. The size
-    /// defaults to the kind's training size (indoor 96x128, outdoor 80x256).
+    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1]` and, for
+    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH]` (the camera's height in metres and pitch
+    /// in degrees down, [`CameraRange`]). The size defaults to the kind's training size (indoor
+    /// 96x128, outdoor 80x256).
     ///
     /// # Errors
     /// [`Error::Spec`] naming the field for an unknown kind or key, or a bad value.
@@ -78,6 +82,7 @@ impl SynthSpec {
             frames: DEFAULT_EPOCH_FRAMES,
             val: DEFAULT_VAL_FRAMES,
             randomize: true,
+            camera: CameraRange::INDOOR,
         };
         for part in parts {
             let (key, value) = part
@@ -119,14 +124,28 @@ impl SynthSpec {
                         _ => return Err(Error::spec(spec, "randomize", "expected 0 or 1")),
                     }
                 }
+                "height" => s.camera.height = parse_range(value, "height")?,
+                "pitch" => s.camera.pitch = parse_range(value, "pitch")?,
                 _ => {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize)",
+                        "unknown key (expected size, seed, frames, val, randomize, height, pitch)",
                     ));
                 }
             }
+        }
+        if !s.camera.is_preset() {
+            if kind != SceneKind::Indoor {
+                return Err(Error::spec(
+                    spec,
+                    "height",
+                    "camera ranges are for indoor only",
+                ));
+            }
+            s.camera
+                .validate()
+                .map_err(|e| Error::spec(spec, "camera", e.to_string()))?;
         }
         Ok(s)
     }
@@ -162,6 +181,7 @@ impl SynthDataset {
         let mut base = SynthConfig::new(spec.kind, spec.width, spec.height, seed);
         // Splits come from separate streams here, not from the scene hash.
         base.val_fraction = 0.0;
+        base.camera = spec.camera;
         base.validate()?;
         Ok(SynthDataset { spec, split, base })
     }
@@ -233,7 +253,14 @@ impl Dataset for SynthDataset {
             s.width,
             s.seed,
             u8::from(s.randomize)
-        )
+        ) + &if s.camera.is_preset() {
+            String::new()
+        } else {
+            format!(
+                ", camera {}-{} m high, pitch {}..{} deg",
+                s.camera.height.0, s.camera.height.1, s.camera.pitch.0, s.camera.pitch.1
+            )
+        }
     }
 }
 
@@ -352,6 +379,54 @@ mod tests {
             assert!(e.contains(field), "{bad}: {e}");
         }
         assert!(SynthSpec::is_synth("synth:indoor") && !SynthSpec::is_synth("data/synth"));
+    }
+
+    #[test]
+    fn camera_ranges_bound_every_rooms_pose_and_parse_strictly() {
+        use crate::synth::render_frame;
+        let s = SynthSpec::parse("synth:indoor,size=24x32,height=1.4..1.6,pitch=15..35").unwrap();
+        assert_eq!(s.camera.height, (1.4, 1.6));
+        assert_eq!(s.camera.pitch, (15.0, 35.0));
+        let mut cfg = SynthConfig::new(SceneKind::Indoor, 32, 24, 3);
+        cfg.camera = s.camera;
+        let preset = SynthConfig::new(SceneKind::Indoor, 32, 24, 3);
+        let mut outside = 0;
+        for i in 0..12 {
+            // The height is above the floor (y = 0), the pitch within the range.
+            let pose = render_frame(&cfg, i).unwrap().1.camera;
+            assert!((1.4..=1.6).contains(&pose.position[1]), "{i}: {pose:?}");
+            assert!((15.0..=35.0).contains(&pose.pitch_deg), "{i}: {pose:?}");
+            let free = render_frame(&preset, i).unwrap().1.camera;
+            outside += usize::from(
+                !(1.4..=1.6).contains(&free.position[1])
+                    || !(15.0..=35.0).contains(&free.pitch_deg),
+            );
+        }
+        assert!(
+            outside >= 6,
+            "the preset's poses spread wider: {outside} of 12 outside"
+        );
+        let spelled = SynthSpec::parse("synth:indoor,height=0.6..1.8,pitch=-10..25").unwrap();
+        assert!(spelled.camera.is_preset());
+        for (bad, field) in [
+            ("synth:indoor,height=2..1", "camera"),
+            ("synth:indoor,height=1.2", "height"),
+            ("synth:indoor,pitch=a..b", "pitch"),
+            ("synth:indoor,pitch=-90..10", "camera"),
+            ("synth:outdoor,height=1..2", "height"),
+        ] {
+            let e = SynthSpec::parse(bad).unwrap_err().to_string();
+            assert!(e.contains(field), "{bad}: {e}");
+        }
+        let mut street = SynthConfig::new(SceneKind::Outdoor, 32, 24, 3);
+        street.camera.height = (1.0, 2.0);
+        assert!(
+            street
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("indoor")
+        );
     }
 
     #[test]

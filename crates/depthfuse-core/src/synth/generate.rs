@@ -2,6 +2,7 @@
 //! poses that look at them. Furniture and street objects have real proportions (metres); the
 //! camera search that enforces free space lives in `mod.rs`.
 
+use super::CameraRange;
 use super::scene::{Camera, Light, Material, Pattern, Scene, Shape};
 use crate::rng::Rng;
 
@@ -950,10 +951,16 @@ pub(super) fn indoor(rng: &mut Rng) -> (Scene, Indoor) {
 }
 
 /// One candidate camera pose in a room: anywhere on the floor of a room (by area; a standing
-/// spot every fourth try), 0.6-1.8 m high, looking at a piece of furniture (half the time) or
-/// towards another point of the main room, pitch -10 (up) to 25 (down) degrees, roll within 5
-/// degrees, like a hand-held or robot camera.
-pub(super) fn indoor_camera(room: &Indoor, attempt: usize, rng: &mut Rng) -> Camera {
+/// spot every fourth try), at a height in `range` (preset 0.6-1.8 m), looking at a piece of
+/// furniture (half the time) or towards another point of the main room, pitch clamped to
+/// `range` (preset -10 (up) to 25 (down) degrees), roll within 5 degrees, like a hand-held or
+/// robot camera.
+pub(super) fn indoor_camera(
+    room: &Indoor,
+    range: &CameraRange,
+    attempt: usize,
+    rng: &mut Rng,
+) -> Camera {
     let p = if attempt % 4 == 3 && !room.spots.is_empty() {
         let s = room.spots[rng.below(room.spots.len())];
         [s[0] + r(rng, -0.2, 0.2), s[1] + r(rng, -0.2, 0.2)]
@@ -970,7 +977,7 @@ pub(super) fn indoor_camera(room: &Indoor, attempt: usize, rng: &mut Rng) -> Cam
         }
         pick.sample(0.3, rng)
     };
-    let height = r(rng, 0.6, 1.8f32.min(room.height - 0.35));
+    let height = r(rng, range.height.0, range.height.1.min(room.height - 0.35));
     let target = if !room.targets.is_empty() && rng.chance(0.5) {
         room.targets[rng.below(room.targets.len())]
     } else {
@@ -985,12 +992,12 @@ pub(super) fn indoor_camera(room: &Indoor, attempt: usize, rng: &mut Rng) -> Cam
             ((height - target[1]) / dist).atan().to_degrees() + r(rng, -8.0, 8.0),
         )
     } else {
-        (r(rng, 0.0, 360.0), r(rng, -10.0, 25.0))
+        (r(rng, 0.0, 360.0), r(rng, range.pitch.0, range.pitch.1))
     };
     Camera {
         position: [p[0], height, p[1]],
         yaw_deg: yaw,
-        pitch_deg: pitch.clamp(-10.0, 25.0),
+        pitch_deg: pitch.clamp(range.pitch.0, range.pitch.1),
         roll_deg: r(rng, -5.0, 5.0),
     }
 }

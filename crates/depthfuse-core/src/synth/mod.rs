@@ -121,10 +121,75 @@ pub struct SynthConfig {
     /// Focal length relative to the kind's reference camera at this size (1 = [`SceneKind::intrinsics`]).
     #[serde(default = "unit_focal_scale")]
     pub focal_scale: f32,
+    /// The range indoor camera poses are drawn from (the preset [`CameraRange::INDOOR`] unless
+    /// set; streets keep their own rule).
+    #[serde(default, skip_serializing_if = "CameraRange::is_preset")]
+    pub camera: CameraRange,
 }
 
 fn unit_focal_scale() -> f32 {
     1.0
+}
+
+/// The range an indoor camera's pose is drawn from: height above the floor and pitch. Each
+/// candidate pose looks at a piece of furniture or across the room, its pitch clamped to this
+/// range (and drawn from it when the target is too near to aim at).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraRange {
+    /// Height above the floor, metres (lowest, highest); never within 0.35 m of the ceiling.
+    pub height: (f32, f32),
+    /// Pitch, degrees, looking down positive (lowest, highest).
+    pub pitch: (f32, f32),
+}
+
+impl CameraRange {
+    /// The preset: a hand-held or robot camera 0.6-1.8 m high, from 10 degrees up to 25 down.
+    pub const INDOOR: CameraRange = CameraRange {
+        height: (0.6, 1.8),
+        pitch: (-10.0, 25.0),
+    };
+
+    /// True for the preset.
+    pub fn is_preset(&self) -> bool {
+        *self == Self::INDOOR
+    }
+
+    /// Checks each range: finite, lowest <= highest, height within 0.1-3 m, pitch within
+    /// -60..80 degrees.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming the range.
+    pub fn validate(&self) -> Result<()> {
+        for (name, (lo, hi), (min, max)) in [
+            ("camera height", self.height, (0.1, 3.0)),
+            ("camera pitch", self.pitch, (-60.0, 80.0)),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max) {
+                return Err(Error::Invalid(format!(
+                    "{name} {lo}..{hi}: expected LOW..HIGH with {min} <= LOW <= HIGH <= {max}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Default for CameraRange {
+    fn default() -> Self {
+        Self::INDOOR
+    }
+}
+
+/// Parses a range `LOW..HIGH` (e.g. `1.2..1.8`, `-10..35`) for `field`.
+///
+/// # Errors
+/// [`Error::Spec`] naming `field` when it is not two numbers around `..`.
+pub fn parse_range(value: &str, field: &str) -> Result<(f32, f32)> {
+    let bad = || Error::spec(value, field, "expected LOW..HIGH, e.g. 1.2..1.8");
+    let (lo, hi) = value.split_once("..").ok_or_else(bad)?;
+    let lo: f32 = lo.trim().parse().map_err(|_| bad())?;
+    let hi: f32 = hi.trim().parse().map_err(|_| bad())?;
+    Ok((lo, hi))
 }
 
 impl SynthConfig {
@@ -139,6 +204,7 @@ impl SynthConfig {
             sensor_noise: true,
             val_fraction: 0.2,
             focal_scale: 1.0,
+            camera: CameraRange::INDOOR,
         }
     }
 
@@ -165,6 +231,14 @@ impl SynthConfig {
                 "synth focal_scale {} must be in [0.1, 10]",
                 self.focal_scale
             )));
+        }
+        if !self.camera.is_preset() {
+            if self.kind != SceneKind::Indoor {
+                return Err(Error::Invalid(
+                    "camera height and pitch ranges apply to indoor scenes only".into(),
+                ));
+            }
+            self.camera.validate()?;
         }
         self.lidar.validate()
     }
@@ -313,7 +387,9 @@ pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
     let mut fallback = None;
     for attempt in 0..POSE_TRIES {
         let camera = match &layout {
-            Layout::Indoor(room) => generate::indoor_camera(room, attempt, &mut view_rng),
+            Layout::Indoor(room) => {
+                generate::indoor_camera(room, &cfg.camera, attempt, &mut view_rng)
+            }
             Layout::Outdoor(street) => {
                 generate::outdoor_camera(street, index % FRAMES_PER_SCENE, attempt, &mut view_rng)
             }
