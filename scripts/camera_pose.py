@@ -123,8 +123,18 @@ def main():
         k_path = os.path.join(root, split, "intrinsics", stem + ".txt")
         if not os.path.exists(k_path):
             sys.exit(f"{k_path}: missing")
-        k = [float(v) for v in open(k_path).read().split()]
-        pose = floor_pose(read_png16(os.path.join(gt_dir, name)), k)
+        try:
+            k = [float(v) for v in open(k_path).read().split()]
+            if len(k) != 9:
+                raise ValueError(f"{len(k)} numbers, expected a 3x3 matrix")
+        except ValueError as e:
+            sys.exit(f"{k_path}: not intrinsics ({e})")
+        gt_path = os.path.join(gt_dir, name)
+        try:
+            depth = read_png16(gt_path)
+        except (zlib.error, struct.error, IndexError, UnboundLocalError) as e:
+            sys.exit(f"{gt_path}: corrupt PNG ({e})")
+        pose = floor_pose(depth, k)
         # Under 30 cm "below" the camera is a tabletop or a wall, not the floor.
         if pose is None or pose[3] < 0.8 or pose[0] < 0.3:
             print(f"| {stem} | no floor in the bottom fifth | | | |")
