@@ -977,7 +977,9 @@ pub(super) fn indoor_camera(
         }
         pick.sample(0.3, rng)
     };
-    let height = r(rng, range.height.0, range.height.1.min(room.height - 0.35));
+    // At least 0.35 m under the ceiling, even where the range reaches higher.
+    let top = range.height.1.min(room.height - 0.35);
+    let height = r(rng, range.height.0.min(top), top);
     let target = if !room.targets.is_empty() && rng.chance(0.5) {
         room.targets[rng.below(room.targets.len())]
     } else {

@@ -136,7 +136,8 @@ fn unit_focal_scale() -> f32 {
 /// range (and drawn from it when the target is too near to aim at).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CameraRange {
-    /// Height above the floor, metres (lowest, highest); never within 0.35 m of the ceiling.
+    /// Height above the floor, metres (lowest, highest); capped 0.35 m under the ceiling (a
+    /// range above that cap draws at the cap).
     pub height: (f32, f32),
     /// Pitch, degrees, looking down positive (lowest, highest).
     pub pitch: (f32, f32),
