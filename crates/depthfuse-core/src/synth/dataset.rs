@@ -135,18 +135,9 @@ impl SynthSpec {
                 }
             }
         }
-        if !s.camera.is_preset() {
-            if kind != SceneKind::Indoor {
-                return Err(Error::spec(
-                    spec,
-                    "height",
-                    "camera ranges are for indoor only",
-                ));
-            }
-            s.camera
-                .validate()
-                .map_err(|e| Error::spec(spec, "camera", e.to_string()))?;
-        }
+        s.camera
+            .validate_for(kind)
+            .map_err(|e| Error::spec(spec, "camera", e.to_string()))?;
         Ok(s)
     }
 }
@@ -374,6 +365,11 @@ mod tests {
             ("synth:indoor,colour=1", "colour"),
             ("synth:indoor,randomize=2", "randomize"),
             ("synth:indoor,seed", "seed"),
+            ("synth:indoor,height=2..1", "camera"),
+            ("synth:indoor,height=1.2", "height"),
+            ("synth:indoor,pitch=a..b", "pitch"),
+            ("synth:indoor,pitch=-90..10", "camera"),
+            ("synth:outdoor,height=1..2", "height"),
         ] {
             let e = SynthSpec::parse(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");
@@ -382,7 +378,7 @@ mod tests {
     }
 
     #[test]
-    fn camera_ranges_bound_every_rooms_pose_and_parse_strictly() {
+    fn camera_ranges_bound_every_rooms_pose_and_streets_refuse_them() {
         use crate::synth::render_frame;
         let s = SynthSpec::parse("synth:indoor,size=24x32,height=1.4..1.6,pitch=15..35").unwrap();
         assert_eq!(s.camera.height, (1.4, 1.6));
@@ -408,16 +404,6 @@ mod tests {
         );
         let spelled = SynthSpec::parse("synth:indoor,height=0.6..1.8,pitch=-10..25").unwrap();
         assert!(spelled.camera.is_preset());
-        for (bad, field) in [
-            ("synth:indoor,height=2..1", "camera"),
-            ("synth:indoor,height=1.2", "height"),
-            ("synth:indoor,pitch=a..b", "pitch"),
-            ("synth:indoor,pitch=-90..10", "camera"),
-            ("synth:outdoor,height=1..2", "height"),
-        ] {
-            let e = SynthSpec::parse(bad).unwrap_err().to_string();
-            assert!(e.contains(field), "{bad}: {e}");
-        }
         let mut street = SynthConfig::new(SceneKind::Outdoor, 32, 24, 3);
         street.camera.height = (1.0, 2.0);
         assert!(

@@ -173,6 +173,22 @@ impl CameraRange {
         }
         Ok(())
     }
+
+    /// [`CameraRange::validate`] for scenes of `kind`: any range but the preset is for rooms.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] for a range of a street, or as [`CameraRange::validate`].
+    pub fn validate_for(&self, kind: SceneKind) -> Result<()> {
+        if self.is_preset() {
+            return Ok(());
+        }
+        if kind != SceneKind::Indoor {
+            return Err(Error::Invalid(
+                "camera height and pitch ranges apply to indoor scenes only".into(),
+            ));
+        }
+        self.validate()
+    }
 }
 
 impl Default for CameraRange {
@@ -233,14 +249,7 @@ impl SynthConfig {
                 self.focal_scale
             )));
         }
-        if !self.camera.is_preset() {
-            if self.kind != SceneKind::Indoor {
-                return Err(Error::Invalid(
-                    "camera height and pitch ranges apply to indoor scenes only".into(),
-                ));
-            }
-            self.camera.validate()?;
-        }
+        self.camera.validate_for(self.kind)?;
         self.lidar.validate()
     }
 
