@@ -336,7 +336,8 @@ pub fn run(
         );
         println!("| data | size | frames/s |");
         println!("|---|---|---|");
-        for spec in ["synth:indoor", "synth:outdoor"] {
+        // `jpeg=1`: every frame through the JPEG round trip, the most it can cost.
+        for spec in ["synth:indoor", "synth:indoor,jpeg=1", "synth:outdoor"] {
             let ds: Arc<dyn depthfuse_core::data::Dataset> =
                 Arc::from(depthfuse_core::data::open(spec, Split::Train)?);
             let first = ds.get(0)?;

@@ -15,7 +15,8 @@ use std::path::PathBuf;
 #[derive(Args)]
 pub struct TrainArgs {
     /// Dataset: DIR (format detected), DIR:nyu|kitti|folder, or frames rendered on the fly,
-    /// fresh every epoch: synth:indoor|outdoor[,size=HxW,seed=S,frames=N,val=N,randomize=0|1].
+    /// fresh every epoch: synth:indoor|outdoor[,size=HxW,seed=S,frames=N,val=N,randomize=0|1,
+    /// jpeg=P].
     #[arg(long)]
     data: String,
     /// Network variant [default: the config's, else inductive].

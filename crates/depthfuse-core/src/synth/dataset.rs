@@ -10,8 +10,10 @@
 //! With `randomize=1` (the default) each frame also gets its own camera and sensor, drawn around
 //! the kind's preset (domain randomisation, for transfer to real cameras): focal length (train
 //! only: val frames keep the nominal camera), LIDAR mount height, pitch and roll, and the image's
-//! exposure, gamma, white balance, vignetting, blur and noise. The scene generator's realism rules
-//! are untouched.
+//! exposure, gamma, white balance, vignetting, blur and noise. `jpeg=P` (off unless asked, so
+//! the streams of earlier recipes stay as they were) saves that share of the frames as JPEG and
+//! decodes them again, at a quality drawn per frame. The scene generator's realism rules are
+//! untouched.
 
 use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
@@ -31,6 +33,11 @@ pub const DEFAULT_VAL_FRAMES: usize = 240;
 const VAL_STREAM: u64 = 0x5641_4c5f_5354_524d;
 /// The stream of each frame's randomised camera and sensor.
 const RANDOMIZE_STREAM: u64 = 0x4452_5f43_414d_4552;
+/// The stream of the JPEG draws: its own, so `jpeg=0` leaves every other draw as it was.
+const JPEG_STREAM: u64 = 0x4a50_4547_5f51_5541;
+/// JPEG quality drawn uniformly in this range (the `image` crate's libjpeg-style scale):
+/// webcams' MJPEG and ROS image_transport (default 80) sit inside it.
+pub const JPEG_QUALITY: (u8, u8) = (40, 95);
 
 /// A parsed `synth:` spec.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,6 +58,8 @@ pub struct SynthSpec {
     pub randomize: bool,
     /// The range camera poses are drawn from (indoor; `height=LOW..HIGH`, `pitch=LOW..HIGH`).
     pub camera: CameraRange,
+    /// Share of the frames saved as JPEG and decoded again (`jpeg=P`, 0 to 1; default 0).
+    pub jpeg: f64,
 }
 
 impl SynthSpec {
@@ -59,7 +68,7 @@ impl SynthSpec {
         spec.trim().starts_with(PREFIX)
     }
 
-    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1]` and, for
+    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P]` and, for
     /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH]` (the camera's height in metres and pitch
     /// in degrees down, [`CameraRange`]). The size defaults to the kind's training size (indoor
     /// 96x128, outdoor 80x256).
@@ -83,6 +92,7 @@ impl SynthSpec {
             val: DEFAULT_VAL_FRAMES,
             randomize: true,
             camera: CameraRange::INDOOR,
+            jpeg: 0.0,
         };
         for part in parts {
             let (key, value) = part
@@ -124,13 +134,19 @@ impl SynthSpec {
                         _ => return Err(Error::spec(spec, "randomize", "expected 0 or 1")),
                     }
                 }
+                "jpeg" => {
+                    s.jpeg = match value.parse::<f64>() {
+                        Ok(p) if (0.0..=1.0).contains(&p) => p,
+                        _ => return Err(Error::spec(spec, "jpeg", "expected a share in 0..=1")),
+                    }
+                }
                 "height" => s.camera.height = parse_range(value, "height")?,
                 "pitch" => s.camera.pitch = parse_range(value, "pitch")?,
                 _ => {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize, height, pitch)",
+                        "unknown key (expected size, seed, frames, val, randomize, jpeg, height, pitch)",
                     ));
                 }
             }
@@ -198,6 +214,14 @@ impl SynthDataset {
         if self.spec.randomize {
             randomize_image(&mut sample.rgb, &mut rng);
         }
+        if self.spec.jpeg > 0.0 {
+            let mut rng = Rng::fork(self.base.seed ^ JPEG_STREAM, n as u64);
+            if rng.uniform() < self.spec.jpeg {
+                let (lo, hi) = JPEG_QUALITY;
+                let quality = lo + rng.below(usize::from(hi - lo) + 1) as u8;
+                jpeg_round_trip(&mut sample.rgb, quality)?;
+            }
+        }
         sample.id = format!("{}_{}", self.split.dir_name(), sample.id);
         Ok(sample)
     }
@@ -244,7 +268,11 @@ impl Dataset for SynthDataset {
             s.width,
             s.seed,
             u8::from(s.randomize)
-        ) + &if s.camera.is_preset() {
+        ) + &if s.jpeg > 0.0 {
+            format!(", jpeg {}", s.jpeg)
+        } else {
+            String::new()
+        } + &if s.camera.is_preset() {
             String::new()
         } else {
             format!(
@@ -309,6 +337,21 @@ pub fn randomize_image(rgb: &mut Rgb, rng: &mut Rng) {
     }
 }
 
+/// Saves the image as a JPEG of `quality` (1-100) and decodes it again: the blocks, ringing and
+/// chroma loss of a compressed camera stream, last in the chain as in a camera. The image comes
+/// back quantised to 8 bits, as every real frame is.
+pub fn jpeg_round_trip(rgb: &mut Rgb, quality: u8) -> Result<()> {
+    let (w, h) = (rgb.width(), rgb.height());
+    let mut bytes = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality.clamp(1, 100))
+        .encode(&rgb.to_rgb8(), w as u32, h as u32, image::ExtendedColorType::Rgb8)
+        .map_err(|e| Error::Invalid(format!("jpeg encode of a {w}x{h} frame: {e}")))?;
+    let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
+        .map_err(|e| Error::Invalid(format!("jpeg decode of a {w}x{h} frame: {e}")))?;
+    *rgb = Rgb::from_rgb8(w, h, decoded.to_rgb8().as_raw())?;
+    Ok(())
+}
+
 /// A 3x3 binomial blur ([1 2 1] / 4 each way), edges clamped.
 fn binomial_blur(channel: &mut [f32], w: usize, h: usize) {
     let src = channel.to_vec();
@@ -370,11 +413,74 @@ mod tests {
             ("synth:indoor,pitch=a..b", "pitch"),
             ("synth:indoor,pitch=-90..10", "camera"),
             ("synth:outdoor,height=1..2", "height"),
+            ("synth:indoor,jpeg=1.5", "jpeg"),
+            ("synth:indoor,jpeg=-0.1", "jpeg"),
+            ("synth:indoor,jpeg=often", "jpeg"),
         ] {
             let e = SynthSpec::parse(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");
         }
         assert!(SynthSpec::is_synth("synth:indoor") && !SynthSpec::is_synth("data/synth"));
+        assert_eq!(SynthSpec::parse("synth:indoor").unwrap().jpeg, 0.0);
+        assert_eq!(SynthSpec::parse("synth:indoor,jpeg=0.25").unwrap().jpeg, 0.25);
+    }
+
+    /// Mean absolute difference of two images of one size.
+    fn mean_abs_diff(a: &Rgb, b: &Rgb) -> f32 {
+        let n = a.data().len() as f32;
+        a.data().iter().zip(b.data()).map(|(x, y)| (x - y).abs()).sum::<f32>() / n
+    }
+
+    #[test]
+    fn jpeg_round_trip_loses_more_at_lower_quality_and_keeps_the_frame() {
+        // A smooth gradient with a sharp square: JPEG keeps the one, rings around the other.
+        let (w, h) = (48, 32);
+        let mut img = Rgb::zeros(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let edge = if (16..32).contains(&x) && (8..24).contains(&y) { 0.5 } else { 0.0 };
+                img.set(0, x, y, 0.2 + 0.3 * x as f32 / w as f32 + edge);
+                img.set(1, x, y, 0.6 - 0.4 * y as f32 / h as f32);
+                img.set(2, x, y, 0.4 + edge * 0.8);
+            }
+        }
+        let errors: Vec<f32> = [95u8, 60, 10]
+            .iter()
+            .map(|&q| {
+                let mut out = img.clone();
+                jpeg_round_trip(&mut out, q).unwrap();
+                assert_eq!((out.width(), out.height()), (w, h));
+                assert!(out.data().iter().all(|v| (0.0..=1.0).contains(v)));
+                mean_abs_diff(&out, &img)
+            })
+            .collect();
+        // 8-bit rounding alone is at most 0.002; quality 95 adds little, 10 a lot.
+        assert!(errors[0] > 0.0 && errors[0] < 0.02, "{errors:?}");
+        assert!(errors[0] < errors[1] && errors[1] < errors[2], "{errors:?}");
+        assert!(errors[2] > 2.0 * errors[0], "{errors:?}");
+    }
+
+    #[test]
+    fn jpeg_share_touches_only_the_image_of_about_that_share_of_frames() {
+        let plain = SynthDataset::open("synth:indoor,size=24x32,seed=4", Split::Train).unwrap();
+        let all = SynthDataset::open("synth:indoor,size=24x32,seed=4,jpeg=1", Split::Train).unwrap();
+        let half = SynthDataset::open("synth:indoor,size=24x32,seed=4,jpeg=0.5", Split::Train).unwrap();
+        let mut compressed = 0;
+        for n in 0..24 {
+            let (p, a, h) = (plain.frame(n).unwrap(), all.frame(n).unwrap(), half.frame(n).unwrap());
+            // Depth, sparse points and every other draw stay as they were without JPEG.
+            assert_eq!((&a.depth, &a.sparse), (&p.depth, &p.sparse));
+            assert_eq!((&h.depth, &h.sparse), (&p.depth, &p.sparse));
+            assert_ne!(a.rgb, p.rgb);
+            assert!(mean_abs_diff(&a.rgb, &p.rgb) < 0.08, "frame {n}");
+            // A frame of the half share is either untouched or the same JPEG as with jpeg=1.
+            if h.rgb == p.rgb {
+                continue;
+            }
+            assert_eq!(h.rgb, a.rgb, "frame {n}");
+            compressed += 1;
+        }
+        assert!((6..=18).contains(&compressed), "{compressed} of 24");
     }
 
     #[test]
