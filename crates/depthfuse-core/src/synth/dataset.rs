@@ -344,7 +344,12 @@ pub fn jpeg_round_trip(rgb: &mut Rgb, quality: u8) -> Result<()> {
     let (w, h) = (rgb.width(), rgb.height());
     let mut bytes = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality.clamp(1, 100))
-        .encode(&rgb.to_rgb8(), w as u32, h as u32, image::ExtendedColorType::Rgb8)
+        .encode(
+            &rgb.to_rgb8(),
+            w as u32,
+            h as u32,
+            image::ExtendedColorType::Rgb8,
+        )
         .map_err(|e| Error::Invalid(format!("jpeg encode of a {w}x{h} frame: {e}")))?;
     let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
         .map_err(|e| Error::Invalid(format!("jpeg decode of a {w}x{h} frame: {e}")))?;
@@ -422,13 +427,21 @@ mod tests {
         }
         assert!(SynthSpec::is_synth("synth:indoor") && !SynthSpec::is_synth("data/synth"));
         assert_eq!(SynthSpec::parse("synth:indoor").unwrap().jpeg, 0.0);
-        assert_eq!(SynthSpec::parse("synth:indoor,jpeg=0.25").unwrap().jpeg, 0.25);
+        assert_eq!(
+            SynthSpec::parse("synth:indoor,jpeg=0.25").unwrap().jpeg,
+            0.25
+        );
     }
 
     /// Mean absolute difference of two images of one size.
     fn mean_abs_diff(a: &Rgb, b: &Rgb) -> f32 {
         let n = a.data().len() as f32;
-        a.data().iter().zip(b.data()).map(|(x, y)| (x - y).abs()).sum::<f32>() / n
+        a.data()
+            .iter()
+            .zip(b.data())
+            .map(|(x, y)| (x - y).abs())
+            .sum::<f32>()
+            / n
     }
 
     #[test]
@@ -438,7 +451,11 @@ mod tests {
         let mut img = Rgb::zeros(w, h);
         for y in 0..h {
             for x in 0..w {
-                let edge = if (16..32).contains(&x) && (8..24).contains(&y) { 0.5 } else { 0.0 };
+                let edge = if (16..32).contains(&x) && (8..24).contains(&y) {
+                    0.5
+                } else {
+                    0.0
+                };
                 img.set(0, x, y, 0.2 + 0.3 * x as f32 / w as f32 + edge);
                 img.set(1, x, y, 0.6 - 0.4 * y as f32 / h as f32);
                 img.set(2, x, y, 0.4 + edge * 0.8);
@@ -463,11 +480,17 @@ mod tests {
     #[test]
     fn jpeg_share_touches_only_the_image_of_about_that_share_of_frames() {
         let plain = SynthDataset::open("synth:indoor,size=24x32,seed=4", Split::Train).unwrap();
-        let all = SynthDataset::open("synth:indoor,size=24x32,seed=4,jpeg=1", Split::Train).unwrap();
-        let half = SynthDataset::open("synth:indoor,size=24x32,seed=4,jpeg=0.5", Split::Train).unwrap();
+        let all =
+            SynthDataset::open("synth:indoor,size=24x32,seed=4,jpeg=1", Split::Train).unwrap();
+        let half =
+            SynthDataset::open("synth:indoor,size=24x32,seed=4,jpeg=0.5", Split::Train).unwrap();
         let mut compressed = 0;
         for n in 0..24 {
-            let (p, a, h) = (plain.frame(n).unwrap(), all.frame(n).unwrap(), half.frame(n).unwrap());
+            let (p, a, h) = (
+                plain.frame(n).unwrap(),
+                all.frame(n).unwrap(),
+                half.frame(n).unwrap(),
+            );
             // Depth, sparse points and every other draw stay as they were without JPEG.
             assert_eq!((&a.depth, &a.sparse), (&p.depth, &p.sparse));
             assert_eq!((&h.depth, &h.sparse), (&p.depth, &p.sparse));
