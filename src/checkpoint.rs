@@ -376,7 +376,9 @@ impl Completer {
     /// Completes frames of one size and camera as one batch, in order: dense depth of the
     /// input's size. The network runs them at the size [`crate::scale::network_size`] gives for
     /// [`Completer::scale`]; at another size than the frames', its depth comes back through the
-    /// guided filter and the measured depths are kept where they were measured; the standard
+    /// guided filter, is refined around the measured points at full resolution
+    /// ([`crate::scale::refine_residuals`]) and keeps the measured depths where they were
+    /// measured; the standard
     /// deviation, smooth, comes back bilinearly.
     ///
     /// # Errors
@@ -433,7 +435,22 @@ impl Completer {
             let rgb_low = scale::resample_images(&rgb, size.height, size.width);
             let (low, spread) = run(&rgb_low);
             let depth = if size.height < h || size.width < w {
-                scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS)
+                let up = scale::guided_upsample(
+                    &low,
+                    &rgb_low,
+                    &rgb,
+                    scale::GUIDE_RADIUS,
+                    scale::GUIDE_EPS,
+                );
+                // The refinement's width is in network pixels: the mean factor of the two axes.
+                let factor = 0.5 * (w as f64 / size.width as f64 + h as f64 / size.height as f64);
+                let sparse_full = stack(frames.iter().map(|f| depth_tensor(f.sparse)).collect());
+                scale::refine_residuals(
+                    &up,
+                    &sparse_full,
+                    scale::REFINE_SIGMA * factor,
+                    scale::REFINE_PRIOR,
+                )
             } else {
                 scale::resample_images(&low, h, w)
             };

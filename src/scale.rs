@@ -11,7 +11,10 @@
 //!   moved to their pixel at that scale (the nearest depth where several meet), the network run
 //!   there, and its depth brought back to the frame's size by a guided filter steered by the
 //!   full-resolution image ([`guided_upsample`]: edges follow the image, not plain bilinear);
-//!   measured depths are kept where they were measured.
+//! - what the low resolution lost around each measured point comes back at full resolution:
+//!   the residuals there (measured minus completed) are spread a few network pixels around
+//!   each point and added ([`refine_residuals`]); measured depths are kept where they were
+//!   measured.
 //!
 //! Within [`NATIVE_TOLERANCE`] of 1 the frame runs at its own size.
 
@@ -36,6 +39,19 @@ pub const GUIDE_RADIUS: i64 = 4;
 /// Regularisation of the guided filter (intensity variance, image values in [0, 1]): below it a
 /// patch's texture is taken for noise, above it for an edge the depth may follow.
 pub const GUIDE_EPS: f64 = 1e-3;
+
+/// Width of the residual refinement's Gaussian, in network pixels (x the frame's resampling
+/// factor gives full-resolution pixels), and its prior weight: [`refine_residuals`]. Both were
+/// chosen on synthetic tuning frames (seed 7; `cargo run --release --example refine`) from
+/// widths 0.5, 1, 2, 4 and weights 0.05, 0.3, 1, by the rule: lower mean RMSE than the guided
+/// filter alone on all six rows (indoor 480x640 and outdoor 352x1216; planar LIDAR, 200 and 500
+/// points), then the largest mean relative gain. Width 2 and weight 1, against the filter alone:
+/// indoor (24 frames, network at a fifth) 0.3911 / 0.1764 / 0.1407 m against 0.3914 / 0.1792 /
+/// 0.1493; outdoor (12 frames, at 1/4.6) 5.136 / 3.360 / 3.016 m against 5.149 / 3.394 / 3.116.
+pub const REFINE_SIGMA: f64 = 2.0;
+/// See [`REFINE_SIGMA`]: the weight, against a point's own (1 at its centre), that keeps a
+/// lone point's residual from being copied in full around it (it gets half).
+pub const REFINE_PRIOR: f64 = 1.0;
 
 /// How a frame's size relates to the network's.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -195,6 +211,35 @@ pub fn guided_upsample(
     q.clamp_tensor(Some(&lo), Some(&hi))
 }
 
+/// Separable Gaussian of standard deviation `sigma` pixels over (N, 1, H, W), its centre tap 1
+/// (not normalised), zero outside the frame, cut at 3 sigma.
+fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
+    let r = (3.0 * sigma).ceil() as i64;
+    let taps: Vec<f32> = (-r..=r)
+        .map(|j| (-((j * j) as f64) / (2.0 * sigma * sigma)).exp() as f32)
+        .collect();
+    let k = Tensor::from_slice(&taps).to_device(x.device());
+    let (kx, ky) = (k.view([1, 1, 1, 2 * r + 1]), k.view([1, 1, 2 * r + 1, 1]));
+    x.conv2d(&kx, None::<Tensor>, [1, 1], [0, r], [1, 1], 1)
+        .conv2d(&ky, None::<Tensor>, [1, 1], [r, 0], [1, 1], 1)
+}
+
+/// Full-resolution correction of upsampled depth `dense` (N, 1, H, W) by the measured points of
+/// `sparse` (same shape, 0 = none): with `m` the points' mask, `r = m (sparse - dense)` their
+/// residuals and `G` a Gaussian of `sigma` pixels with centre 1, the result is
+/// `dense + G*r / (G*m + prior)`, a kernel-weighted mean of the nearby residuals shrunk towards 0
+/// where few points are near (a lone point's own pixel gets `r / (1 + prior)`; beyond 3 sigma of
+/// every point nothing changes). The network ran at a few times fewer pixels; this puts back the
+/// detail it could not place between the points.
+pub fn refine_residuals(dense: &Tensor, sparse: &Tensor, sigma: f64, prior: f64) -> Tensor {
+    let dense = dense.to_kind(Kind::Float);
+    let sparse = sparse.to_kind(Kind::Float);
+    let m = sparse.gt(0.0).to_kind(Kind::Float);
+    let r = (&sparse - &dense) * &m;
+    // |correction| <= the largest nearby residual; the floor at 0 is only a guard.
+    (&dense + gaussian_sum(&r, sigma) / (gaussian_sum(&m, sigma) + prior)).clamp_min(0.0)
+}
+
 /// `dense` with the measured depths of `sparse` (same size) written back where they were measured.
 pub fn keep_measured(dense: &mut DepthMap, sparse: &DepthMap) {
     for (d, s) in dense.data_mut().iter_mut().zip(sparse.data()) {
@@ -345,6 +390,37 @@ mod tests {
         );
         assert!(jump > 4.0 * (b[7] - b[6]), "guided {g:?} bilinear {b:?}");
         assert!(g.iter().all(|v| (2.0..=4.0).contains(v)), "{g:?}");
+    }
+
+    #[test]
+    fn refinement_spreads_each_residual_by_the_kernel_and_prior() {
+        // A flat 2 m map, 9x21, one point of 3 m at (row 4, column 10): the correction at
+        // distance d along the row is g / (g + prior) with g = exp(-d^2 / (2 sigma^2)).
+        let (h, w, sigma, prior) = (9i64, 21i64, 2.0, 0.3);
+        let dense = Tensor::full([1, 1, h, w], 2.0, (Kind::Float, tch::Device::Cpu));
+        let sparse = Tensor::zeros([1, 1, h, w], (Kind::Float, tch::Device::Cpu));
+        let _ = sparse.get(0).get(0).get(4).get(10).fill_(3.0);
+        let out = refine_residuals(&dense, &sparse, sigma, prior);
+        for d in [0i64, 1, 3, 6] {
+            let g = (-((d * d) as f64) / (2.0 * sigma * sigma)).exp();
+            let want = 2.0 + g / (g + prior);
+            let got = out.double_value(&[0, 0, 4, 10 + d]);
+            assert!((got - want).abs() < 1e-5, "d {d}: {got} vs {want}");
+            let mirror = out.double_value(&[0, 0, 4, 10 - d]);
+            assert!((mirror - got).abs() < 1e-6, "d {d}: {mirror} vs {got}");
+        }
+        // Past 3 sigma (the kernel's cut) nothing changes.
+        assert_eq!(out.double_value(&[0, 0, 4, 17]), 2.0);
+        // Residuals of zero (points that agree with the map) change nothing anywhere.
+        let agree = sparse.gt(0.0).to_kind(Kind::Float) * 2.0;
+        let same = refine_residuals(&dense, &agree, sigma, prior);
+        assert_eq!((same - &dense).abs().max().double_value(&[]), 0.0);
+        // Two points of opposite residuals: the mean halfway between them is 0 by symmetry, and
+        // near each its own residual wins.
+        let _ = sparse.get(0).get(0).get(4).get(14).fill_(1.0);
+        let two = refine_residuals(&dense, &sparse, sigma, prior);
+        assert!((two.double_value(&[0, 0, 4, 12]) - 2.0).abs() < 1e-6);
+        assert!(two.double_value(&[0, 0, 4, 10]) > 2.5 && two.double_value(&[0, 0, 4, 14]) < 1.5);
     }
 
     #[test]

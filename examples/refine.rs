@@ -1,0 +1,124 @@
+//! The experiment behind the full-resolution residual refinement of scale-aware inference: a
+//! shipped model runs synthetic frames at its training scale, its depth comes back through the
+//! guided filter, and then the residuals at the measured points (measured minus completed) are
+//! spread around each point with a Gaussian of width `k` network pixels and added, shrunk
+//! towards 0 by a prior weight `g0` where few points are near:
+//! `d + G*(m r) / (G*m + g0)`. Mean RMSE and MAE over the frames, at the planar LIDAR and at
+//! 200 and 500 uniform points.
+//!
+//!     cargo run --release --example refine -- [indoor|outdoor] [SEED] [FRAMES] [HxW]
+//!
+//! The defaults (indoor, seed 7, 24 frames, 480x640) are a tuning set: seeds other than the
+//! ones results are reported on.
+
+use depthfuse::checkpoint::Completer;
+use depthfuse::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
+use depthfuse::core::Size;
+use depthfuse::core::data::Sparsifier;
+use depthfuse::core::metrics::Metrics;
+use depthfuse::core::rng::Rng;
+use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
+use depthfuse::precision::{Precision, inference_mode};
+use depthfuse::scale::{self, ScaleRule};
+use depthfuse::tch::{Device, Kind, Tensor};
+
+/// Separable Gaussian blur of (1, 1, H, W) with standard deviation `sigma` pixels, unnormalised
+/// (the centre tap is 1), zero outside the frame.
+fn gaussian(x: &Tensor, sigma: f64) -> Tensor {
+    let r = (3.0 * sigma).ceil() as i64;
+    let taps: Vec<f32> = (-r..=r)
+        .map(|j| (-(j * j) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+        .collect();
+    let k = Tensor::from_slice(&taps);
+    let kx = k.view([1, 1, 1, 2 * r + 1]);
+    let ky = k.view([1, 1, 2 * r + 1, 1]);
+    x.conv2d(&kx, None::<Tensor>, [1, 1], [0, r], [1, 1], 1)
+        .conv2d(&ky, None::<Tensor>, [1, 1], [r, 0], [1, 1], 1)
+}
+
+fn refine(d: &Tensor, sparse: &Tensor, sigma: f64, g0: f64) -> Tensor {
+    let m = sparse.gt(0.0).to_kind(Kind::Float);
+    let r = (sparse - d) * &m;
+    d + gaussian(&r, sigma) / (gaussian(&m, sigma) + g0)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let kind: SceneKind = args.first().map_or("indoor", String::as_str).parse()?;
+    let seed: u64 = args.get(1).map_or(Ok(7), |s| s.parse())?;
+    let frames: usize = args.get(2).map_or(Ok(24), |s| s.parse())?;
+    let Size {
+        height: h,
+        width: w,
+    } = match args.get(3) {
+        Some(s) => s.parse()?,
+        None if kind == SceneKind::Indoor => Size::new(480, 640),
+        None => Size::new(352, 1216),
+    };
+    let device = Device::Cpu;
+    let c = Completer::open(kind.name(), device)?.with_precision(Precision::auto(device));
+    let camera = c
+        .model
+        .config
+        .camera
+        .ok_or("the model records no training camera")?;
+    let methods: Vec<(String, Option<(f64, f64)>)> = std::iter::once(("guided".to_string(), None))
+        .chain([0.5, 1.0, 2.0, 4.0].into_iter().flat_map(|k| {
+            [0.05, 0.3, 1.0]
+                .into_iter()
+                .map(move |g0| (format!("refine k{k} g0 {g0}"), Some((k, g0))))
+        }))
+        .collect();
+    let cfg = SynthConfig::new(kind, w, h, seed);
+    for (input, sparsifier) in [
+        ("planar", Sparsifier::Dataset),
+        ("uniform:200", Sparsifier::Uniform(200)),
+        ("uniform:500", Sparsifier::Uniform(500)),
+    ] {
+        let mut sums = vec![(0.0, 0.0); methods.len()];
+        let mut n = 0;
+        let mut factor = 1.0;
+        for i in 0..frames {
+            let s = try_render(&cfg, i)?;
+            let sparse = sparsifier.apply(&s, &mut Rng::fork(0, i as u64))?;
+            let Size {
+                height: lh,
+                width: lw,
+            } = scale::network_size(
+                ScaleRule::Auto,
+                Some(&camera),
+                Size::new(h, w),
+                Some(&s.intrinsics),
+            );
+            factor = w as f64 / lw as f64;
+            let rgb = rgb_tensor(&s.rgb).unsqueeze(0);
+            let rgb_low = scale::resample_images(&rgb, lh, lw);
+            let sparse_low = depth_tensor(&scale::resample_sparse(&sparse, lh, lw)).unsqueeze(0);
+            let sparse_full = depth_tensor(&sparse).unsqueeze(0);
+            let low = inference_mode(|| c.forward(&rgb_low, &sparse_low, false));
+            let up =
+                scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS);
+            for (k, (_, m)) in methods.iter().enumerate() {
+                let out = match m {
+                    None => up.shallow_clone(),
+                    Some((kk, g0)) => refine(&up, &sparse_full, kk * factor, *g0),
+                };
+                let mut d = tensor_to_depth(&out.get(0))?;
+                scale::keep_measured(&mut d, &sparse);
+                if let Some(metrics) = Metrics::compute(&d, &s.depth)? {
+                    sums[k].0 += metrics.rmse;
+                    sums[k].1 += metrics.mae;
+                }
+            }
+            n += 1;
+        }
+        println!(
+            "\n{kind} {h}x{w}, seed {seed}, {n} frames, {input}: network at 1/{factor:.2} scale"
+        );
+        println!("| method | mean RMSE (m) | mean MAE (m) |\n|---|---|---|");
+        for ((name, _), s) in methods.iter().zip(&sums) {
+            println!("| {name} | {:.4} | {:.4} |", s.0 / n as f64, s.1 / n as f64);
+        }
+    }
+    Ok(())
+}
