@@ -233,7 +233,8 @@ fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
 /// detail it could not place between the points.
 pub fn refine_residuals(dense: &Tensor, sparse: &Tensor, sigma: f64, prior: f64) -> Tensor {
     let dense = dense.to_kind(Kind::Float);
-    let sparse = sparse.to_kind(Kind::Float);
+    // A NaN or infinite point would spread over its whole neighbourhood: it counts as none.
+    let sparse = sparse.to_kind(Kind::Float).nan_to_num(0.0, 0.0, 0.0);
     let m = sparse.gt(0.0).to_kind(Kind::Float);
     let r = (&sparse - &dense) * &m;
     // |correction| <= the largest nearby residual; the floor at 0 is only a guard.
@@ -417,6 +418,12 @@ mod tests {
         assert_eq!((same - &dense).abs().max().double_value(&[]), 0.0);
         // Two points of opposite residuals: the mean halfway between them is 0 by symmetry, and
         // near each its own residual wins.
+        // A NaN or infinite point is no point.
+        let bad = sparse.copy();
+        let _ = bad.get(0).get(0).get(2).get(3).fill_(f64::NAN);
+        let _ = bad.get(0).get(0).get(6).get(3).fill_(f64::INFINITY);
+        let refined = refine_residuals(&dense, &bad, sigma, prior);
+        assert!(refined.equal(&out), "non-finite points changed the map");
         let _ = sparse.get(0).get(0).get(4).get(14).fill_(1.0);
         let two = refine_residuals(&dense, &sparse, sigma, prior);
         assert!((two.double_value(&[0, 0, 4, 12]) - 2.0).abs() < 1e-6);
