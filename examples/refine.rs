@@ -1,9 +1,9 @@
-//! The experiment behind the full-resolution residual refinement of scale-aware inference: a
-//! shipped model runs synthetic frames at its training scale, its depth comes back through the
-//! guided filter, and then the residuals at the measured points (measured minus completed) are
-//! spread around each point with a Gaussian of width `k` network pixels and added, shrunk
-//! towards 0 by a prior weight `g0` where few points are near:
-//! `d + G*(m r) / (G*m + g0)`. Mean RMSE and MAE over the frames, at the planar LIDAR and at
+//! The experiment behind the full-resolution residual refinement of scale-aware inference
+//! (`depthfuse::scale::refine_residuals`): a shipped model runs synthetic frames at its training
+//! scale, its depth comes back through the guided filter, and then the residuals at the
+//! measured points (measured minus completed) are spread around each point with a Gaussian of
+//! width `k` network pixels and added, shrunk towards 0 by a prior weight `g0` where few points
+//! are near: `d + G*(m r) / (G*m + g0)`. Mean RMSE and MAE over the frames, at the planar LIDAR and at
 //! 200 and 500 uniform points.
 //!
 //!     cargo run --release --example refine -- [indoor|outdoor] [SEED] [FRAMES] [HxW]
@@ -20,27 +20,7 @@ use depthfuse::core::rng::Rng;
 use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
 use depthfuse::precision::{Precision, inference_mode};
 use depthfuse::scale::{self, ScaleRule};
-use depthfuse::tch::{Device, Kind, Tensor};
-
-/// Separable Gaussian blur of (1, 1, H, W) with standard deviation `sigma` pixels, unnormalised
-/// (the centre tap is 1), zero outside the frame.
-fn gaussian(x: &Tensor, sigma: f64) -> Tensor {
-    let r = (3.0 * sigma).ceil() as i64;
-    let taps: Vec<f32> = (-r..=r)
-        .map(|j| (-(j * j) as f64 / (2.0 * sigma * sigma)).exp() as f32)
-        .collect();
-    let k = Tensor::from_slice(&taps);
-    let kx = k.view([1, 1, 1, 2 * r + 1]);
-    let ky = k.view([1, 1, 2 * r + 1, 1]);
-    x.conv2d(&kx, None::<Tensor>, [1, 1], [0, r], [1, 1], 1)
-        .conv2d(&ky, None::<Tensor>, [1, 1], [r, 0], [1, 1], 1)
-}
-
-fn refine(d: &Tensor, sparse: &Tensor, sigma: f64, g0: f64) -> Tensor {
-    let m = sparse.gt(0.0).to_kind(Kind::Float);
-    let r = (sparse - d) * &m;
-    d + gaussian(&r, sigma) / (gaussian(&m, sigma) + g0)
-}
+use depthfuse::tch::Device;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -101,7 +81,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for (k, (_, m)) in methods.iter().enumerate() {
                 let out = match m {
                     None => up.shallow_clone(),
-                    Some((kk, g0)) => refine(&up, &sparse_full, kk * factor, *g0),
+                    Some((kk, g0)) => scale::refine_residuals(&up, &sparse_full, kk * factor, *g0),
                 };
                 let mut d = tensor_to_depth(&out.get(0))?;
                 scale::keep_measured(&mut d, &sparse);
