@@ -48,6 +48,8 @@ pub const GUIDE_EPS: f64 = 1e-3;
 /// points), then the largest mean relative gain. Width 2 and weight 1, against the filter alone:
 /// indoor (24 frames, network at a fifth) 0.3911 / 0.1764 / 0.1407 m against 0.3914 / 0.1792 /
 /// 0.1493; outdoor (12 frames, at 1/4.6) 5.136 / 3.360 / 3.016 m against 5.149 / 3.394 / 3.116.
+/// Those figures are of the exact full-resolution Gaussian (the example at git 56c0811); the
+/// library runs it on a coarse grid ([`refine_residuals`]), measured on the held-out checks.
 pub const REFINE_SIGMA: f64 = 2.0;
 /// See [`REFINE_SIGMA`]: the weight, against a point's own (1 at its centre), that keeps a
 /// lone point's residual from being copied in full around it (it gets half).
@@ -211,17 +213,41 @@ pub fn guided_upsample(
     q.clamp_tensor(Some(&lo), Some(&hi))
 }
 
-/// Separable Gaussian of standard deviation `sigma` pixels over (N, 1, H, W), its centre tap 1
-/// (not normalised), zero outside the frame, cut at 3 sigma.
+/// Separable Gaussian of standard deviation `sigma` pixels over (N, C, H, W), each channel on
+/// its own, its centre tap 1 (not normalised), zero outside the frame, cut at 3 sigma.
 fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
     let r = (3.0 * sigma).ceil() as i64;
+    let c = x.size()[1];
     let taps: Vec<f32> = (-r..=r)
         .map(|j| (-((j * j) as f64) / (2.0 * sigma * sigma)).exp() as f32)
         .collect();
     let k = Tensor::from_slice(&taps).to_device(x.device());
-    let (kx, ky) = (k.view([1, 1, 1, 2 * r + 1]), k.view([1, 1, 2 * r + 1, 1]));
-    x.conv2d(&kx, None::<Tensor>, [1, 1], [0, r], [1, 1], 1)
-        .conv2d(&ky, None::<Tensor>, [1, 1], [r, 0], [1, 1], 1)
+    let kx = k.view([1, 1, 1, 2 * r + 1]).repeat([c, 1, 1, 1]);
+    let ky = k.view([1, 1, 2 * r + 1, 1]).repeat([c, 1, 1, 1]);
+    x.conv2d(&kx, None::<Tensor>, [1, 1], [0, r], [1, 1], c)
+        .conv2d(&ky, None::<Tensor>, [1, 1], [r, 0], [1, 1], c)
+}
+
+/// [`gaussian_sum`] of (N, C, H, W) on a grid `step` times coarser: each cell's sum, the Gaussian
+/// at `sigma / step` there, back bilinearly. A point moves at most half a cell, which a
+/// Gaussian of `2 step` pixels or more barely feels; one-channel convolutions with long kernels
+/// are slow on a CPU (tens of milliseconds at 640x480), the coarse grid is `step^2` times
+/// smaller.
+fn gaussian_sum_coarse(x: &Tensor, sigma: f64, step: i64) -> Tensor {
+    if step <= 1 {
+        return gaussian_sum(x, sigma);
+    }
+    let (_, _, h, w) = x.size4().expect("(N, C, H, W)");
+    let (ph, pw) = ((step - h % step) % step, (step - w % step) % step);
+    let padded = x.constant_pad_nd([0, pw, 0, ph]);
+    let sums = padded.avg_pool2d([step, step], [step, step], [0, 0], false, true, None)
+        * (step * step) as f64;
+    let blurred = gaussian_sum(&sums, sigma / step as f64);
+    let (gh, gw) = (h + ph, w + pw);
+    blurred
+        .upsample_bilinear2d([gh, gw], false, None, None)
+        .narrow(2, 0, h)
+        .narrow(3, 0, w)
 }
 
 /// Full-resolution correction of upsampled depth `dense` (N, 1, H, W) by the measured points of
@@ -230,15 +256,24 @@ fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
 /// `dense + G*r / (G*m + prior)`, a kernel-weighted mean of the nearby residuals shrunk towards 0
 /// where few points are near (a lone point's own pixel gets `r / (1 + prior)`; beyond 3 sigma of
 /// every point nothing changes). The network ran at a few times fewer pixels; this puts back the
-/// detail it could not place between the points.
+/// detail it could not place between the points. The Gaussians run on a grid `sigma / 3` pixels
+/// coarse (exact below sigma 6): at 640x480 the full-resolution convolution took longer than
+/// the network.
 pub fn refine_residuals(dense: &Tensor, sparse: &Tensor, sigma: f64, prior: f64) -> Tensor {
     let dense = dense.to_kind(Kind::Float);
     // A NaN or infinite point would spread over its whole neighbourhood: it counts as none.
     let sparse = sparse.to_kind(Kind::Float).nan_to_num(0.0, 0.0, 0.0);
     let m = sparse.gt(0.0).to_kind(Kind::Float);
     let r = (&sparse - &dense) * &m;
+    // Residuals and mask in one two-channel pass, on a grid a third of sigma coarse.
+    let sums = gaussian_sum_coarse(
+        &Tensor::cat(&[&r, &m], 1),
+        sigma,
+        (sigma / 3.0).floor() as i64,
+    );
+    let (num, den) = (sums.narrow(1, 0, 1), sums.narrow(1, 1, 1));
     // |correction| <= the largest nearby residual; the floor at 0 is only a guard.
-    (&dense + gaussian_sum(&r, sigma) / (gaussian_sum(&m, sigma) + prior)).clamp_min(0.0)
+    (&dense + num / (den + prior)).clamp_min(0.0)
 }
 
 /// `dense` with the measured depths of `sparse` (same size) written back where they were measured.
@@ -428,6 +463,48 @@ mod tests {
         let two = refine_residuals(&dense, &sparse, sigma, prior);
         assert!((two.double_value(&[0, 0, 4, 12]) - 2.0).abs() < 1e-6);
         assert!(two.double_value(&[0, 0, 4, 10]) > 2.5 && two.double_value(&[0, 0, 4, 14]) < 1.5);
+    }
+
+    #[test]
+    fn the_coarse_gaussian_follows_the_exact_one() {
+        // 150 points with residuals in [-1, 1] on a 120x160 frame, sigma 9 (a 4.5x resampling):
+        // the correction num / (den + 1) from the coarse grid (step 3) against the one from the
+        // full-resolution convolution, everywhere. Neighbouring residuals here are unrelated,
+        // the hardest case for a grid that moves each point up to 1.5 pixels.
+        let (h, w) = (120usize, 160usize);
+        let mut rng = depthfuse_core::rng::Rng::new(5);
+        let (mut r, mut m) = (vec![0f32; h * w], vec![0f32; h * w]);
+        for _ in 0..150 {
+            let i = rng.below(h * w);
+            (r[i], m[i]) = (rng.range(-1.0, 1.0) as f32, 1.0);
+        }
+        let shape = [1, 1, h as i64, w as i64];
+        let x = Tensor::cat(
+            &[
+                Tensor::from_slice(&r).view(shape),
+                Tensor::from_slice(&m).view(shape),
+            ],
+            1,
+        );
+        let correction = |sums: Tensor| sums.narrow(1, 0, 1) / (sums.narrow(1, 1, 1) + 1.0);
+        let exact = correction(gaussian_sum(&x, 9.0));
+        let coarse = correction(gaussian_sum_coarse(&x, 9.0, 3));
+        assert_eq!(coarse.size(), exact.size());
+        let diff = (&coarse - &exact).abs();
+        let (worst, mean) = (
+            diff.max().double_value(&[]),
+            diff.mean(Kind::Float).double_value(&[]),
+        );
+        let scale = exact.abs().mean(Kind::Float).double_value(&[]);
+        assert!(
+            worst < 0.1 && mean < 0.12 * scale,
+            "worst {worst}, mean {mean} of {scale}"
+        );
+        // A grid of step 1 is the exact convolution; sizes that are not a multiple of the step
+        // keep their size.
+        assert!(gaussian_sum_coarse(&x, 9.0, 1).equal(&gaussian_sum(&x, 9.0)));
+        let odd = Tensor::ones([1, 2, 7, 10], (Kind::Float, tch::Device::Cpu));
+        assert_eq!(gaussian_sum_coarse(&odd, 6.0, 2).size(), vec![1, 2, 7, 10]);
     }
 
     #[test]
