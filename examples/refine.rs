@@ -3,45 +3,24 @@
 //! scale, its depth comes back through the guided filter, and then the residuals at the
 //! measured points (measured minus completed) are spread around each point with a Gaussian of
 //! width `k` network pixels and added, shrunk towards 0 by a prior weight `g0` where few points
-//! are near: `d + G*(m r) / (G*m + g0)`. Mean RMSE and MAE over the frames, at the planar LIDAR and at
-//! 200 and 500 uniform points.
+//! are near: `d + G*(m r) / (G*m + g0)`. Mean RMSE and MAE over the frames, at the planar LIDAR
+//! and at 200 and 500 uniform points.
 //!
 //!     cargo run --release --example refine -- [indoor|outdoor] [SEED] [FRAMES] [HxW]
 //!
 //! The defaults (indoor, seed 7, 24 frames, 480x640) are a tuning set: seeds other than the
 //! ones results are reported on.
 
-use depthfuse::checkpoint::Completer;
-use depthfuse::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
-use depthfuse::core::Size;
+mod common;
+
+use depthfuse::convert::{depth_tensor, tensor_to_depth};
 use depthfuse::core::data::Sparsifier;
 use depthfuse::core::metrics::Metrics;
-use depthfuse::core::rng::Rng;
-use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
-use depthfuse::precision::{Precision, inference_mode};
-use depthfuse::scale::{self, ScaleRule};
-use depthfuse::tch::Device;
+use depthfuse::scale;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let kind: SceneKind = args.first().map_or("indoor", String::as_str).parse()?;
-    let seed: u64 = args.get(1).map_or(Ok(7), |s| s.parse())?;
-    let frames: usize = args.get(2).map_or(Ok(24), |s| s.parse())?;
-    let Size {
-        height: h,
-        width: w,
-    } = match args.get(3) {
-        Some(s) => s.parse()?,
-        None if kind == SceneKind::Indoor => Size::new(480, 640),
-        None => Size::new(352, 1216),
-    };
-    let device = Device::Cpu;
-    let c = Completer::open(kind.name(), device)?.with_precision(Precision::auto(device));
-    let camera = c
-        .model
-        .config
-        .camera
-        .ok_or("the model records no training camera")?;
+    let t = common::Tuning::from_args()?;
+    let (kind, seed, h, w) = (t.kind, t.seed, t.size.height, t.size.width);
     let methods: Vec<(String, Option<(f64, f64)>)> = std::iter::once(("guided".to_string(), None))
         .chain([0.5, 1.0, 2.0, 4.0].into_iter().flat_map(|k| {
             [0.05, 0.3, 1.0]
@@ -49,7 +28,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .map(move |g0| (format!("refine k{k} g0 {g0}"), Some((k, g0))))
         }))
         .collect();
-    let cfg = SynthConfig::new(kind, w, h, seed);
     for (input, sparsifier) in [
         ("planar", Sparsifier::Dataset),
         ("uniform:200", Sparsifier::Uniform(200)),
@@ -58,34 +36,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut sums = vec![(0.0, 0.0); methods.len()];
         let mut n = 0;
         let mut factor = 1.0;
-        for i in 0..frames {
-            let s = try_render(&cfg, i)?;
-            let sparse = sparsifier.apply(&s, &mut Rng::fork(0, i as u64))?;
-            let Size {
-                height: lh,
-                width: lw,
-            } = scale::network_size(
-                ScaleRule::Auto,
-                Some(&camera),
-                Size::new(h, w),
-                Some(&s.intrinsics),
+        for i in 0..t.frames {
+            let run = t.run(i, &sparsifier)?;
+            factor = run.factor;
+            let sparse_full = depth_tensor(&run.sparse).unsqueeze(0);
+            let up = scale::guided_upsample(
+                &run.low,
+                &run.rgb_low,
+                &run.rgb,
+                scale::GUIDE_RADIUS,
+                scale::GUIDE_EPS,
             );
-            factor = w as f64 / lw as f64;
-            let rgb = rgb_tensor(&s.rgb).unsqueeze(0);
-            let rgb_low = scale::resample_images(&rgb, lh, lw);
-            let sparse_low = depth_tensor(&scale::resample_sparse(&sparse, lh, lw)).unsqueeze(0);
-            let sparse_full = depth_tensor(&sparse).unsqueeze(0);
-            let low = inference_mode(|| c.forward(&rgb_low, &sparse_low, false));
-            let up =
-                scale::guided_upsample(&low, &rgb_low, &rgb, scale::GUIDE_RADIUS, scale::GUIDE_EPS);
             for (k, (_, m)) in methods.iter().enumerate() {
                 let out = match m {
                     None => up.shallow_clone(),
                     Some((kk, g0)) => scale::refine_residuals(&up, &sparse_full, kk * factor, *g0),
                 };
                 let mut d = tensor_to_depth(&out.get(0))?;
-                scale::keep_measured(&mut d, &sparse);
-                if let Some(metrics) = Metrics::compute(&d, &s.depth)? {
+                scale::keep_measured(&mut d, &run.sparse);
+                if let Some(metrics) = Metrics::compute(&d, &run.sample.depth)? {
                     sums[k].0 += metrics.rmse;
                     sums[k].1 += metrics.mae;
                 }
