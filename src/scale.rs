@@ -213,39 +213,56 @@ pub fn guided_upsample(
     q.clamp_tensor(Some(&lo), Some(&hi))
 }
 
-/// Separable Gaussian of standard deviation `sigma` pixels over (N, C, H, W), each channel on
-/// its own, its centre tap 1 (not normalised), zero outside the frame, cut at 3 sigma.
-fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
-    let r = (3.0 * sigma).ceil() as i64;
-    let c = x.size()[1];
-    let taps: Vec<f32> = (-r..=r)
-        .map(|j| (-((j * j) as f64) / (2.0 * sigma * sigma)).exp() as f32)
-        .collect();
-    let k = Tensor::from_slice(&taps).to_device(x.device());
-    let kx = k.view([1, 1, 1, 2 * r + 1]).repeat([c, 1, 1, 1]);
-    let ky = k.view([1, 1, 2 * r + 1, 1]).repeat([c, 1, 1, 1]);
-    x.conv2d(&kx, None::<Tensor>, [1, 1], [0, r], [1, 1], c)
-        .conv2d(&ky, None::<Tensor>, [1, 1], [r, 0], [1, 1], c)
+/// (n, n) band of Gaussian taps: entry (i, j) is `exp(-(i - j)^2 / (2 sigma^2))` where
+/// `|i - j| <= r`, else 0.
+fn gaussian_band(n: i64, sigma: f64, r: i64, device: tch::Device) -> Tensor {
+    let mut band = vec![0f32; (n * n) as usize];
+    for i in 0..n {
+        for j in (i - r).max(0)..=(i + r).min(n - 1) {
+            let d = (i - j) as f64;
+            band[(i * n + j) as usize] = (-d * d / (2.0 * sigma * sigma)).exp() as f32;
+        }
+    }
+    Tensor::from_slice(&band).view([n, n]).to_device(device)
 }
 
-/// [`gaussian_sum`] of (N, C, H, W) on a grid `step` times coarser: each cell's sum, the Gaussian
-/// at `sigma / step` there, back bilinearly. A point moves at most half a cell, which a
-/// Gaussian of `2 step` pixels or more barely feels; one-channel convolutions with long kernels
-/// are slow on a CPU (tens of milliseconds at 640x480), the coarse grid is `step^2` times
-/// smaller.
-fn gaussian_sum_coarse(x: &Tensor, sigma: f64, step: i64) -> Tensor {
-    if step <= 1 {
-        return gaussian_sum(x, sigma);
-    }
+/// Separable Gaussian of standard deviation `sigma` pixels over (N, C, H, W), each channel on
+/// its own, its centre tap 1 (not normalised), zero outside the frame, cut at 3 sigma. As two
+/// products with banded matrices (`Gy X Gx`): on a CPU a matrix product runs tens of times
+/// more operations a second than a one-channel convolution with a long kernel.
+fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
+    let r = (3.0 * sigma).ceil() as i64;
     let (_, _, h, w) = x.size4().expect("(N, C, H, W)");
-    let (ph, pw) = ((step - h % step) % step, (step - w % step) % step);
-    let padded = x.constant_pad_nd([0, pw, 0, ph]);
-    let sums = padded.avg_pool2d([step, step], [step, step], [0, 0], false, true, None)
-        * (step * step) as f64;
-    let blurred = gaussian_sum(&sums, sigma / step as f64);
-    let (gh, gw) = (h + ph, w + pw);
+    let x = x.to_kind(Kind::Float);
+    let (gy, gx) = (
+        gaussian_band(h, sigma, r, x.device()),
+        gaussian_band(w, sigma, r, x.device()),
+    );
+    // Both bands are symmetric, so `X Gx` is the sum along rows.
+    gy.matmul(&x).matmul(&gx)
+}
+
+/// Sums over `step` x `step` cells of (N, C, H, W), the last row and column of cells cut by
+/// the frame's edge: (N, C, ceil(H / step), ceil(W / step)).
+fn cell_sums(x: &Tensor, step: i64) -> Tensor {
+    x.avg_pool2d([step, step], [step, step], [0, 0], true, false, Some(1))
+}
+
+/// [`gaussian_sum`] of one-channel maps (N, 1, H, W), as channels of one (N, C, H, W), on a
+/// grid `step` times coarser: each cell's sum, the Gaussian at `sigma / step` there, back
+/// bilinearly. A point moves at most half a cell, which a Gaussian of `2 step` pixels or more
+/// barely feels; the coarse grid is `step^2` times smaller. The maps are joined as cells, as
+/// a full-resolution concatenation costs about as much as the rest.
+fn gaussian_sum_coarse(maps: &[&Tensor], sigma: f64, step: i64) -> Tensor {
+    if step <= 1 {
+        return gaussian_sum(&Tensor::cat(maps, 1), sigma);
+    }
+    let (_, _, h, w) = maps[0].size4().expect("(N, 1, H, W)");
+    let cells: Vec<Tensor> = maps.iter().map(|x| cell_sums(x, step)).collect();
+    let blurred = gaussian_sum(&Tensor::cat(&cells, 1), sigma / step as f64);
+    let (_, _, ch, cw) = blurred.size4().expect("(N, C, h, w)");
     blurred
-        .upsample_bilinear2d([gh, gw], false, None, None)
+        .upsample_bilinear2d([ch * step, cw * step], false, None, None)
         .narrow(2, 0, h)
         .narrow(3, 0, w)
 }
@@ -266,11 +283,7 @@ pub fn refine_residuals(dense: &Tensor, sparse: &Tensor, sigma: f64, prior: f64)
     let m = sparse.gt(0.0).to_kind(Kind::Float);
     let r = (&sparse - &dense) * &m;
     // Residuals and mask in one two-channel pass, on a grid a third of sigma coarse.
-    let sums = gaussian_sum_coarse(
-        &Tensor::cat(&[&r, &m], 1),
-        sigma,
-        (sigma / 3.0).floor() as i64,
-    );
+    let sums = gaussian_sum_coarse(&[&r, &m], sigma, (sigma / 3.0).floor() as i64);
     let (num, den) = (sums.narrow(1, 0, 1), sums.narrow(1, 1, 1));
     // |correction| <= the largest nearby residual; the floor at 0 is only a guard.
     (&dense + num / (den + prior)).clamp_min(0.0)
@@ -479,16 +492,14 @@ mod tests {
             (r[i], m[i]) = (rng.range(-1.0, 1.0) as f32, 1.0);
         }
         let shape = [1, 1, h as i64, w as i64];
-        let x = Tensor::cat(
-            &[
-                Tensor::from_slice(&r).view(shape),
-                Tensor::from_slice(&m).view(shape),
-            ],
-            1,
+        let (r, m) = (
+            Tensor::from_slice(&r).view(shape),
+            Tensor::from_slice(&m).view(shape),
         );
+        let x = Tensor::cat(&[&r, &m], 1);
         let correction = |sums: Tensor| sums.narrow(1, 0, 1) / (sums.narrow(1, 1, 1) + 1.0);
         let exact = correction(gaussian_sum(&x, 9.0));
-        let coarse = correction(gaussian_sum_coarse(&x, 9.0, 3));
+        let coarse = correction(gaussian_sum_coarse(&[&r, &m], 9.0, 3));
         assert_eq!(coarse.size(), exact.size());
         let diff = (&coarse - &exact).abs();
         let (worst, mean) = (
@@ -502,9 +513,54 @@ mod tests {
         );
         // A grid of step 1 is the exact convolution; sizes that are not a multiple of the step
         // keep their size.
-        assert!(gaussian_sum_coarse(&x, 9.0, 1).equal(&gaussian_sum(&x, 9.0)));
-        let odd = Tensor::ones([1, 2, 7, 10], (Kind::Float, tch::Device::Cpu));
-        assert_eq!(gaussian_sum_coarse(&odd, 6.0, 2).size(), vec![1, 2, 7, 10]);
+        assert!(gaussian_sum_coarse(&[&r, &m], 9.0, 1).equal(&gaussian_sum(&x, 9.0)));
+        let odd = Tensor::ones([1, 1, 7, 10], (Kind::Float, tch::Device::Cpu));
+        assert_eq!(
+            gaussian_sum_coarse(&[&odd, &odd], 6.0, 2).size(),
+            vec![1, 2, 7, 10]
+        );
+        // The cells at the cut edge hold the sums of what is inside the frame.
+        let sums = cell_sums(&odd, 3);
+        assert_eq!(sums.size(), vec![1, 1, 3, 4]);
+        assert_eq!(
+            Vec::<f32>::try_from(sums.flatten(0, -1)).unwrap(),
+            vec![9.0, 9.0, 9.0, 3.0, 9.0, 9.0, 9.0, 3.0, 3.0, 3.0, 3.0, 1.0]
+        );
+    }
+
+    #[test]
+    fn the_gaussian_is_the_direct_sum_over_its_window() {
+        // Two channels of a 9x13 map against the sum over every pixel within 3 sigma on each
+        // axis, computed pixel by pixel: zero outside the frame, the centre tap 1.
+        let (c, h, w, sigma) = (2usize, 9usize, 13usize, 1.3f64);
+        let mut rng = depthfuse_core::rng::Rng::new(11);
+        let x: Vec<f32> = (0..c * h * w).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let got = gaussian_sum(
+            &Tensor::from_slice(&x).view([1, c as i64, h as i64, w as i64]),
+            sigma,
+        );
+        let got = Vec::<f32>::try_from(got.flatten(0, -1)).unwrap();
+        let r = (3.0 * sigma).ceil() as i64;
+        let g = |d: i64| (-((d * d) as f64) / (2.0 * sigma * sigma)).exp();
+        for k in 0..c {
+            for i in 0..h as i64 {
+                for j in 0..w as i64 {
+                    let mut want = 0.0;
+                    for y in (i - r).max(0)..=(i + r).min(h as i64 - 1) {
+                        for z in (j - r).max(0)..=(j + r).min(w as i64 - 1) {
+                            let v = x[k * h * w + y as usize * w + z as usize] as f64;
+                            want += g(i - y) * g(j - z) * v;
+                        }
+                    }
+                    let at = k * h * w + i as usize * w + j as usize;
+                    assert!(
+                        (got[at] as f64 - want).abs() < 1e-5,
+                        "channel {k} ({i}, {j}): {} against {want}",
+                        got[at]
+                    );
+                }
+            }
+        }
     }
 
     #[test]

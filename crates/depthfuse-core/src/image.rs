@@ -356,11 +356,7 @@ impl DepthMap {
         )
         .expect("length checked at construction");
         let mut bytes = Vec::new();
-        ::image::DynamicImage::ImageLuma16(buf)
-            .write_to(
-                &mut std::io::Cursor::new(&mut bytes),
-                ::image::ImageFormat::Png,
-            )
+        buf.write_with_encoder(fast_png(&mut bytes))
             .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
         write_atomic(path, &bytes)
     }
@@ -467,12 +463,19 @@ pub fn write_png_rgb8(path: &Path, width: usize, height: usize, rgb8: &[u8]) -> 
         },
     )?;
     let mut bytes = Vec::new();
-    buf.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        ::image::ImageFormat::Png,
-    )
-    .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
+    buf.write_with_encoder(fast_png(&mut bytes))
+        .map_err(|e| Error::format(path, format!("PNG encoding failed: {e}")))?;
     write_atomic(path, &bytes)
+}
+
+/// The PNG encoder of every writer here: fast deflate with adaptive filters, as outputs are
+/// written frame by frame, often at a robot's rate.
+fn fast_png(bytes: &mut Vec<u8>) -> ::image::codecs::png::PngEncoder<&mut Vec<u8>> {
+    ::image::codecs::png::PngEncoder::new_with_quality(
+        bytes,
+        ::image::codecs::png::CompressionType::Fast,
+        ::image::codecs::png::FilterType::Adaptive,
+    )
 }
 
 /// The temporary sibling of `path` that atomic writers write first and rename into place
