@@ -10,6 +10,8 @@
 #
 # BASE defaults to the shipped model of that kind, OUT to out/compare/KIND, REAL_DIR to
 # ../shared/data/real. Both models run in one precision (eval's auto), so compare within a run.
+# With REUSE_BASE=1, BASE's scores are taken from OUT/base when a finished run of the same BASE
+# left them there (OUT/base/done), so several candidates can be checked against one base run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 kind=${1:?indoor or outdoor}
@@ -29,6 +31,11 @@ rep=$out/reproduction_data
   --size "$size" --out "$rep" >/dev/null 2>&1
 for who in base candidate; do
   model=$base; [ "$who" = candidate ] && model=$cand
+  if [ "$who" = base ] && [ "${REUSE_BASE:-0}" = 1 ] && [ "$(cat "$out/base/done" 2>/dev/null)" = "$base" ]; then
+    echo "reusing $out/base (BASE $base)" >&2
+    continue
+  fi
+  rm -f "$out/$who/done"
   "$bin" eval --checkpoint "$model" --data "$rep" \
     --sparsifier dataset,uniform:50,uniform:200,uniform:500 --out "$out/$who/reproduction" >/dev/null
   bash scripts/synthetic_sizes.sh "$kind" "$model" "$out/$who/sizes" >/dev/null
@@ -37,6 +44,7 @@ for who in base candidate; do
   else
     bash scripts/real_check.sh "$real" "$out/$who/real" indoor "$model" >/dev/null
   fi
+  echo "$model" > "$out/$who/done"
 done
 python3 - "$out" "$kind" "$real_kind" "$base" "$cand" <<'PY'
 import json, sys
