@@ -228,8 +228,9 @@ fn gaussian_band(n: i64, sigma: f64, r: i64, device: tch::Device) -> Tensor {
 
 /// Separable Gaussian of standard deviation `sigma` pixels over (N, C, H, W), each channel on
 /// its own, its centre tap 1 (not normalised), zero outside the frame, cut at 3 sigma. As two
-/// products with banded matrices (`Gy X Gx`): on a CPU a matrix product runs tens of times
-/// more operations a second than a one-channel convolution with a long kernel.
+/// products with banded matrices (`Gy X Gx`): libtorch runs one-channel convolutions with long
+/// kernels slowly on a CPU (in a PyTorch replica at 640x480, 3.4 ms of the refinement's
+/// 11.4 went to its two convolution passes).
 fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
     let r = (3.0 * sigma).ceil() as i64;
     let (_, _, h, w) = x.size4().expect("(N, C, H, W)");
@@ -511,7 +512,7 @@ mod tests {
             worst < 0.1 && mean < 0.12 * scale,
             "worst {worst}, mean {mean} of {scale}"
         );
-        // A grid of step 1 is the exact convolution; sizes that are not a multiple of the step
+        // A grid of step 1 is the exact Gaussian; sizes that are not a multiple of the step
         // keep their size.
         assert!(gaussian_sum_coarse(&[&r, &m], 9.0, 1).equal(&gaussian_sum(&x, 9.0)));
         let odd = Tensor::ones([1, 1, 7, 10], (Kind::Float, tch::Device::Cpu));
