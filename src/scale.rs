@@ -535,7 +535,9 @@ mod tests {
         // axis, computed pixel by pixel: zero outside the frame, the centre tap 1.
         let (c, h, w, sigma) = (2usize, 9usize, 13usize, 1.3f64);
         let mut rng = depthfuse_core::rng::Rng::new(11);
-        let x: Vec<f32> = (0..c * h * w).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let x: Vec<f32> = (0..c * h * w)
+            .map(|_| rng.range(-1.0, 1.0) as f32)
+            .collect();
         let got = gaussian_sum(
             &Tensor::from_slice(&x).view([1, c as i64, h as i64, w as i64]),
             sigma,
