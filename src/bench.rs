@@ -294,7 +294,7 @@ pub fn run(
             &dir,
             false,
         )?;
-        let ds: Arc<dyn depthfuse_core::data::Dataset> = Arc::from(depthfuse_core::data::open(
+        let ds: Arc<dyn depthfuse_core::data::Dataset> = Arc::from(depthfuse_core::open::open(
             &dir.to_string_lossy(),
             Split::Train,
         )?);
@@ -339,7 +339,7 @@ pub fn run(
         // `jpeg=1`: every frame through the JPEG round trip, the most it can cost.
         for spec in ["synth:indoor", "synth:indoor,jpeg=1", "synth:outdoor"] {
             let ds: Arc<dyn depthfuse_core::data::Dataset> =
-                Arc::from(depthfuse_core::data::open(spec, Split::Train)?);
+                Arc::from(depthfuse_core::open::open(spec, Split::Train)?);
             let first = ds.get(0)?;
             let (h, w) = (first.rgb.height(), first.rgb.width());
             let transform = TransformConfig::fit(h, w, true, CropAnchor::Center);

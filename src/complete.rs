@@ -14,8 +14,8 @@ use crate::precision::Precision;
 use crate::predictor::{Loaded, Predictor, PredictorSource};
 use crate::scale::ScaleRule;
 use crate::ui::progress_bar;
+use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
-use depthfuse_core::data::{self, Split};
 use depthfuse_core::image::Intrinsics;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::rng::Rng;
@@ -292,7 +292,7 @@ impl Frames {
                 split,
                 sparsifier,
             } => {
-                let ds = data::open(spec, *split)?;
+                let ds = depthfuse_core::open::open(spec, *split)?;
                 if matches!(sparsifier, Sparsifier::Dataset) && !ds.has_sparse() {
                     return Err(Error::Invalid(format!(
                         "sparsifier `dataset`: {} has no sparse channel; give --sparsifier, e.g. uniform:200",

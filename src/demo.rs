@@ -492,7 +492,7 @@ pub fn examples_panel(
     device: Device,
     precision: Precision,
 ) -> Result<()> {
-    let (ds, _, _) = depthfuse_core::data::open_with_format(data_spec, Split::Val)?;
+    let (ds, _, _) = depthfuse_core::open::open_with_format(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
     let nets: Vec<(&str, Completer)> = nets
         .iter()

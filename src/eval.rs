@@ -11,10 +11,11 @@ use crate::scale::ScaleRule;
 use crate::ui::progress_bar;
 use depthfuse_core::Size;
 use depthfuse_core::data::transform::TransformConfig;
-use depthfuse_core::data::{self, Sparsifier, Split};
+use depthfuse_core::data::{Sparsifier, Split};
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
 use depthfuse_core::metrics::{TABLE_METRICS, metric_label};
+use depthfuse_core::open::open_with_format;
 use depthfuse_core::uncertainty::{
     self, Calibration, CalibrationSet, UNCERTAINTY_METRIC_NAMES, UncertaintyMetrics,
     UncertaintyScore,
@@ -165,7 +166,7 @@ impl EvalJob {
     /// An unreadable dataset or model, a sparsifier the data cannot give, a dataset without
     /// valid ground truth.
     pub fn run(&self, out: &Path) -> Result<Vec<EvalResult>> {
-        let (ds, format, native) = data::open_with_format(&self.data, Split::Val)?;
+        let (ds, format, native) = open_with_format(&self.data, Split::Val)?;
         let loaded = self
             .source
             .load(self.device, self.precision, self.scale, None)?;

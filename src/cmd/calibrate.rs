@@ -16,10 +16,11 @@ use crate::precision::Precision;
 use crate::ui::progress_bar;
 use clap::Args;
 use depthfuse_core::baselines::nearest;
+use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::{Sparsifier, SparsifierList};
 use depthfuse_core::data::transform::TransformConfig;
-use depthfuse_core::data::{self, Split};
 use depthfuse_core::image::write_atomic;
+use depthfuse_core::open::open_with_format;
 use depthfuse_core::uncertainty::{
     Calibration, CalibrationSet, DistanceHeuristic, MAX_FIT_SAMPLES,
 };
@@ -136,7 +137,7 @@ pub fn calibrate(job: &CalibrateJob) -> Result<(CalibrationSet, PathBuf)> {
     // The raw Laplace scale: std = sqrt(2) b without a calibration.
     completer.model.config.calibration = None;
     let raw = Calibration::laplace();
-    let (ds, format, native) = data::open_with_format(&job.data, job.split)?;
+    let (ds, format, native) = open_with_format(&job.data, job.split)?;
     let (_, transform) = TransformConfig::for_format(format, None, native);
     let n = job.limit.map_or(ds.len(), |l| l.min(ds.len()));
     let mut all = Samples::default();

@@ -12,7 +12,8 @@ use crate::model::{Prior, Variant, prefix};
 use crate::models::resolve_checkpoint;
 use depthfuse_core::Size;
 use depthfuse_core::data::transform::TransformConfig;
-use depthfuse_core::data::{self, Sparsifier, Split};
+use depthfuse_core::data::{Sparsifier, Split};
+use depthfuse_core::open::open_with_format;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tch::Device;
@@ -115,8 +116,8 @@ impl TrainJob {
     /// A bad combination of stage and inits, unreadable data or models, and the loop's errors.
     pub fn run(&self, cfg: &TrainConfig) -> Result<TrainSummary> {
         self.check()?;
-        let (train_ds, format, native) = data::open_with_format(&self.data, Split::Train)?;
-        let (val_ds, _, _) = data::open_with_format(&self.data, Split::Val)?;
+        let (train_ds, format, native) = open_with_format(&self.data, Split::Train)?;
+        let (val_ds, _, _) = open_with_format(&self.data, Split::Val)?;
         self.sparsifier.check_for(train_ds.as_ref())?;
         let data = TrainData::new(
             train_ds,

@@ -13,6 +13,7 @@ pub mod error;
 pub mod image;
 pub mod lidar;
 pub mod metrics;
+pub mod open;
 pub mod report;
 pub mod rng;
 pub mod robot;

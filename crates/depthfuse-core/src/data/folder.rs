@@ -363,7 +363,7 @@ impl Dataset for FolderDataset {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::data::open;
+    use crate::open::open;
 
     /// A small frame with distinct values everywhere: rgb8 codes, depth on the /256 grid, a few
     /// sparse points.

@@ -346,7 +346,8 @@ impl Dataset for KittiDataset {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{open, write_intrinsics_txt};
+    use crate::data::write_intrinsics_txt;
+    use crate::open::open;
 
     fn depth(w: usize, h: usize, k: f32) -> DepthMap {
         DepthMap::new(

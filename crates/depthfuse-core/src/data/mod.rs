@@ -70,8 +70,8 @@ pub trait Dataset: Send + Sync {
     /// # Errors
     /// A missing or corrupt file, named in the message.
     fn get(&self, index: usize) -> Result<Sample>;
-    /// Frame `index` as seen in (0-based) `epoch`: [`Dataset::get`] for data on disk; generated
-    /// data ([`crate::synth::dataset`]) gives fresh frames every epoch.
+    /// Frame `index` as seen in (0-based) `epoch`: [`Dataset::get`] for data on disk; data
+    /// generated on demand gives fresh frames every epoch.
     ///
     /// # Errors
     /// As [`Dataset::get`].
@@ -85,7 +85,7 @@ pub trait Dataset: Send + Sync {
     fn describe(&self) -> String;
 }
 
-/// The on-disk dataset formats [`open`] understands.
+/// The on-disk dataset formats [`crate::open::open`] understands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
     /// The depthfuse folder format ([`folder`]): a `manifest.json` at the root.
@@ -194,52 +194,12 @@ pub fn resolve(spec: &str) -> Result<(PathBuf, Format)> {
     Ok((root, format))
 }
 
-/// Opens a dataset from a spec `DIR` (format detected, see [`Format::detect`]) or `DIR:FMT` with
-/// `FMT` one of `folder`, `nyu`, `kitti` (see [`resolve`]), or frames rendered on demand,
-/// `synth:KIND[,key=value...]` ([`crate::synth::dataset::SynthSpec::parse`]).
-///
-/// # Errors
-/// [`Error::Dataset`] for an unknown format, a missing folder or an empty split; the readers'
-/// errors otherwise.
-pub fn open(spec: &str, split: Split) -> Result<Box<dyn Dataset>> {
-    if crate::synth::dataset::SynthSpec::is_synth(spec) {
-        return Ok(Box::new(crate::synth::dataset::SynthDataset::open(
-            spec, split,
-        )?));
-    }
-    let (root, format) = resolve(spec)?;
-    Ok(match format {
-        Format::Folder => Box::new(FolderDataset::open(&root, split)?),
-        Format::Nyu => Box::new(NyuDataset::open(&root, split)?),
-        Format::Kitti => Box::new(KittiDataset::open(&root, split)?),
-    })
-}
-
 /// Parses an image size `HxW` (height first, as in `228x304`): [`Size`]'s `FromStr`.
 ///
 /// # Errors
 /// [`Error::Spec`] naming `height` or `width` when a part is missing, not a number or zero.
 pub fn parse_size(spec: &str) -> Result<Size> {
     spec.parse()
-}
-
-/// A dataset `spec` ([`open`]) with its format and the size of its first frame. Rendered
-/// frames (`synth:`) count as folder data: they come at their own size.
-///
-/// # Errors
-/// As [`open`], and a dataset whose first frame cannot be read.
-pub fn open_with_format(
-    spec: &str,
-    split: Split,
-) -> Result<(std::sync::Arc<dyn Dataset>, Format, Size)> {
-    let format = if crate::synth::dataset::SynthSpec::is_synth(spec) {
-        Format::Folder
-    } else {
-        resolve(spec)?.1
-    };
-    let ds: std::sync::Arc<dyn Dataset> = std::sync::Arc::from(open(spec, split)?);
-    let first = ds.get(0)?;
-    Ok((ds, format, first.rgb.size()))
 }
 
 /// Reads a camera matrix file: the 9 floats of K row-major (whitespace separated, any lines), as in
@@ -431,42 +391,5 @@ mod tests {
             matches!(e, Error::Io { .. }) && e.to_string().contains("none.txt"),
             "{e}"
         );
-    }
-
-    #[test]
-    fn open_rejects_missing_folder_and_unknown_format() {
-        let dir = tempfile::tempdir().unwrap();
-        let missing = dir.path().join("nope");
-        let e = open(missing.to_str().unwrap(), Split::Train).err().unwrap();
-        assert!(
-            matches!(e, Error::Dataset { .. }) && e.to_string().contains("does not exist"),
-            "{e}"
-        );
-        let spec = format!("{}:tfrecord", dir.path().display());
-        let e = open(&spec, Split::Train).err().unwrap().to_string();
-        assert!(e.contains("unknown dataset format `tfrecord`"), "{e}");
-        // An empty folder has no recognisable layout.
-        let e = open(dir.path().to_str().unwrap(), Split::Train)
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(
-            e.contains("unknown dataset format") && e.contains("DIR:folder"),
-            "{e}"
-        );
-        assert_eq!(Format::from_name("nyu"), Some(Format::Nyu));
-        // A colon that is part of an existing folder's name.
-        let odd = dir.path().join("run:1");
-        std::fs::create_dir_all(&odd).unwrap();
-        std::fs::write(odd.join("manifest.json"), "{}").unwrap();
-        assert_eq!(
-            resolve(odd.to_str().unwrap()).unwrap(),
-            (odd.clone(), Format::Folder)
-        );
-        assert_eq!(
-            resolve(&format!("{}:kitti", odd.display())).unwrap(),
-            (odd, Format::Kitti)
-        );
-        assert_eq!(Format::Kitti.name(), "kitti");
     }
 }

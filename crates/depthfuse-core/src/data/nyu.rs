@@ -262,7 +262,7 @@ impl Dataset for NyuDataset {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::open;
+    use crate::open::open;
 
     fn frame(w: usize, h: usize, seed: usize) -> (Rgb, DepthMap) {
         let bytes: Vec<u8> = (0..3 * w * h)
