@@ -2,7 +2,7 @@
 //! TOML file) and one [`TrainJob`]; this process trains alone, as a rank, or launches ranks.
 
 use super::DeviceArgs;
-use crate::model::{Preset, Prior, Variant};
+use crate::model::{Encoder, Preset, Prior, Variant};
 use crate::optim::OptimizerKind;
 use crate::train::launch::{Role, role};
 use crate::train::{StageKind, TrainJob, TrainOverrides, resolve_config};
@@ -72,9 +72,16 @@ pub struct TrainArgs {
     /// shapes); without it any mismatch is an error naming the tensors.
     #[arg(long)]
     allow_partial_init: bool,
-    /// Torchvision ResNet weights (safetensors) for the encoder.
+    /// The context network's encoder [default: the config's, else resnet].
+    #[arg(long, value_enum)]
+    encoder: Option<Encoder>,
+    /// ImageNet weights (safetensors) for the encoder: a torchvision ResNet's, or
+    /// EfficientNet-Lite0's as `make setup` installs them (.venv/pretrained/).
     #[arg(long)]
     pretrained: Option<PathBuf>,
+    /// Keep the encoder as it starts (no gradients, BatchNorm statistics fixed).
+    #[arg(long)]
+    freeze_encoder: bool,
     /// Optimizer.
     #[arg(long, value_enum)]
     optimizer: Option<OptimizerKind>,
@@ -131,6 +138,8 @@ impl TrainArgs {
             train_limit: self.train_limit,
             val_limit: self.val_limit,
             precision: Some(self.run.precision.resolve(device)),
+            encoder: self.encoder,
+            freeze_encoder: self.freeze_encoder,
         };
         let cfg = resolve_config(self.config.as_deref(), &overrides)?;
         let job = TrainJob {

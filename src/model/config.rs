@@ -107,10 +107,34 @@ impl Prior {
     }
 }
 
+/// The context network's encoder.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Encoder {
+    /// A torchvision ResNet of depth `resnet` (the paper).
+    #[default]
+    Resnet,
+    /// EfficientNet-Lite0 ([`super::efficientnet`]), whose ImageNet weights `scripts/setup.sh`
+    /// installs: `resnet` is then unused.
+    EfficientnetLite0,
+}
+
+impl Encoder {
+    /// The config / command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Encoder::Resnet => "resnet",
+            Encoder::EfficientnetLite0 => "efficientnet-lite0",
+        }
+    }
+}
+
 /// Context network settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ContextConfig {
+    /// The encoder (older configs, which have no such field, are ResNets).
+    pub encoder: Encoder,
     /// ResNet depth: 18, 34 or 50 (the figure: 50).
     pub resnet: usize,
     /// Channels after the 1x1 reduction; the 4 ResUpProj halve it each. 0 = half the encoder's.
@@ -202,6 +226,7 @@ pub struct TrainingCamera {
 impl Default for ContextConfig {
     fn default() -> Self {
         ContextConfig {
+            encoder: Encoder::Resnet,
             resnet: 50,
             decoder_channels: 0,
             out_channels: 32,
@@ -276,6 +301,7 @@ impl ModelConfig {
             Preset::Paper => {}
             Preset::Small => {
                 c.context = ContextConfig {
+                    encoder: Encoder::Resnet,
                     resnet: 18,
                     decoder_channels: 128,
                     out_channels: 16,
@@ -298,6 +324,7 @@ impl ModelConfig {
             }
             Preset::Tiny => {
                 c.context = ContextConfig {
+                    encoder: Encoder::Resnet,
                     resnet: 18,
                     decoder_channels: 32,
                     out_channels: 4,
@@ -347,6 +374,15 @@ impl ModelConfig {
                     format!("size {}x{} (HxW) must be 1..=16384 each", c.height, c.width),
                 );
             }
+        }
+        if self.variant == Variant::EarlyMa && self.context.encoder != Encoder::Resnet {
+            return bad(
+                "context.encoder",
+                format!(
+                    "{}: the early-ma network has a ResNet encoder only",
+                    self.context.encoder.name()
+                ),
+            );
         }
         if ![18, 34, 50].contains(&self.context.resnet) {
             return bad(
@@ -425,7 +461,12 @@ impl ModelConfig {
         let mut c = self.context.clone();
         if c.decoder_channels == 0 {
             // Half the encoder's last-stage channels, as Ma et al.
-            c.decoder_channels = if c.resnet == 50 { 1024 } else { 256 };
+            c.decoder_channels = match (c.encoder, c.resnet) {
+                (Encoder::Resnet, 50) => 1024,
+                (Encoder::Resnet, _) => 256,
+                // 320 channels at stride 32.
+                (Encoder::EfficientnetLite0, _) => 160,
+            };
         }
         c
     }

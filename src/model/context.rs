@@ -2,9 +2,11 @@
 //! up-projection blocks (ResUpProj) with three skip connections from the encoder, and a 3x3
 //! conv to the context features, brought to the input resolution.
 
-use super::ContextConfig;
+use super::efficientnet::EfficientNetLite;
 use super::layers::{Conv, ConvBn, cat_channels, in_nhwc};
-use super::resnet::ResNet;
+use super::resnet::{EncoderFeatures, ResNet};
+use super::{ContextConfig, Encoder};
+use std::sync::atomic::{AtomicBool, Ordering};
 use tch::Tensor;
 use tch::nn;
 
@@ -70,10 +72,43 @@ impl ResUpProj {
     }
 }
 
+/// The context network's encoder, either kind.
+#[derive(Debug)]
+enum ContextEncoder {
+    ResNet(ResNet),
+    EfficientNet(EfficientNetLite),
+}
+
+impl ContextEncoder {
+    fn forward_t(&self, x: &Tensor, train: bool) -> EncoderFeatures {
+        match self {
+            ContextEncoder::ResNet(e) => e.forward_t(x, train),
+            ContextEncoder::EfficientNet(e) => e.forward_t(x, train),
+        }
+    }
+
+    fn fold_batch_norm(&mut self) {
+        match self {
+            ContextEncoder::ResNet(e) => e.fold_batch_norm(),
+            ContextEncoder::EfficientNet(e) => e.fold_batch_norm(),
+        }
+    }
+
+    fn stage_channels(&self) -> [i64; 4] {
+        match self {
+            ContextEncoder::ResNet(e) => e.stage_channels,
+            ContextEncoder::EfficientNet(e) => e.stage_channels,
+        }
+    }
+}
+
 /// Encoder + 4 ResUpProj + 3 skips -> context features (N, out_channels, H, W).
 #[derive(Debug)]
 pub struct ContextNet {
-    encoder: ResNet,
+    encoder: ContextEncoder,
+    /// Run the encoder in eval mode without gradients, as training with a frozen encoder asks
+    /// (its BatchNorm statistics then stay the pretrained ones).
+    frozen_encoder: AtomicBool,
     reduce: ConvBn,
     blocks: Vec<ResUpProj>,
     out: Conv,
@@ -82,10 +117,18 @@ pub struct ContextNet {
 }
 
 impl ContextNet {
-    /// Builds it under `p` (`p / "encoder"` holds the torchvision-named ResNet).
+    /// Builds it under `p` (`p / "encoder"` holds the torchvision-named ResNet or the
+    /// `efficientnet_pytorch`-named EfficientNet-Lite).
     pub fn new(p: &nn::Path, cfg: &ContextConfig, c_in: i64) -> Self {
-        let encoder = ResNet::new(&(p / "encoder"), cfg.resnet, c_in);
-        let [c1, c2, c3, c4] = encoder.stage_channels;
+        let encoder = match cfg.encoder {
+            Encoder::Resnet => {
+                ContextEncoder::ResNet(ResNet::new(&(p / "encoder"), cfg.resnet, c_in))
+            }
+            Encoder::EfficientnetLite0 => {
+                ContextEncoder::EfficientNet(EfficientNetLite::lite0(&(p / "encoder"), c_in, false))
+            }
+        };
+        let [c1, c2, c3, c4] = encoder.stage_channels();
         let d0 = cfg.decoder_channels;
         // 1x1 conv + BN to the decoder width (Ma et al. use half the encoder's channels).
         let reduce = ConvBn::new(
@@ -117,6 +160,7 @@ impl ContextNet {
         let out = Conv::new(p / "out", c, cfg.out_channels, 3, 1, true);
         ContextNet {
             encoder,
+            frozen_encoder: AtomicBool::new(false),
             reduce,
             blocks,
             out,
@@ -131,10 +175,19 @@ impl ContextNet {
         self.blocks.iter_mut().for_each(ResUpProj::fold_batch_norm);
     }
 
+    /// Freezes the encoder (see `frozen_encoder`) or lets it train again.
+    pub fn set_encoder_frozen(&self, frozen: bool) {
+        self.frozen_encoder.store(frozen, Ordering::Relaxed);
+    }
+
     /// Context features at the resolution of `x` (N, c_in, H, W).
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         let (_, _, h, w) = x.size4().expect("4-d input");
-        let f = self.encoder.forward_t(x, train);
+        let f = if self.frozen_encoder.load(Ordering::Relaxed) {
+            tch::no_grad(|| self.encoder.forward_t(x, false))
+        } else {
+            self.encoder.forward_t(x, train)
+        };
         let [s1, s2, s3, _] = &f.stages;
         let mut y = self.reduce.forward_t(&f.stages[3], train);
         let targets = [spatial(s3), spatial(s2), spatial(s1), spatial(&f.stem)];

@@ -20,7 +20,7 @@ pub fn count_macs<T>(f: impl FnOnce() -> T) -> (T, u64) {
     (out, macs)
 }
 
-fn add_macs(n: u64) {
+pub(crate) fn add_macs(n: u64) {
     MACS.with(|m| {
         if let Some(v) = m.get() {
             m.set(Some(v + n));

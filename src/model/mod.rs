@@ -9,6 +9,7 @@
 pub mod config;
 pub mod context;
 pub mod depth;
+pub mod efficientnet;
 pub mod fusion;
 pub mod layers;
 pub mod ma;
@@ -116,6 +117,20 @@ impl DepthModel {
             | Net::Rgb { context, .. } => context.fold_batch_norm(),
             Net::EarlyMa { net } => net.fold_batch_norm(),
             Net::Sparse { .. } => {}
+        }
+    }
+
+    /// Freezes the context network's encoder (eval mode, no gradients) or lets it train again.
+    /// Returns false for a network without a context network (`sparse`, `early-ma`).
+    pub fn set_encoder_frozen(&self, frozen: bool) -> bool {
+        match &self.net {
+            Net::TwoBranch { context, .. }
+            | Net::EarlyFu { context, .. }
+            | Net::Rgb { context, .. } => {
+                context.set_encoder_frozen(frozen);
+                true
+            }
+            Net::EarlyMa { .. } | Net::Sparse { .. } => false,
         }
     }
 
@@ -275,7 +290,8 @@ impl DepthModel {
                 1,
             )
         });
-        let image = layers::channels_last(&normalize_rgb(rgb).to_kind(act));
+        let image =
+            layers::channels_last(&normalize_rgb(rgb, self.config.context.encoder).to_kind(act));
         let rgbd = || match &dense {
             Some(x) => layers::cat_channels(&[image.shallow_clone(), x.shallow_clone()]),
             None => layers::cat_channels(&[image.shallow_clone(), d.shallow_clone()]),
@@ -353,7 +369,12 @@ impl DepthModel {
     }
 }
 
-fn normalize_rgb(rgb: &Tensor) -> Tensor {
+/// The input normalisation of `encoder`'s ImageNet training: torchvision's per-channel mean and
+/// std for the ResNet, (x - 127) / 128 for EfficientNet-Lite.
+fn normalize_rgb(rgb: &Tensor, encoder: Encoder) -> Tensor {
+    if encoder == Encoder::EfficientnetLite0 {
+        return (rgb - efficientnet::INPUT_MEAN) / efficientnet::INPUT_STD;
+    }
     let dev = rgb.device();
     let mean = Tensor::from_slice(&IMAGENET_MEAN)
         .to_kind(Kind::Float)
@@ -374,7 +395,7 @@ pub fn parameter_count(vs: &nn::VarStore) -> i64 {
         .sum()
 }
 
-pub use resnet::load_torchvision_encoder;
+pub use resnet::{load_encoder, load_torchvision_encoder};
 
 #[cfg(test)]
 mod tests;

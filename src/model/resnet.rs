@@ -148,22 +148,49 @@ impl ResNet {
 
 /// Loads a torchvision ResNet state_dict (converted to safetensors, names like `conv1.weight`,
 /// `layer1.0.bn1.running_mean`) into the encoder under `prefix` (e.g. `context.encoder`).
-/// `fc.*` and `num_batches_tracked` are skipped; a 3-channel `conv1` fills the RGB part of a
-/// conv1 with more input channels (RGB-D, or RGB + depth + mask + prior), leaving the others as
-/// initialised. Returns the number of tensors set.
+/// See [`load_encoder`].
 ///
 /// # Errors
-/// An unreadable file, a shape mismatch, or a file that sets nothing (wrong names).
+/// As [`load_encoder`].
 pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) -> Result<usize> {
+    load_encoder(vs, path, prefix, super::Encoder::Resnet)
+}
+
+/// Loads an ImageNet state_dict of `encoder`'s kind (converted to safetensors: torchvision names
+/// for the ResNet, `efficientnet_pytorch` names for EfficientNet-Lite) into the encoder under
+/// `prefix` ("": at the root). The classifier (`fc.*`; `_conv_head`, `_bn1`, `_fc` at the top level) and
+/// `num_batches_tracked` are skipped; a 3-channel stem fills the RGB part of a stem with more
+/// input channels (RGB-D, or RGB + depth + mask + prior), leaving the others as initialised.
+/// Returns the number of tensors set.
+///
+/// # Errors
+/// An unreadable file, a shape mismatch, a name the encoder does not have, or a file that sets
+/// nothing (wrong names).
+pub fn load_encoder(
+    vs: &nn::VarStore,
+    path: &Path,
+    prefix: &str,
+    encoder: super::Encoder,
+) -> Result<usize> {
+    let (classifier, stem): (&[&str], &str) = match encoder {
+        super::Encoder::Resnet => (&["fc."], "conv1.weight"),
+        super::Encoder::EfficientnetLite0 => {
+            (&["_fc.", "_conv_head.", "_bn1."], "_conv_stem.weight")
+        }
+    };
     let tensors = Tensor::read_safetensors(path)
         .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
     let vars = vs.variables();
     let mut set = 0;
     for (name, src) in tensors {
-        if name.starts_with("fc.") || name.ends_with("num_batches_tracked") {
+        if classifier.iter().any(|c| name.starts_with(c)) || name.ends_with("num_batches_tracked") {
             continue;
         }
-        let key = format!("{prefix}.{name}");
+        let key = if prefix.is_empty() {
+            name.clone()
+        } else {
+            format!("{prefix}.{name}")
+        };
         let Some(dst) = vars.get(&key) else {
             return Err(Error::Model(format!(
                 "{}: `{name}` has no counterpart `{key}` in the model",
@@ -175,7 +202,7 @@ pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) ->
         tch::no_grad(|| -> Result<()> {
             if ds == ss {
                 dst.copy_(&src.to_kind(dst.kind()));
-            } else if name == "conv1.weight"
+            } else if name == stem
                 && ds.len() == 4
                 && ss.len() == 4
                 && ds[1] > 3
@@ -195,8 +222,9 @@ pub fn load_torchvision_encoder(vs: &nn::VarStore, path: &Path, prefix: &str) ->
     }
     if set == 0 {
         return Err(Error::Model(format!(
-            "{}: no ResNet tensors found",
-            path.display()
+            "{}: no {} tensors found",
+            path.display(),
+            encoder.name()
         )));
     }
     Ok(set)

@@ -2,7 +2,7 @@
 //! and the objective; presets' recipes, and the merge of preset, TOML file and flags.
 
 use crate::error::{Error, Result};
-use crate::model::{ModelConfig, Preset, Prior, Variant};
+use crate::model::{Encoder, ModelConfig, Preset, Prior, Variant};
 use crate::optim::{OptimizerConfig, OptimizerKind};
 use crate::precision::Precision;
 use serde::{Deserialize, Serialize};
@@ -43,6 +43,10 @@ pub struct TrainConfig {
     /// Laplace NLL alone, and `best` is the epoch of the lowest val NLL. None: all train.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub train_only: Option<String>,
+    /// Keep the context network's encoder as it starts (from `--pretrained`, say): its
+    /// variables get no gradient and it runs in eval mode, so its BatchNorm statistics stay too.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub freeze_encoder: bool,
 }
 
 /// The training objective.
@@ -75,6 +79,7 @@ impl Default for TrainConfig {
             loss: Loss::L1,
             keep_epochs: false,
             train_only: None,
+            freeze_encoder: false,
         }
     }
 }
@@ -179,6 +184,10 @@ pub struct TrainOverrides {
     pub val_limit: Option<usize>,
     /// Precision.
     pub precision: Option<Precision>,
+    /// The context network's encoder.
+    pub encoder: Option<Encoder>,
+    /// Keep the encoder frozen ([`TrainConfig::freeze_encoder`]); `false` leaves the file's.
+    pub freeze_encoder: bool,
 }
 
 /// The config of a `train` invocation. Later sources override earlier ones, field by field:
@@ -245,6 +254,8 @@ pub fn resolve_config(file: Option<&Path>, o: &TrainOverrides) -> Result<TrainCo
     set!(cfg.optimizer.kind, o.optimizer);
     set!(cfg.optimizer.lr, o.lr);
     set!(cfg.precision, o.precision);
+    set!(cfg.model.context.encoder, o.encoder);
+    cfg.freeze_encoder |= o.freeze_encoder;
     if o.train_limit.is_some() {
         cfg.train_limit = o.train_limit;
     }

@@ -12,7 +12,7 @@ use crate::checkpoint::{self, Completer};
 use crate::error::{Error, Result};
 use crate::eval::{Predictor, evaluate};
 use crate::loader::{Pipeline, Shard, batches_per_epoch, epoch_batches};
-use crate::model::TrainingCamera;
+use crate::model::{Encoder, TrainingCamera, Variant};
 use crate::optim::Optimizer;
 use crate::ui::progress_bar;
 use depthfuse_core::data::Dataset;
@@ -102,6 +102,9 @@ pub fn fit(
     completer.model.config.camera = Some(training_camera(&data.val)?);
     if let Some(prefix) = &cfg.train_only {
         train_only(&completer, prefix)?;
+    }
+    if cfg.freeze_encoder {
+        freeze_encoder(&completer)?;
     }
     // Frozen parts run in eval mode: their BatchNorm statistics must not move either.
     let train_mode = cfg.train_only.is_none();
@@ -347,6 +350,23 @@ fn end_epoch(
     ))
 }
 
+/// Freezes the context network's encoder ([`TrainConfig::freeze_encoder`]).
+fn freeze_encoder(completer: &Completer) -> Result<()> {
+    let variant = completer.model.config.variant;
+    let frozen_prefix = format!("{}.encoder.", crate::model::prefix::CONTEXT);
+    if !completer.model.set_encoder_frozen(true) {
+        return Err(Error::Config(format!(
+            "freeze_encoder: the {variant} network has no context encoder"
+        )));
+    }
+    for (name, t) in completer.vs.variables() {
+        if name.starts_with(&frozen_prefix) {
+            let _ = t.shallow_clone().set_requires_grad(false);
+        }
+    }
+    Ok(())
+}
+
 /// Freezes every variable of `completer` whose name does not start with `prefix`
 /// ([`TrainConfig::train_only`]).
 fn train_only(completer: &Completer, prefix: &str) -> Result<()> {
@@ -420,7 +440,11 @@ fn start(
                         "--pretrained: the sparse variant has no ResNet encoder".into(),
                     ));
                 };
-                let n = crate::model::load_torchvision_encoder(&completer.vs, path, &prefix)?;
+                let kind = match cfg.model.variant {
+                    Variant::EarlyMa => Encoder::Resnet,
+                    _ => cfg.model.context.encoder,
+                };
+                let n = crate::model::load_encoder(&completer.vs, path, &prefix, kind)?;
                 eprintln!("loaded {n} encoder tensors from {}", path.display());
             }
             for (dir, prefixes) in &init.parts {
