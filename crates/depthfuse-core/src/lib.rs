@@ -2,9 +2,14 @@
 //!
 //! The layout follows the pipeline of Fu et al. (IROS 2020): images and camera geometry
 //! ([`image`]), datasets and their augmentation ([`data`]), the planar LIDAR model ([`lidar`]),
-//! the synthetic scene generator ([`synth`]), the standard metrics ([`metrics`]), the classical
-//! baselines ([`baselines`]), pictures and plots ([`viz`]), and robots' scans and calibration
+//! the synthetic scene generator ([`synth`]), a dataset opened from its spec, on disk or
+//! `synth:` ([`open`]), the standard metrics ([`metrics`]), the classical baselines
+//! ([`baselines`]), pictures and plots ([`viz`]), and robots' scans and calibration
 //! ([`robot`]).
+//!
+//! The modules form a stack, each importing only those below it: error, rng, image, lidar,
+//! data, baselines, metrics, synth, open, robot, uncertainty, viz, report
+//! (`tests/layout_core.rs` checks it, and that no source file is over 1,000 lines).
 #![warn(missing_docs)]
 
 pub mod baselines;

@@ -20,7 +20,8 @@ impl<'a> DepthMapCaster<'a> {
     /// A caster over `depth`.
     ///
     /// # Errors
-    /// [`Error::Invalid`] for intrinsics without finite positive focal lengths.
+    /// [`Error::Invalid`](crate::error::Error::Invalid) for intrinsics without finite positive
+    /// focal lengths.
     pub fn new(depth: &'a DepthMap, intrinsics: &Intrinsics) -> Result<Self> {
         check_intrinsics(intrinsics)?;
         Ok(DepthMapCaster {
@@ -147,7 +148,8 @@ impl RayCaster for DepthMapCaster<'_> {
 /// camera with the occlusion check: the sparse depth image of the `lidar:` sparsifier.
 ///
 /// # Errors
-/// [`Error::Spec`] for an invalid spec, [`Error::Invalid`] for bad intrinsics.
+/// [`Error::Spec`](crate::error::Error::Spec) for an invalid spec,
+/// [`Error::Invalid`](crate::error::Error::Invalid) for bad intrinsics.
 pub fn simulate_from_depth(
     spec: &LidarSpec,
     depth: &DepthMap,

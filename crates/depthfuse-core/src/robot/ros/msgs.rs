@@ -43,7 +43,7 @@ pub struct Header {
     pub frame_id: String,
 }
 
-/// `sensor_msgs/msg/Image` (any encoding; [`Image::to_rgb8`] converts the colour ones).
+/// `sensor_msgs/msg/Image` (any encoding; [`Image::to_rgb`] converts the colour ones).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
     /// Stamp and the camera's optical frame.
