@@ -5,10 +5,10 @@
 //! SPARSE.png is 16-bit, value/256 metres, 0 where the LIDAR saw nothing (the KITTI convention).
 //! Without arguments it completes a synthetic room and prints the error against its ground truth.
 
-use depthfuse::checkpoint::Completer;
 use depthfuse::core::metrics::Metrics;
 use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
 use depthfuse::core::{DepthMap, Rgb};
+use depthfuse::infer::Completer;
 use depthfuse::precision::Precision;
 use depthfuse::tch::Device;
 use std::path::Path;

@@ -1,5 +1,5 @@
 //! The experiment behind the full-resolution residual refinement of scale-aware inference
-//! (`depthfuse::scale::refine_residuals`): a shipped model runs synthetic frames at its training
+//! (`depthfuse::infer::scale::refine_residuals`): a shipped model runs synthetic frames at its training
 //! scale, its depth comes back through the guided filter, and then the residuals at the
 //! measured points (measured minus completed) are spread around each point with a Gaussian of
 //! width `k` network pixels and added, shrunk towards 0 by a prior weight `g0` where few points
@@ -16,7 +16,7 @@ mod common;
 use depthfuse::convert::{depth_tensor, tensor_to_depth};
 use depthfuse::core::data::Sparsifier;
 use depthfuse::core::metrics::Metrics;
-use depthfuse::scale;
+use depthfuse::infer::scale;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = common::Tuning::from_args()?;

@@ -6,11 +6,11 @@
 //!     cargo run --release --example robot_picture -- out.mcap docs/img/robot_bag.png
 
 use anyhow::{Context, Result, bail};
-use depthfuse::complete::bag_topics;
 use depthfuse::core::robot::bag::read_topic;
 use depthfuse::core::robot::ros::{self, MsgType};
 use depthfuse::core::viz::{Colormap, Tile, depth_range, overlay_points, write_panel};
 use depthfuse::core::{DepthMap, Rgb};
+use depthfuse::infer::batch::bag_topics;
 use std::path::Path;
 
 fn images(bag: &Path, topic: &str) -> Result<Vec<ros::Image>> {

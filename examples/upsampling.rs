@@ -1,4 +1,4 @@
-//! The experiment behind scale-aware inference's upsampling (`depthfuse::scale`): a shipped
+//! The experiment behind scale-aware inference's upsampling (`depthfuse::infer::scale`): a shipped
 //! model runs synthetic frames at its training scale, and its depth comes back to full size by
 //! bilinear interpolation or by the guided filter at several radii and regularisations; mean
 //! RMSE over the frames, at the planar LIDAR and at 200 uniform points.
@@ -13,7 +13,7 @@ mod common;
 use depthfuse::convert::tensor_to_depth;
 use depthfuse::core::data::Sparsifier;
 use depthfuse::core::metrics::Metrics;
-use depthfuse::scale;
+use depthfuse::infer::scale;
 use depthfuse::tch::Tensor;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -2,13 +2,14 @@
 //! the data loader with the NYU train transform, the scene generator and the endless synthetic
 //! loader, and one camera frame completed end to end.
 
-use crate::checkpoint::Completer;
-use crate::error::Result;
-use crate::loader::Pipeline;
-use crate::model::{ModelConfig, Preset, Variant, parameter_count};
-use crate::optim::{Optimizer, OptimizerConfig};
-use crate::precision::Precision;
-use crate::train::masked_l1;
+use depthfuse::error::Result;
+use depthfuse::infer::Completer;
+use depthfuse::loader::Pipeline;
+use depthfuse::model::checkpoint::Network;
+use depthfuse::model::{ModelConfig, Preset, Variant, parameter_count};
+use depthfuse::optim::{Optimizer, OptimizerConfig};
+use depthfuse::precision::Precision;
+use depthfuse::train::masked_l1;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
 use depthfuse_core::data::transform::{CropAnchor, TransformConfig};
@@ -63,16 +64,16 @@ fn profile_row(dir: Option<&Path>, label: &str, mut f: impl FnMut()) -> Result<(
     // Written beside its final name, then renamed: a stopped run leaves no half trace.
     let partial = dir.join(format!("{label}.trace.json.tmp"));
     let t = Instant::now();
-    let ((), events) = crate::profile::profile(Some(&partial), || {
+    let ((), events) = depthfuse::profile::profile(Some(&partial), || {
         for _ in 0..REPS {
             f();
         }
     })?;
     let total = t.elapsed().as_nanos() as u64;
     std::fs::rename(&partial, &trace).map_err(|e| {
-        crate::Error::Invalid(format!("the profiler's trace {}: {e}", partial.display()))
+        depthfuse::Error::Invalid(format!("the profiler's trace {}: {e}", partial.display()))
     })?;
-    let by_shape = crate::profile::self_times(&events, true);
+    let by_shape = depthfuse::profile::self_times(&events, true);
     let mut csv = String::from("operator,input_shapes,calls_per_step,self_ms_per_step\n");
     for r in &by_shape {
         csv.push_str(&format!(
@@ -90,7 +91,12 @@ fn profile_row(dir: Option<&Path>, label: &str, mut f: impl FnMut()) -> Result<(
         total as f64 / 1e6 / REPS as f64,
         trace.display(),
         csv_path.display(),
-        crate::profile::table(&crate::profile::self_times(&events, false), total, REPS, 12)
+        depthfuse::profile::table(
+            &depthfuse::profile::self_times(&events, false),
+            total,
+            REPS,
+            12
+        )
     );
     Ok(())
 }
@@ -130,8 +136,7 @@ pub fn train_step_seconds(
     profile: Option<&Path>,
 ) -> Result<f64> {
     tch::manual_seed(0);
-    let c =
-        Completer::new(&ModelConfig::preset(preset, variant), device)?.with_precision(precision);
+    let c = Network::new(&ModelConfig::preset(preset, variant), device)?.with_precision(precision);
     let mut opt = Optimizer::new(&c.vs, OptimizerConfig::default());
     let rgb = Tensor::rand([batch, 3, h, w], (Kind::Float, device));
     let gt = Tensor::rand([batch, 1, h, w], (Kind::Float, device)) * 5.0 + 0.5;
@@ -152,7 +157,7 @@ pub fn train_step_seconds(
 /// Milliseconds per batch-1 forward pass in eval mode (profiled into `profile` under `label`
 /// when set).
 fn forward_ms(
-    c: &mut Completer,
+    c: &mut Network,
     h: i64,
     w: i64,
     device: Device,
@@ -164,7 +169,7 @@ fn forward_ms(
     let rgb = Tensor::rand([1, 3, h, w], (Kind::Float, device));
     let sparse = Tensor::rand([1, 1, h, w], (Kind::Float, device)) * 5.0;
     let forward = || {
-        let _ = crate::precision::inference_mode(|| c.forward(&rgb, &sparse, false));
+        let _ = depthfuse::precision::inference_mode(|| c.forward(&rgb, &sparse, false));
     };
     let ms = 1e3 * time_it(2, 7, forward);
     profile_row(profile, label, forward)?;
@@ -206,7 +211,7 @@ pub fn run(
     println!(
         "device: {device:?}, libtorch threads: {}, CPU bf16 units: {}",
         tch::get_num_threads(),
-        if crate::precision::cpu_has_bf16() {
+        if depthfuse::precision::cpu_has_bf16() {
             "yes"
         } else {
             "no"
@@ -225,7 +230,7 @@ pub fn run(
                 if !sizes.iter().any(|&s| filter.keeps(variant, preset, s)) {
                     continue;
                 }
-                let mut c = Completer::new(&ModelConfig::preset(preset, variant), device)?;
+                let mut c = Network::new(&ModelConfig::preset(preset, variant), device)?;
                 for &(h, w) in sizes {
                     if !filter.keeps(variant, preset, (h, w)) {
                         continue;
@@ -288,7 +293,7 @@ pub fn run(
     if all || target == Target::Loader {
         let dir = tempfile_dir()?;
         let n = 48;
-        crate::ui::synthesise(
+        depthfuse::ui::synthesise(
             &SynthConfig::new(SceneKind::Indoor, 640, 480, 3),
             n,
             &dir,
@@ -390,23 +395,20 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
         sparse.write_png16(&sparse_path)?;
         // As `complete` without --uncertainty: the depth alone.
         let mut c = Completer::open(name, device)?.with_std(false);
-        let camera = c.model.config.camera;
-        let at = crate::scale::network_size(
-            c.scale,
-            camera.as_ref(),
+        let at = c.network_size(
             depthfuse_core::Size::new(height, width),
             Some(&frame.intrinsics),
         );
         let (mut whole, mut inner) = (Vec::new(), Vec::new());
         for &p in precisions {
-            c.precision = p;
+            c = c.with_precision(p);
             let mut failed = None;
             whole.push(
                 time_it(2, 7, || {
                     let run = || -> Result<()> {
                         let rgb = depthfuse_core::Rgb::read_png(&rgb_path)?;
                         let sparse = depthfuse_core::DepthMap::read_png16(&sparse_path)?;
-                        let f = crate::checkpoint::FrameRef {
+                        let f = depthfuse::infer::FrameRef {
                             rgb: &rgb,
                             sparse: &sparse,
                             intrinsics: Some(&frame.intrinsics),
@@ -422,7 +424,7 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
             if let Some(e) = failed {
                 return Err(e.into());
             }
-            let f = crate::checkpoint::FrameRef {
+            let f = depthfuse::infer::FrameRef {
                 rgb: &frame.rgb,
                 sparse: &sparse,
                 intrinsics: Some(&frame.intrinsics),
@@ -452,7 +454,7 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
 /// pipeline of reading (decode, pair, project), the network (with its standard deviation) and
 /// writing, at 640x480 with the shipped indoor model.
 fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Result<()> {
-    use crate::complete::{Frames, complete_many};
+    use depthfuse::infer::batch::{Frames, complete_many};
     const FRAMES: usize = 60;
     let input = dir.join("room.mcap");
     let cfg = SynthConfig::new(SceneKind::Indoor, 640, 480, 3);
@@ -465,7 +467,7 @@ fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Re
     let mut fps = Vec::new();
     for &p in precisions {
         let summary = complete_many(
-            &crate::predictor::PredictorSource::Checkpoint("indoor".into()),
+            &depthfuse::infer::predictor::PredictorSource::Checkpoint("indoor".into()),
             &Frames::Bag {
                 path: input.clone(),
                 options: Default::default(),
@@ -475,7 +477,7 @@ fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Re
             4,
             device,
             p,
-            crate::scale::ScaleRule::Auto,
+            depthfuse::infer::scale::ScaleRule::Auto,
             None,
             false,
         )?;

@@ -1,20 +1,20 @@
 //! `depthfuse demo`, the embedded default: synthesise fresh indoor scenes with a planar LIDAR
 //! (from a seed no shipped model was trained on), evaluate the shipped `indoor` model
-//! (`models/indoor`, see [`crate::models`]) with the classical baselines (nearest fill,
+//! (`models/indoor`, see [`depthfuse::infer::registry`]) with the classical baselines (nearest fill,
 //! IP-Basic) at the LIDAR, at 200 uniform points and across LIDAR densities, and write
 //! `report.html`, `summary.json` and pictures; then the same for fresh streets with the shipped
 //! `outdoor` model when it is there. With `--train` it instead trains a small
 //! inductive model and Ma et al.'s early fusion from scratch on the synthesised frames first.
 //! No download; minutes on a 2-core CPU.
 
-use crate::checkpoint::Completer;
-use crate::error::Result;
-use crate::eval::{EvalJob, PredictorSource, results_table};
-use crate::eval::{EvalResult, Predictor};
-use crate::loader::Pipeline;
-use crate::model::{Preset, Variant};
-use crate::precision::Precision;
-use crate::train::{TrainConfig, TrainJob};
+use depthfuse::error::Result;
+use depthfuse::eval::{EvalJob, PredictorSource, results_table};
+use depthfuse::eval::{EvalResult, Predictor};
+use depthfuse::infer::Completer;
+use depthfuse::loader::Pipeline;
+use depthfuse::model::{Preset, Variant};
+use depthfuse::precision::Precision;
+use depthfuse::train::{TrainConfig, TrainJob};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
@@ -103,8 +103,8 @@ pub fn run(
     std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
     // Fail before any work when the shipped model is missing.
     let shipped = match networks {
-        Networks::Shipped => Some(crate::models::require("indoor").map_err(|e| {
-            crate::error::Error::Model(format!(
+        Networks::Shipped => Some(depthfuse::infer::registry::require("indoor").map_err(|e| {
+            depthfuse::error::Error::Model(format!(
                 "{e}; `depthfuse demo --train` trains the networks from scratch instead"
             ))
         })?),
@@ -126,7 +126,7 @@ pub fn run(
         data_dir.display()
     );
     let _ = std::fs::remove_dir_all(&data_dir);
-    let manifest = crate::ui::synthesise(&synth, plan.frames, &data_dir, true)?;
+    let manifest = depthfuse::ui::synthesise(&synth, plan.frames, &data_dir, true)?;
     let data_spec = format!("{}:folder", data_dir.display());
 
     // 2. The networks: the shipped model, or the paper's network and the early-fusion
@@ -198,7 +198,7 @@ pub fn run(
             )
         })
         .collect();
-    crate::eval::plot_density(
+    depthfuse::eval::plot_density(
         &out.join("density.png"),
         "RMSE against LIDAR density (angular resolution)",
         "LIDAR points per image",
@@ -223,7 +223,7 @@ pub fn run(
     )?;
 
     // 5. Streets with the shipped outdoor model, when it is there.
-    let outdoor = match (&shipped, crate::models::find("outdoor")) {
+    let outdoor = match (&shipped, depthfuse::infer::registry::find("outdoor")) {
         (Some(_), Some(dir)) => Some(outdoor_part(out, &plan, &dir, device, precision)?),
         _ => None,
     };
@@ -342,7 +342,7 @@ fn uncertainty_sections(name: &str, results: &[EvalResult]) -> Vec<Section> {
     }];
     for r in &scored {
         let (sparsification, reliability) =
-            crate::eval::uncertainty_plot_names(&r.sparsifier, results.len() > 1);
+            depthfuse::eval::uncertainty_plot_names(&r.sparsifier, results.len() > 1);
         sections.push(Section::Image {
             heading: format!("{name}: sparsification curve, {}", r.sparsifier),
             path: format!("eval/{name}/{sparsification}"),
@@ -376,7 +376,7 @@ fn outdoor_part(
         model.display()
     );
     let _ = std::fs::remove_dir_all(&data_dir);
-    let manifest = crate::ui::synthesise(&synth, frames, &data_dir, true)?;
+    let manifest = depthfuse::ui::synthesise(&synth, frames, &data_dir, true)?;
     let data_spec = format!("{}:folder", data_dir.display());
     let mut planar = BTreeMap::new();
     let mut uniform = BTreeMap::new();
@@ -547,7 +547,7 @@ pub fn examples_panel(
         grid.push(row);
     }
     if grid.is_empty() {
-        return Err(crate::error::Error::Invalid(format!(
+        return Err(depthfuse::error::Error::Invalid(format!(
             "{data_spec}: the val split is empty"
         )));
     }

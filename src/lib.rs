@@ -1,13 +1,20 @@
 //! depthfuse: dense depth from a planar LIDAR and one camera, after Fu, Dong, Mertz and Dolan,
 //! "Depth Completion via Inductive Fusion of Planar LIDAR and Monocular Camera" (IROS 2020).
 //!
-//! This crate holds what runs on libtorch (through tch): the networks ([`model`]), checkpoints
-//! and the [`Completer`] ([`checkpoint`]), the shipped models ([`models`]), training
-//! ([`train`]), evaluation ([`eval`]), completion of frames and batches ([`complete`]), numeric
-//! precision ([`precision`]) and the commands ([`cmd`], over [`demo`], [`reproduce`] and
-//! [`bench`](mod@bench)). Everything else (datasets, sparsifiers, the planar LIDAR,
-//! the scene generator, metrics, classical baselines, pictures) is in [`depthfuse_core`],
-//! re-exported as [`core`].
+//! This crate holds what runs on libtorch (through tch), in layers, each using only those above
+//! it in this list:
+//! - utilities: [`error`], [`precision`], [`device`], [`convert`] (images to tensors), [`ui`]
+//!   (progress), [`profile`], [`optim`], [`loader`] (batches from datasets);
+//! - [`model`]: the networks, their configurations and checkpoint folders
+//!   ([`model::checkpoint::Network`]);
+//! - [`infer`]: running a trained model, [`Completer`] (the shipped models, scale-aware
+//!   inference, frames, batches, sequences and bags);
+//! - [`eval`]: metrics over datasets, calibration of the uncertainty;
+//! - [`train`]: training (which validates through [`eval`]).
+//!
+//! The `depthfuse` binary's commands sit on top. Everything that needs no libtorch (datasets,
+//! sparsifiers, the planar LIDAR, the scene generator, metrics, classical baselines, ROS 2 bags,
+//! pictures) is in [`depthfuse_core`], re-exported as [`core`].
 //!
 //! Completing one frame with the shipped indoor model (`examples/complete.rs` does the same
 //! with files):
@@ -35,30 +42,22 @@
 //! # }
 //! ```
 
-pub mod bench;
-pub mod checkpoint;
-pub mod cmd;
-pub mod complete;
 pub mod convert;
-pub mod demo;
 pub mod device;
 pub mod error;
 pub mod eval;
 #[cfg(feature = "fuzz")]
 pub mod fuzz;
+pub mod infer;
 pub mod loader;
 pub mod model;
-pub mod models;
 pub mod optim;
 pub mod precision;
-pub mod predictor;
 pub mod profile;
-pub mod reproduce;
-pub mod scale;
 pub mod train;
 pub mod ui;
 
-pub use checkpoint::Completer;
 pub use depthfuse_core as core;
 pub use error::{Error, Result};
+pub use infer::{Completer, Completion, FrameRef};
 pub use tch;

@@ -1,8 +1,14 @@
 //! The depthfuse command line: parsing and dispatch. Each command's flags and what it does with
-//! them live in its module under `depthfuse::cmd`; every error reaches the user as one message.
+//! them live in its module under `cmd`; every error reaches the user as one message. The
+//! commands are the binary's, over the library (`depthfuse`); `demo`, `bench` and `reproduce`
+//! are the work behind the commands of those names.
+
+mod bench;
+mod cmd;
+mod demo;
+mod reproduce;
 
 use clap::{Parser, Subcommand};
-use depthfuse::cmd;
 
 #[derive(Parser)]
 #[command(

@@ -23,12 +23,12 @@
 //! Every step is skipped when its output exists, and an interrupted training resumes from its
 //! `last` checkpoint, so running the same command again continues where it stopped.
 
-use crate::error::Result;
-use crate::eval::EvalResult;
-use crate::eval::{EvalJob, PredictorSource};
-use crate::model::{Preset, Prior, Variant};
-use crate::precision::Precision;
-use crate::train::{StageKind, TrainConfig, TrainJob, TrainSummary};
+use depthfuse::error::Result;
+use depthfuse::eval::EvalResult;
+use depthfuse::eval::{EvalJob, PredictorSource};
+use depthfuse::model::{Preset, Prior, Variant};
+use depthfuse::precision::Precision;
+use depthfuse::train::{StageKind, TrainConfig, TrainJob, TrainSummary};
 use depthfuse_core::Size;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::folder::Manifest;
@@ -301,7 +301,7 @@ fn run_kind(
                 plan.frames
             );
             let _ = std::fs::remove_dir_all(&data_dir);
-            crate::ui::synthesise(&synth, plan.frames, &data_dir, true)?
+            depthfuse::ui::synthesise(&synth, plan.frames, &data_dir, true)?
         }
     };
     let data_spec = format!("{}:folder", data_dir.display());
@@ -397,7 +397,7 @@ fn train_method(
     let mut job = TrainJob::new(data_spec, Sparsifier::Mix { lo: 50, hi: 500 }, run, device);
     job.resume = run
         .join("last")
-        .join(crate::checkpoint::WEIGHTS_FILE)
+        .join(depthfuse::model::checkpoint::WEIGHTS_FILE)
         .is_file();
     if let Training::Fusion = m.training {
         job.stage = Some(StageKind::Fusion);
@@ -616,7 +616,7 @@ fn density_plot(dir: &Path, r: &KindResults) -> Result<()> {
             (m.method.clone(), pts)
         })
         .collect();
-    crate::eval::plot_density(
+    depthfuse::eval::plot_density(
         &dir.join("density.png"),
         &format!("{}: RMSE against uniform sample density", r.kind),
         "depth points per image",

@@ -2,9 +2,9 @@
 //! Foxglove's Python `mcap-ros2-support` (scripts/bag_tool.py, in the venv `make setup` builds)
 //! are read by `depthfuse complete --bag`, and its output bag is read back by the same library.
 
-use depthfuse::checkpoint::{Completer, FrameRef};
 use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
 use depthfuse::core::{DepthMap, Intrinsics, Rgb};
+use depthfuse::infer::{Completer, FrameRef};
 use std::path::Path;
 use std::process::{Command, Output};
 

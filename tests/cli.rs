@@ -1101,7 +1101,7 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
             in_write += 1;
         }
         // What a resume would take is a whole checkpoint: never the folder being written.
-        if let Some(ck) = depthfuse::checkpoint::resumable(&killed.join("last")) {
+        if let Some(ck) = depthfuse::model::checkpoint::resumable(&killed.join("last")) {
             assert!(
                 !ck.ends_with("last.tmp"),
                 "kill {kill}: took {}",
@@ -1447,7 +1447,7 @@ fn a_killed_rank_stops_the_group_naming_it_and_the_run_resumes() {
         t0.elapsed()
     );
     // The checkpoint is whole, and the group resumes from it.
-    let ck = depthfuse::checkpoint::resumable(&d.join("run/last")).expect("a checkpoint");
+    let ck = depthfuse::model::checkpoint::resumable(&d.join("run/last")).expect("a checkpoint");
     depthfuse::Completer::load(&ck, depthfuse::tch::Device::Cpu).unwrap();
     let resume = train_args(
         &DEPTH,

@@ -197,7 +197,7 @@ fn tiny_checkpoint(dir: &Path) -> Completer {
     let sparse = (Tensor::rand([2, 1, 12, 16], (Kind::Float, Device::Cpu)) * 4.0).relu();
     let loss = depthfuse::train::masked_l1(&c.forward(&rgb, &sparse, true), &(&sparse + 1.0));
     opt.backward_step(&loss, 1e-3);
-    depthfuse::checkpoint::save_training(
+    depthfuse::model::checkpoint::save_training(
         dir,
         &c,
         Some(&opt),

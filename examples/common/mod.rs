@@ -1,13 +1,13 @@
 //! What the upsampling experiments (`upsampling.rs`, `refine.rs`) share: their arguments, the
 //! shipped model, and one synthetic frame run at the model's training scale.
 
-use depthfuse::checkpoint::Completer;
 use depthfuse::convert::{depth_tensor, rgb_tensor};
 use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
 use depthfuse::core::{DepthMap, Sample, Size};
 use depthfuse::core::{data::Sparsifier, rng::Rng};
+use depthfuse::infer::Completer;
+use depthfuse::infer::scale::{self, ScaleRule};
 use depthfuse::precision::{Precision, inference_mode};
-use depthfuse::scale::{self, ScaleRule};
 use depthfuse::tch::{Device, Tensor};
 
 type Result<T> = std::result::Result<T, Box<dyn std::error::Error>>;

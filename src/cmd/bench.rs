@@ -2,10 +2,10 @@
 
 use super::DeviceArg;
 use crate::bench::{self, Filter, Target};
-use crate::model::{Preset, Variant};
-use crate::precision::PrecisionSpec;
 use anyhow::Context;
 use clap::Args;
+use depthfuse::model::{Preset, Variant};
+use depthfuse::precision::PrecisionSpec;
 use depthfuse_core::Size;
 use std::path::PathBuf;
 

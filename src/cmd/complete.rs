@@ -1,13 +1,15 @@
 //! `depthfuse complete`: one frame (RGB + sparse PNG16 -> dense PNG16), or a batch: a dataset,
-//! a list of pairs, a recorded sequence or a ROS 2 bag ([`crate::complete`]).
+//! a list of pairs, a recorded sequence or a ROS 2 bag ([`depthfuse::infer::batch`]).
 
 use super::DeviceArgs;
-use crate::complete::{Frames, UncertaintyOutputs, complete_many, complete_one, summary_path};
-use crate::precision::Precision;
-use crate::predictor::PredictorSource;
-use crate::scale::ScaleRule;
 use anyhow::bail;
 use clap::Args;
+use depthfuse::infer::batch::{
+    Frames, UncertaintyOutputs, complete_many, complete_one, summary_path,
+};
+use depthfuse::infer::predictor::PredictorSource;
+use depthfuse::infer::scale::ScaleRule;
+use depthfuse::precision::Precision;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::{Sparsifier, Split};
 use depthfuse_core::robot::bag::{BagOptions, TopicRequest};

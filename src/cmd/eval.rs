@@ -2,9 +2,9 @@
 //! more sparsifiers ([`EvalJob`]); prints the table and writes the result files.
 
 use super::DeviceArgs;
-use crate::eval::{EvalJob, PredictorSource, results_table};
-use crate::scale::ScaleRule;
 use clap::Args;
+use depthfuse::eval::{EvalJob, PredictorSource, results_table};
+use depthfuse::infer::scale::ScaleRule;
 use depthfuse_core::Size;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::{Sparsifier, SparsifierList};

@@ -27,12 +27,12 @@ impl ExportArgs {
         let from: Vec<PathBuf> = self
             .checkpoint
             .iter()
-            .map(|c| crate::models::resolve_checkpoint(c))
+            .map(|c| depthfuse::infer::registry::resolve_checkpoint(c))
             .collect::<Result<_, _>>()?;
         if let [one] = from.as_slice()
             && self.weights.is_empty()
         {
-            let bytes = crate::models::export_half(one, &self.out)?;
+            let bytes = depthfuse::infer::registry::export_half(one, &self.out)?;
             println!(
                 "{} -> {} (fp16 weights, {:.1} MB)",
                 one.display(),
@@ -41,14 +41,14 @@ impl ExportArgs {
             );
             return Ok(());
         }
-        let bytes = crate::models::export_average(&from, &self.weights, &self.out)?;
+        let bytes = depthfuse::infer::registry::export_average(&from, &self.weights, &self.out)?;
         let names: Vec<String> = from.iter().map(|p| p.display().to_string()).collect();
         println!(
             "mean of {} -> {} (fp16 weights, {:.1} MB; sources in {}; no calibration: run `depthfuse calibrate --checkpoint {}`)",
             names.join(" + "),
             self.out.display(),
             bytes as f64 / 1e6,
-            crate::models::AVERAGE_FILE,
+            depthfuse::infer::registry::AVERAGE_FILE,
             self.out.display()
         );
         Ok(())

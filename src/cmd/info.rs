@@ -1,9 +1,9 @@
 //! `depthfuse info`: a network's parameter count and forward FLOPs at a size.
 
-use crate::checkpoint::Completer;
-use crate::error::Result;
-use crate::model::{ModelConfig, Preset, Variant, parameter_count};
 use clap::Args;
+use depthfuse::error::Result;
+use depthfuse::model::checkpoint::Network;
+use depthfuse::model::{ModelConfig, Preset, Variant, parameter_count};
 use depthfuse_core::Size;
 use tch::Device;
 
@@ -32,7 +32,7 @@ impl InfoArgs {
 /// Parameter count and forward FLOPs of a network at `size`.
 pub fn model_info(variant: Variant, preset: Preset, size: Size) -> Result<String> {
     let cfg = ModelConfig::preset(preset, variant);
-    let c = Completer::new(&cfg, Device::Cpu)?;
+    let c = Network::new(&cfg, Device::Cpu)?;
     let (h, w) = (size.height, size.width);
     let macs = c.model.forward_macs(h as i64, w as i64, Device::Cpu);
     Ok(format!(

@@ -6,7 +6,7 @@
 //! `ValueEnum` (variants, presets, stages, precision), anything with structure through the
 //! type's `FromStr` (sizes, sparsifiers, scale rules, baselines, scene kinds, splits, LIDAR
 //! specs), and the
-//! device through [`parse_device`](crate::device::parse_device). Flag groups that several
+//! device through [`parse_device`](depthfuse::device::parse_device). Flag groups that several
 //! commands share are flattened from here ([`DeviceArgs`]).
 
 pub mod bench;
@@ -21,9 +21,9 @@ pub mod reproduce;
 pub mod synth;
 pub mod train;
 
-use crate::device::parse_device;
-use crate::precision::{Precision, PrecisionSpec};
 use clap::Args;
+use depthfuse::device::parse_device;
+use depthfuse::precision::{Precision, PrecisionSpec};
 use tch::Device;
 
 /// `--device`: cpu, cuda or cuda:N.

@@ -1,9 +1,9 @@
 //! `depthfuse synth`: a synthetic dataset in the folder format, its statistics (`--stats`), a
 //! robot's recording (`--sequence`) or a ROS 2 bag (`--bag`).
 
-use crate::error::Result;
-use crate::ui::progress_bar;
 use clap::Args;
+use depthfuse::error::Result;
+use depthfuse::ui::progress_bar;
 use depthfuse_core::DepthMap;
 use depthfuse_core::Size;
 use depthfuse_core::synth::{SceneKind, SynthConfig, parse_range};
@@ -113,7 +113,7 @@ impl SynthArgs {
             println!("{}", stats(&cfg, self.count, &self.out)?);
             return Ok(());
         }
-        let manifest = crate::ui::synthesise(&cfg, self.count, &self.out, true)?;
+        let manifest = depthfuse::ui::synthesise(&cfg, self.count, &self.out, true)?;
         if let Some(p) = &self.preview {
             preview(&cfg, 3, p)?;
             println!("preview: {}", p.display());

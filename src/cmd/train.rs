@@ -2,11 +2,11 @@
 //! TOML file) and one [`TrainJob`]; this process trains alone, as a rank, or launches ranks.
 
 use super::DeviceArgs;
-use crate::model::{Encoder, Preset, Prior, Variant};
-use crate::optim::OptimizerKind;
-use crate::train::launch::{Role, role};
-use crate::train::{StageKind, TrainJob, TrainOverrides, resolve_config};
 use clap::Args;
+use depthfuse::model::{Encoder, Preset, Prior, Variant};
+use depthfuse::optim::OptimizerKind;
+use depthfuse::train::launch::{Role, role};
+use depthfuse::train::{StageKind, TrainJob, TrainOverrides, resolve_config};
 use depthfuse_core::Size;
 use depthfuse_core::data::Sparsifier;
 use std::path::PathBuf;

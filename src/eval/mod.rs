@@ -3,11 +3,13 @@
 //! `metrics.json`, `per_image.csv` and, for several sparsifiers, the density sweep
 //! (`density.csv`, `density.json`, `density.png`).
 
+pub mod calibrate;
+
 use crate::error::{Error, Result};
+pub use crate::infer::predictor::{Predictor, PredictorSource};
+use crate::infer::scale::ScaleRule;
 use crate::loader::Pipeline;
 use crate::precision::Precision;
-pub use crate::predictor::{Predictor, PredictorSource};
-use crate::scale::ScaleRule;
 use crate::ui::progress_bar;
 use depthfuse_core::Size;
 use depthfuse_core::data::transform::TransformConfig;
@@ -127,7 +129,7 @@ pub struct EvalJob {
     pub device: Device,
     /// Its arithmetic.
     pub precision: Precision,
-    /// The scale frames run at ([`crate::scale`]).
+    /// The scale frames run at ([`crate::infer::scale`]).
     pub scale: ScaleRule,
     /// Show progress bars.
     pub progress: bool,
@@ -256,7 +258,7 @@ pub fn evaluate(
     let indices: Vec<usize> = (0..n).collect();
     let mut per_image = Vec::with_capacity(n);
     let calibration: Option<&CalibrationSet> = match predictor {
-        Predictor::Network(c) => c.model.config.calibration.as_ref(),
+        Predictor::Network(c) => c.config().calibration.as_ref(),
         Predictor::Classical(_) => None,
     };
     let network_cal = match predictor {

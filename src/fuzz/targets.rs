@@ -2,8 +2,8 @@
 //! writers (and by hand where the writers cannot make the odd case) and a check of what it read.
 
 use super::{Input, Target, Verdict};
-use crate::checkpoint::Completer;
 use crate::error::Result;
+use crate::model::checkpoint::Network;
 use crate::model::{ModelConfig, Preset, Variant};
 use crate::optim::{Optimizer, OptimizerConfig, OptimizerKind};
 use crate::train::{TrainConfig, TrainOverrides, TrainState};
@@ -985,12 +985,12 @@ fn config_seeds() -> Vec<Input> {
 
 /// Reads `config.json` as a checkpoint's config and builds the network it describes.
 fn check_model_config(dir: &Path) -> Check {
-    match Completer::read_config(dir) {
+    match Network::read_config(dir) {
         Ok(cfg) => {
             cfg.validate()
                 .map_err(|e| format!("accepted an invalid config: {e}"))?;
             // Building allocates every weight: accepted configs must stay within bounds.
-            match Completer::new(&cfg, Device::Cpu) {
+            match Network::new(&cfg, Device::Cpu) {
                 Ok(_) => Ok(Verdict::Accepted),
                 Err(e) => Err(format!("a validated config does not build: {e}")),
             }
@@ -1003,7 +1003,7 @@ fn check_model_config(dir: &Path) -> Check {
 fn checkpoint_seed(dir: &Path) -> Result<Input> {
     tch::manual_seed(0);
     let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
-    let c = Completer::new(&cfg, Device::Cpu)?;
+    let c = Network::new(&cfg, Device::Cpu)?;
     let mut opt = Optimizer::new(&c.vs, adam());
     // Two frames: BatchNorm over the 1x1 deepest features of one frame has no variance.
     let cfg_frames = SynthConfig::new(SceneKind::Indoor, 16, 12, 1);
@@ -1023,7 +1023,7 @@ fn checkpoint_seed(dir: &Path) -> Result<Input> {
         batch_in_epoch: 1,
         ..TrainState::default()
     };
-    crate::checkpoint::save_training(dir, &c, Some(&opt), &state)?;
+    crate::model::checkpoint::save_training(dir, &c, Some(&opt), &state)?;
     read_tree(dir)
 }
 
@@ -1036,15 +1036,15 @@ fn adam() -> OptimizerConfig {
 
 /// Loads the checkpoint as `--resume` does and completes a frame with it.
 fn check_checkpoint(dir: &Path) -> Check {
-    let c = match Completer::load(dir, Device::Cpu) {
+    let c = match Network::load(dir, Device::Cpu) {
         Ok(c) => c,
         Err(e) => return rejected(e, dir),
     };
     let mut opt = Optimizer::new(&c.vs, adam());
-    if let Err(e) = opt.load(&dir.join(crate::checkpoint::OPTIMIZER_FILE)) {
+    if let Err(e) = opt.load(&dir.join(crate::model::checkpoint::OPTIMIZER_FILE)) {
         return rejected(e, dir);
     }
-    let state_path = dir.join(crate::checkpoint::STATE_FILE);
+    let state_path = dir.join(crate::model::checkpoint::STATE_FILE);
     let text = std::fs::read(&state_path).unwrap_or_default();
     if let Err(e) = serde_json::from_slice::<TrainState>(&text) {
         return Ok(Verdict::Rejected(format!("{}: {e}", state_path.display())));

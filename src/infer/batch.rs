@@ -8,11 +8,11 @@
 //! A batch runs as a pipeline of three threads: one reads and decodes frames (and projects scans)
 //! ahead, one runs the network on batches, one encodes and writes the outputs.
 
-use crate::checkpoint::{Completion, FrameRef};
 use crate::error::{Error, Result};
+use crate::infer::predictor::{Loaded, Predictor, PredictorSource};
+use crate::infer::scale::ScaleRule;
+use crate::infer::{Completion, FrameRef};
 use crate::precision::Precision;
-use crate::predictor::{Loaded, Predictor, PredictorSource};
-use crate::scale::ScaleRule;
 use crate::ui::progress_bar;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
@@ -52,7 +52,7 @@ impl UncertaintyOutputs {
                 "--max-std {m}: must be a finite number of metres > 0"
             )));
         }
-        let has = matches!(predictor, Predictor::Network(c) if c.model.has_uncertainty());
+        let has = matches!(predictor, Predictor::Network(c) if c.has_uncertainty());
         if (self.std.is_some() || self.max_std.is_some()) && !has {
             return Err(Error::Invalid(format!(
                 "--uncertainty / --max-std: {} has no uncertainty head",
@@ -63,7 +63,7 @@ impl UncertaintyOutputs {
     }
 
     /// The depth to write: thresholded under `--max-std`.
-    pub fn depth(&self, c: &crate::checkpoint::Completion) -> DepthMap {
+    pub fn depth(&self, c: &crate::infer::Completion) -> DepthMap {
         match self.max_std.and_then(|m| c.trusted(m)) {
             Some(d) => d,
             None => c.depth.clone(),

@@ -1,12 +1,12 @@
 //! What completes depth: a trained network or a classical method ([`Predictor`]), and the
 //! choice a command makes between them before anything is loaded ([`PredictorSource`]).
 
-use crate::checkpoint::{Completer, Completion, FrameRef};
+use super::registry;
 use crate::error::{Error, Result};
+use crate::infer::scale::ScaleRule;
+use crate::infer::{Completer, Completion, FrameRef};
 use crate::loader::Prepared;
-use crate::models::resolve_checkpoint;
 use crate::precision::Precision;
-use crate::scale::ScaleRule;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::{DepthMap, Rgb};
 use std::path::PathBuf;
@@ -24,7 +24,7 @@ impl Predictor<'_> {
     /// Name for tables: the variant or the baseline.
     pub fn name(&self) -> String {
         match self {
-            Predictor::Network(c) => c.model.config.variant.to_string(),
+            Predictor::Network(c) => c.config().variant.to_string(),
             Predictor::Classical(b) => b.name().to_string(),
         }
     }
@@ -47,7 +47,7 @@ impl Predictor<'_> {
     }
 
     /// Dense depth for one frame with its camera's intrinsics if known (a network uses them for
-    /// its scale, [`crate::scale`]; a classical method does not need them).
+    /// its scale, [`crate::infer::scale`]; a classical method does not need them).
     ///
     /// # Errors
     /// Size mismatch, or no valid sparse point for a classical method.
@@ -59,7 +59,7 @@ impl Predictor<'_> {
     }
 
     /// Dense depth for prepared frames, in order, each with its own intrinsics (a network runs
-    /// them at its training scale, [`crate::scale`]); a network runs them as one batch when their
+    /// them at its training scale, [`crate::infer::scale`]); a network runs them as one batch when their
     /// sizes and cameras agree.
     pub fn predict_many(&self, items: &[Prepared]) -> Result<Vec<Completion>> {
         let frames: Vec<FrameRef> = items
@@ -92,7 +92,7 @@ pub enum PredictorSource {
     Checkpoint(PathBuf),
     /// Nearest-neighbour fill or IP-Basic.
     Classical(Baseline),
-    /// The shipped model that suits the input ([`crate::models::name_for_input`]; `complete`).
+    /// The shipped model that suits the input ([`crate::infer::registry::name_for_input`]; `complete`).
     Shipped,
 }
 
@@ -120,9 +120,11 @@ impl PredictorSource {
     ) -> Result<Loaded> {
         Ok(match self {
             PredictorSource::Checkpoint(p) => Loaded::Network(Box::new(
-                Completer::load(&resolve_checkpoint(p)?, device)?
-                    .with_precision(precision)
-                    .with_scale(scale),
+                Completer::builder(p)
+                    .device(device)
+                    .precision(precision)
+                    .scale(scale)
+                    .build()?,
             )),
             PredictorSource::Classical(b) => Loaded::Classical(*b),
             PredictorSource::Shipped => {
@@ -131,11 +133,13 @@ impl PredictorSource {
                         "a shipped model is chosen per input: give --checkpoint NAME".into(),
                     )
                 })?;
-                let dir = crate::models::require(crate::models::name_for_input(sparse)?)?;
+                let dir = registry::require(registry::name_for_input(sparse)?)?;
                 Loaded::Network(Box::new(
-                    Completer::load(&dir, device)?
-                        .with_precision(precision)
-                        .with_scale(scale),
+                    Completer::builder(dir)
+                        .device(device)
+                        .precision(precision)
+                        .scale(scale)
+                        .build()?,
                 ))
             }
         })

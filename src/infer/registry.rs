@@ -7,9 +7,9 @@
 //! repository that holds the binary (`target/release/depthfuse` -> `models/`), then the
 //! `models/` of the source tree the binary was built from.
 
-use crate::checkpoint::{CONFIG_FILE, Completer, WEIGHTS_FILE};
 use crate::error::{Error, Result};
 use crate::model::ModelConfig;
+use crate::model::checkpoint::{CONFIG_FILE, Network, WEIGHTS_FILE};
 use depthfuse_core::DepthMap;
 use depthfuse_core::image::write_atomic;
 use std::path::{Path, PathBuf};
@@ -107,7 +107,7 @@ pub fn require(name: &str) -> Result<PathBuf> {
 /// # Errors
 /// An unreadable checkpoint or a failed write.
 pub fn export_half(from: &Path, to: &Path) -> Result<u64> {
-    let c = Completer::load(from, Device::Cpu)?;
+    let c = Network::load(from, Device::Cpu)?;
     let bytes = write_half(c.vs.variables(), to)?;
     let config = std::fs::read(from.join(CONFIG_FILE))
         .map_err(|e| depthfuse_core::Error::io(from.join(CONFIG_FILE), e))?;
@@ -164,7 +164,7 @@ pub fn export_average(from: &[PathBuf], weights: &[f64], to: &Path) -> Result<u6
         calibration: None,
         ..c.clone()
     };
-    let first = Completer::load(&from[0], Device::Cpu)?;
+    let first = Network::load(&from[0], Device::Cpu)?;
     let config = uncalibrated(&first.model.config);
     let mut sum: Vec<(String, Tensor)> = first
         .vs
@@ -173,7 +173,7 @@ pub fn export_average(from: &[PathBuf], weights: &[f64], to: &Path) -> Result<u6
         .map(|(k, v)| (k, v.to_kind(Kind::Double) * (weights[0] / total)))
         .collect();
     for (dir, w) in from.iter().zip(&weights).skip(1) {
-        let c = Completer::load(dir, Device::Cpu)?;
+        let c = Network::load(dir, Device::Cpu)?;
         if uncalibrated(&c.model.config) != config {
             return Err(Error::Model(format!(
                 "{}: another network than {} (configs differ): only checkpoints of one network average",
@@ -252,17 +252,6 @@ pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
     )))
 }
 
-impl Completer {
-    /// Opens a shipped model by name (`indoor`, `outdoor`) or a run or checkpoint folder
-    /// ([`resolve_checkpoint`]) on `device`, in fp32 ([`Completer::with_precision`] changes it).
-    ///
-    /// # Errors
-    /// Nothing to load there, or an unreadable checkpoint, naming the path.
-    pub fn open(spec: impl AsRef<Path>, device: Device) -> Result<Self> {
-        Completer::load(&resolve_checkpoint(spec.as_ref())?, device)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -299,8 +288,8 @@ mod tests {
         use depthfuse_core::metrics::Metrics;
         use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
         let dir = require("indoor").unwrap();
-        let fp32 = Completer::load(&dir, Device::Cpu).unwrap();
-        let bf16 = Completer::load(&dir, Device::Cpu)
+        let fp32 = Network::load(&dir, Device::Cpu).unwrap();
+        let bf16 = Network::load(&dir, Device::Cpu)
             .unwrap()
             .with_precision(Precision::Bf16);
         // Fresh rooms (the model never saw seed 99) with their planar LIDAR.
@@ -355,8 +344,8 @@ mod tests {
 
     #[test]
     fn at_a_camera_five_times_the_training_size_the_training_scale_beats_native() {
-        use crate::checkpoint::FrameRef;
-        use crate::scale::ScaleRule;
+        use crate::infer::FrameRef;
+        use crate::infer::scale::ScaleRule;
         use depthfuse_core::metrics::Metrics;
         use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
         let auto = Completer::open("indoor", Device::Cpu).unwrap();
@@ -409,7 +398,7 @@ mod tests {
         let out = dir.path().join("mean");
         // Weights 1 and 3 are 0.25 and 0.75.
         export_average(&[a.clone(), b.clone()], &[1.0, 3.0], &out).unwrap();
-        let mean = Completer::load(&out, Device::Cpu).unwrap();
+        let mean = Network::load(&out, Device::Cpu).unwrap();
         let (va, vb) = (nets[0].vs.variables(), nets[1].vs.variables());
         let mut differ = 0;
         for (k, v) in mean.vs.variables() {
@@ -431,7 +420,7 @@ mod tests {
         assert_eq!(mean.model.config, cfg);
         // Into one of its own sources (equal weights): every source is read first.
         export_average(&[a.clone(), b.clone()], &[], &a).unwrap();
-        for (k, v) in Completer::load(&a, Device::Cpu).unwrap().vs.variables() {
+        for (k, v) in Network::load(&a, Device::Cpu).unwrap().vs.variables() {
             let want = (&va[&k] + &vb[&k]) * 0.5;
             let err = (&v - &want).abs().max().double_value(&[]);
             assert!(
@@ -474,7 +463,7 @@ mod tests {
         let bytes = export_half(&full, &half).unwrap();
         let full_bytes = std::fs::metadata(full.join(WEIGHTS_FILE)).unwrap().len();
         assert!(bytes * 10 < full_bytes * 6, "{bytes} vs {full_bytes}");
-        let back = Completer::load(&half, Device::Cpu).unwrap();
+        let back = Network::load(&half, Device::Cpu).unwrap();
         let a = c.vs.variables();
         for (k, v) in back.vs.variables() {
             assert_eq!(v.kind(), Kind::Float, "{k} loads into fp32");

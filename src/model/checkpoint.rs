@@ -1,15 +1,14 @@
-//! A network with its variables, saved as `model.safetensors` + `config.json` in a folder, both
-//! written atomically, and conversions between depthfuse-core images and tensors.
+//! A network with its variables ([`Network`]), saved as `model.safetensors` + `config.json` in a
+//! folder, both written atomically, and training checkpoints (the network, the optimizer state
+//! and the training state, [`save_training`], [`resumable`]). Training works on a [`Network`];
+//! inference wraps one in a [`crate::infer::Completer`].
 
-use crate::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
+use super::{DepthModel, ModelConfig};
 use crate::error::{Error, Result};
-use crate::model::{DepthModel, ModelConfig};
 use crate::optim::Optimizer;
 use crate::precision::Precision;
-use crate::scale::{self, ScaleRule};
-use depthfuse_core::image::{Intrinsics, write_atomic};
+use depthfuse_core::image::write_atomic;
 use depthfuse_core::uncertainty::Calibration;
-use depthfuse_core::{DepthMap, Rgb, Size};
 use std::path::{Path, PathBuf};
 use tch::{Device, Tensor, nn};
 
@@ -23,102 +22,26 @@ pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 pub const STATE_FILE: &str = "state.json";
 
 /// A built network and the VarStore holding its variables.
-pub struct Completer {
+pub struct Network {
     /// The variables.
     pub vs: nn::VarStore,
     /// The network.
     pub model: DepthModel,
-    /// The arithmetic of [`Completer::forward`] (not saved: a property of the run, not of the
+    /// The arithmetic of [`Network::forward`] (not saved: a property of the run, not of the
     /// weights). fp32 unless set.
     pub precision: Precision,
-    /// The scale frames run at ([`crate::scale`]); [`ScaleRule::Auto`] unless set.
-    pub scale: ScaleRule,
-    /// Whether [`Completer::complete`] runs the uncertainty head (when the network has one);
-    /// true unless set. Without it the depth is the same, sooner, and [`Completion::std`] None.
-    pub computes_std: bool,
 }
 
-/// One frame to complete: image, sparse depth of the same size, and the camera's intrinsics
-/// when known (scale-aware inference uses them; without, the training field of view is assumed).
-#[derive(Clone, Copy, Debug)]
-pub struct FrameRef<'a> {
-    /// The camera image.
-    pub rgb: &'a Rgb,
-    /// The sparse depth (0 = none), metres.
-    pub sparse: &'a DepthMap,
-    /// The camera's intrinsics at this size.
-    pub intrinsics: Option<&'a Intrinsics>,
-}
-
-/// A completed frame: dense depth in metres and, from a network with an uncertainty head, the
-/// standard deviation of each pixel's depth (metres, calibrated when the model carries a
-/// calibration, [`ModelConfig::calibration`]).
-#[derive(Clone, Debug)]
-pub struct Completion {
-    /// Dense depth, metres.
-    pub depth: DepthMap,
-    /// Standard deviation of the depth, metres (None: the network has no uncertainty head).
-    pub std: Option<DepthMap>,
-}
-
-impl Completion {
-    /// The depth with 0 (no depth) wherever the standard deviation exceeds `max_std` metres;
-    /// `None` without a standard deviation.
-    pub fn trusted(&self, max_std: f64) -> Option<DepthMap> {
-        let std = self.std.as_ref()?;
-        let mut d = self.depth.clone();
-        for (v, s) in d.data_mut().iter_mut().zip(std.data()) {
-            let s = f64::from(*s);
-            // Above the threshold, or NaN: not trusted.
-            if s.is_nan() || s > max_std {
-                *v = 0.0;
-            }
-        }
-        Some(d)
-    }
-
-    /// Writes the standard deviation as a PNG16 at value/256 m, and with `color` a colourised
-    /// copy (viridis, 0 to the map's 99th percentile).
-    ///
-    /// # Errors
-    /// No standard deviation, or a failed write.
-    pub fn write_std(&self, path: &Path, color: Option<&Path>) -> Result<()> {
-        let Some(std) = &self.std else {
-            return Err(Error::Invalid(
-                "this model has no uncertainty head: no standard deviation to write".into(),
-            ));
-        };
-        std.write_png16(path)?;
-        if let Some(c) = color {
-            let (_, hi) = depthfuse_core::viz::depth_range(&[std]);
-            depthfuse_core::image::write_png_rgb8(
-                c,
-                std.width(),
-                std.height(),
-                &depthfuse_core::viz::colorize(
-                    std,
-                    0.0,
-                    hi,
-                    depthfuse_core::viz::Colormap::Viridis,
-                ),
-            )?;
-        }
-        Ok(())
-    }
-}
-
-impl Completer {
+impl Network {
     /// A freshly initialised network on `device`. Initialisation is deterministic after
     /// `tch::manual_seed`.
     pub fn new(config: &ModelConfig, device: Device) -> Result<Self> {
         let vs = nn::VarStore::new(device);
         let model = DepthModel::new(&vs.root(), config)?;
-        Ok(Completer {
+        Ok(Network {
             vs,
             model,
             precision: Precision::Fp32,
-            scale: ScaleRule::Auto,
-            computes_std: true,
         })
     }
 
@@ -128,19 +51,7 @@ impl Completer {
         self
     }
 
-    /// This network with ([`Completer::computes_std`]) or without the standard deviation.
-    pub fn with_std(mut self, with_std: bool) -> Self {
-        self.computes_std = with_std;
-        self
-    }
-
-    /// This network with frames run under `scale`.
-    pub fn with_scale(mut self, scale: ScaleRule) -> Self {
-        self.scale = scale;
-        self
-    }
-
-    /// The network's forward pass ([`DepthModel::forward_t`]) at [`Completer::precision`]:
+    /// The network's forward pass ([`DepthModel::forward_t`]) at [`Network::precision`]:
     /// dense depth (N, 1, H, W) in fp32 metres whatever the precision.
     pub fn forward(&self, rgb: &Tensor, sparse: &Tensor, train: bool) -> Tensor {
         self.precision.run(self.vs.device(), || {
@@ -148,7 +59,7 @@ impl Completer {
         })
     }
 
-    /// As [`Completer::forward`], with the Laplace scale of the depth's error (metres) when the
+    /// As [`Network::forward`], with the Laplace scale of the depth's error (metres) when the
     /// network has an uncertainty head ([`DepthModel::forward_dist_t`]).
     pub fn forward_dist(
         &self,
@@ -201,11 +112,11 @@ impl Completer {
         Ok(config)
     }
 
-    /// Loads a checkpoint folder written by [`Completer::save`], for inference: BatchNorm is
+    /// Loads a checkpoint folder written by [`Network::save`], for inference: BatchNorm is
     /// folded into the convolutions ([`DepthModel::fold_batch_norm`]).
     pub fn load(dir: &Path, device: Device) -> Result<Self> {
         let config = Self::read_config(dir)?;
-        let mut c = Completer::new(&config, device)?;
+        let mut c = Network::new(&config, device)?;
         let weights = dir.join(WEIGHTS_FILE);
         if !weights.exists() {
             return Err(Error::Model(format!(
@@ -220,7 +131,7 @@ impl Completer {
     }
 
     /// Copies every variable of this network from the safetensors file `path`, converted to the
-    /// variable's kind (shipped models hold fp16 weights, crate::models; the network computes in
+    /// variable's kind (shipped models hold fp16 weights, crate::infer::registry; the network computes in
     /// fp32). Each must be there with its exact shape, as floats, and finite; otherwise the error
     /// names the first that is not and the network is left unchanged.
     ///
@@ -340,148 +251,9 @@ impl Completer {
             skipped,
         })
     }
-
-    /// Completes frames of one size as one batch, in order, under [`Completer::scale`] with
-    /// the training field of view assumed ([`Completer::complete`] takes intrinsics).
-    ///
-    /// # Errors
-    /// Frames of different sizes, or an rgb and sparse pair of different sizes.
-    pub fn predict_batch(&self, frames: &[(&Rgb, &DepthMap)]) -> Result<Vec<Completion>> {
-        let frames: Vec<FrameRef> = frames
-            .iter()
-            .map(|(rgb, sparse)| FrameRef {
-                rgb,
-                sparse,
-                intrinsics: None,
-            })
-            .collect();
-        self.complete(&frames)
-    }
-
-    /// Completes one frame: dense depth of the input's size and, with an uncertainty head, its
-    /// standard deviation, under [`Completer::scale`] with the training field of view assumed.
-    /// Runs in eval mode without gradients.
-    ///
-    /// # Errors
-    /// rgb and sparse of different sizes.
-    pub fn predict(&self, rgb: &Rgb, sparse: &DepthMap) -> Result<Completion> {
-        let frame = FrameRef {
-            rgb,
-            sparse,
-            intrinsics: None,
-        };
-        Ok(self.complete(&[frame])?.remove(0))
-    }
-
-    /// Completes frames of one size and camera as one batch, in order: dense depth of the
-    /// input's size. The network runs them at the size [`crate::scale::network_size`] gives for
-    /// [`Completer::scale`]; at another size than the frames', its depth comes back through the
-    /// guided filter, is refined around the measured points at full resolution
-    /// ([`crate::scale::refine_residuals`]) and keeps the measured depths where they were
-    /// measured; the standard
-    /// deviation, smooth, comes back bilinearly.
-    ///
-    /// # Errors
-    /// Frames of different sizes or cameras, or an rgb and sparse pair of different sizes.
-    pub fn complete(&self, frames: &[FrameRef]) -> Result<Vec<Completion>> {
-        let Some(first) = frames.first() else {
-            return Ok(Vec::new());
-        };
-        let (h, w) = (first.rgb.height(), first.rgb.width());
-        let camera = self.model.config.camera.as_ref();
-        let size = scale::network_size(self.scale, camera, Size::new(h, w), first.intrinsics);
-        for (i, f) in frames.iter().enumerate() {
-            if (f.rgb.width(), f.rgb.height()) != (w, h) {
-                return Err(Error::Unbatchable(format!(
-                    "a batch holds frames of one size: {w}x{h} and {}x{} (WxH)",
-                    f.rgb.width(),
-                    f.rgb.height()
-                )));
-            }
-            match scale::check_frame(f.rgb, f.sparse) {
-                Err(e) if frames.len() > 1 => {
-                    return Err(Error::Unbatchable(format!("frame {i} of the batch: {e}")));
-                }
-                result => result?,
-            }
-            if scale::network_size(self.scale, camera, Size::new(h, w), f.intrinsics) != size {
-                return Err(Error::Unbatchable(
-                    "a batch holds frames of one camera: their intrinsics give different scales"
-                        .into(),
-                ));
-            }
-        }
-        let device = self.vs.device();
-        let stack = |t: Vec<Tensor>| Tensor::stack(&t, 0).to_device(device);
-        let rgb = stack(frames.iter().map(|f| rgb_tensor(f.rgb)).collect());
-        let native = size == Size::new(h, w);
-        let sparse = stack(
-            frames
-                .iter()
-                .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.height, size.width)))
-                .collect(),
-        );
-        let run = |rgb: &Tensor| {
-            if self.computes_std {
-                self.forward_dist(rgb, &sparse, false)
-            } else {
-                (self.forward(rgb, &sparse, false), None)
-            }
-        };
-        let (out, spread) = crate::precision::inference_mode(|| {
-            if native {
-                return run(&rgb);
-            }
-            let rgb_low = scale::resample_images(&rgb, size.height, size.width);
-            let (low, spread) = run(&rgb_low);
-            let depth = if size.height < h || size.width < w {
-                let up = scale::guided_upsample(
-                    &low,
-                    &rgb_low,
-                    &rgb,
-                    scale::GUIDE_RADIUS,
-                    scale::GUIDE_EPS,
-                );
-                // The refinement's width is in network pixels: the mean factor of the two axes.
-                let factor = 0.5 * (w as f64 / size.width as f64 + h as f64 / size.height as f64);
-                let sparse_full = stack(frames.iter().map(|f| depth_tensor(f.sparse)).collect());
-                scale::refine_residuals(
-                    &up,
-                    &sparse_full,
-                    scale::REFINE_SIGMA * factor,
-                    scale::REFINE_PRIOR,
-                )
-            } else {
-                scale::resample_images(&low, h, w)
-            };
-            (depth, spread.map(|b| scale::resample_images(&b, h, w)))
-        });
-        let calibration = self.calibration();
-        frames
-            .iter()
-            .enumerate()
-            .map(|(i, f)| {
-                let mut depth = tensor_to_depth(&out.get(i as i64))?;
-                if !native {
-                    scale::keep_measured(&mut depth, f.sparse);
-                }
-                let std = match &spread {
-                    Some(b) => {
-                        let mut m = tensor_to_depth(&b.get(i as i64))?;
-                        for v in m.data_mut() {
-                            *v = calibration.std(*v as f64) as f32;
-                        }
-                        Some(m)
-                    }
-                    None => None,
-                };
-                Ok(Completion { depth, std })
-            })
-            .collect()
-    }
 }
 
-/// What [`Completer::load_parts`] copied.
+/// What [`Network::load_parts`] copied.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PartsLoaded {
     /// Variables copied.
@@ -509,7 +281,7 @@ fn list_mismatches(items: &[String]) -> String {
 /// `DIR` or `DIR.old` complete (see [`resumable`]).
 pub fn save_training(
     dir: &Path,
-    completer: &Completer,
+    network: &Network,
     opt: Option<&Optimizer>,
     state: &impl serde::Serialize,
 ) -> Result<()> {
@@ -517,7 +289,7 @@ pub fn save_training(
     let old = dir.with_extension("old");
     let _ = std::fs::remove_dir_all(&tmp);
     let written = (|| {
-        completer.save(&tmp)?;
+        network.save(&tmp)?;
         if let Some(o) = opt {
             o.save(&tmp.join(OPTIMIZER_FILE))?;
         }

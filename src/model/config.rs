@@ -197,7 +197,7 @@ pub struct ModelConfig {
     pub prior: Prior,
     /// The pixel scale the network was trained at (written by training; None for a network that
     /// was never trained, or trained before this was recorded). Scale-aware inference
-    /// ([`crate::scale`]) runs frames at this scale.
+    /// ([`crate::infer::scale`]) runs frames at this scale.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub camera: Option<TrainingCamera>,
     /// An uncertainty head beside the depth ([`super::uncertainty`]): a per-pixel Laplace scale

@@ -6,6 +6,7 @@
 //! paths mirror the figure: `context.*` (with `context.encoder.*` in torchvision names),
 //! `depth.*`, `fusion.*`, so that staged training can move parts between checkpoints.
 
+pub mod checkpoint;
 pub mod config;
 pub mod context;
 pub mod depth;

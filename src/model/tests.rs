@@ -5,7 +5,7 @@ use super::fusion::aggregate;
 use super::layers::SparseConv;
 use super::resnet::ResNet;
 use super::*;
-use crate::checkpoint::Completer;
+use crate::model::checkpoint::Network;
 use tch::nn::OptimizerConfig;
 use tch::{Device, IndexOp, Kind, Tensor};
 
@@ -193,7 +193,7 @@ fn save_then_load_gives_bit_identical_outputs() {
     let yb = tch::no_grad(|| b.model.forward_t(&rgb, &sparse, false));
     assert!(ya.equal(&yb));
     // A missing weights file is a clear error.
-    std::fs::remove_file(dir.path().join(crate::checkpoint::WEIGHTS_FILE)).unwrap();
+    std::fs::remove_file(dir.path().join(crate::model::checkpoint::WEIGHTS_FILE)).unwrap();
     let err = Completer::load(dir.path(), Device::Cpu)
         .err()
         .unwrap()

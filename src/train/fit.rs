@@ -8,10 +8,11 @@ use super::run_dir::{
     RunDir, RunLock, TrainState, TrainSummary, append_log, read_json, resumable, truncate_log,
 };
 use super::{TrainConfig, TrainJob};
-use crate::checkpoint::{self, Completer};
 use crate::error::{Error, Result};
 use crate::eval::{Predictor, evaluate};
+use crate::infer::Completer;
 use crate::loader::{Pipeline, Shard, batches_per_epoch, epoch_batches};
+use crate::model::checkpoint::{self, Network};
 use crate::model::{Encoder, TrainingCamera, Variant};
 use crate::optim::Optimizer;
 use crate::ui::progress_bar;
@@ -98,24 +99,27 @@ pub fn fit(
     };
     let config_path = run.config();
     tch::manual_seed(cfg.seed as i64);
-    let mut completer = Completer::new(&cfg.model, job.device)?.with_precision(cfg.precision);
-    completer.model.config.camera = Some(training_camera(&data.val)?);
+    let mut network = Network::new(&cfg.model, job.device)?.with_precision(cfg.precision);
+    network.model.config.camera = Some(training_camera(&data.val)?);
     if let Some(prefix) = &cfg.train_only {
-        train_only(&completer, prefix)?;
+        train_only(&network, prefix)?;
     }
     if cfg.freeze_encoder {
-        freeze_encoder(&completer)?;
+        freeze_encoder(&network)?;
     }
     // Frozen parts run in eval mode: their BatchNorm statistics must not move either.
     let train_mode = cfg.train_only.is_none();
-    let select_by_nll = cfg.train_only.is_some() && completer.model.has_uncertainty();
-    let mut opt = Optimizer::new(&completer.vs, cfg.optimizer.clone());
-    let mut state = start(cfg, run, job, init, lead, &mut completer, &mut opt)?;
+    let select_by_nll = cfg.train_only.is_some() && network.model.has_uncertainty();
+    let mut opt = Optimizer::new(&network.vs, cfg.optimizer.clone());
+    let mut state = start(cfg, run, job, init, lead, &mut network, &mut opt)?;
+    // Validation completes frames as inference does.
+    let completer = Completer::from_network(network);
+    let network = completer.network();
     if lead {
         write_atomic(&config_path, &serde_json::to_vec_pretty(cfg).expect("json"))?;
     }
     // As DDP: every replica starts from rank 0's variables (trainable and BatchNorm statistics).
-    let mut variables: Vec<(String, Tensor)> = completer.vs.variables().into_iter().collect();
+    let mut variables: Vec<(String, Tensor)> = network.vs.variables().into_iter().collect();
     variables.sort_by(|a, b| a.0.cmp(&b.0));
     let (params, buffers): (Vec<Tensor>, Vec<Tensor>) = {
         let (p, b): (Vec<_>, Vec<_>) = variables.iter().partition(|(_, t)| t.requires_grad());
@@ -162,7 +166,7 @@ pub fn fit(
             shard,
         ) {
             let b = batch?.to_device(job.device);
-            let (pred, spread) = completer.forward_dist(&b.rgb, &b.sparse, train_mode);
+            let (pred, spread) = network.forward_dist(&b.rgb, &b.sparse, train_mode);
             let (loss, l) = batch_loss(cfg, &pred, spread.as_ref(), &b, train_mode, group)?;
             // A non-finite loss or gradient stops the run before it reaches a checkpoint: the
             // ones on disk stay the last good ones. The loss is checked every step; a NaN
@@ -216,11 +220,11 @@ pub fn fit(
                 replica_checks += 1;
             }
             if lead && cfg.checkpoint_every > 0 && state.step % cfg.checkpoint_every == 0 {
-                checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+                checkpoint::save_training(&run.last(), network, Some(&opt), &state)?;
             }
             if job.max_steps.is_some_and(|m| steps_here >= m) {
                 if lead {
-                    checkpoint::save_training(&run.last(), &completer, Some(&opt), &state)?;
+                    checkpoint::save_training(&run.last(), network, Some(&opt), &state)?;
                 }
                 bar.abandon();
                 return Err(Error::Stopped { steps: steps_here });
@@ -324,12 +328,12 @@ fn end_epoch(
         serde_json::json!({"event": "epoch", "epoch": epoch, "train_loss": epoch_loss, "lr": lr, "val": val.metrics, "val_uncertainty": val.uncertainty.as_ref().map(|u| u.network), "seconds": t0.elapsed().as_secs_f64(), "best": improved}),
     )?;
     if improved {
-        checkpoint::save_training(&run.best(), completer, None, state)?;
+        checkpoint::save_training(&run.best(), completer.network(), None, state)?;
     }
     if cfg.keep_epochs {
-        checkpoint::save_training(&run.epoch(epoch), completer, None, state)?;
+        checkpoint::save_training(&run.epoch(epoch), completer.network(), None, state)?;
     }
-    checkpoint::save_training(&run.last(), completer, Some(opt), state)?;
+    checkpoint::save_training(&run.last(), completer.network(), Some(opt), state)?;
     let mut val_line = String::from("val");
     for name in TABLE_METRICS {
         let v = val
@@ -351,15 +355,15 @@ fn end_epoch(
 }
 
 /// Freezes the context network's encoder ([`TrainConfig::freeze_encoder`]).
-fn freeze_encoder(completer: &Completer) -> Result<()> {
-    let variant = completer.model.config.variant;
+fn freeze_encoder(network: &Network) -> Result<()> {
+    let variant = network.model.config.variant;
     let frozen_prefix = format!("{}.encoder.", crate::model::prefix::CONTEXT);
-    if !completer.model.set_encoder_frozen(true) {
+    if !network.model.set_encoder_frozen(true) {
         return Err(Error::Config(format!(
             "freeze_encoder: the {variant} network has no context encoder"
         )));
     }
-    for (name, t) in completer.vs.variables() {
+    for (name, t) in network.vs.variables() {
         if name.starts_with(&frozen_prefix) {
             let _ = t.shallow_clone().set_requires_grad(false);
         }
@@ -367,16 +371,16 @@ fn freeze_encoder(completer: &Completer) -> Result<()> {
     Ok(())
 }
 
-/// Freezes every variable of `completer` whose name does not start with `prefix`
+/// Freezes every variable of `network` whose name does not start with `prefix`
 /// ([`TrainConfig::train_only`]).
-fn train_only(completer: &Completer, prefix: &str) -> Result<()> {
-    if prefix.starts_with(crate::model::prefix::UNCERTAINTY) && !completer.model.has_uncertainty() {
+fn train_only(network: &Network, prefix: &str) -> Result<()> {
+    if prefix.starts_with(crate::model::prefix::UNCERTAINTY) && !network.model.has_uncertainty() {
         return Err(Error::Config(format!(
             "train_only = \"{prefix}\": the network has no uncertainty head (model.uncertainty = true)"
         )));
     }
     let mut trained = 0;
-    for (name, t) in completer.vs.variables() {
+    for (name, t) in network.vs.variables() {
         let keep = name.starts_with(prefix);
         trained += keep as usize;
         let _ = t.shallow_clone().set_requires_grad(keep);
@@ -397,7 +401,7 @@ fn start(
     job: &TrainJob,
     init: &Init,
     lead: bool,
-    completer: &mut Completer,
+    network: &mut Network,
     opt: &mut Optimizer,
 ) -> Result<TrainState> {
     let mut state = TrainState::default();
@@ -410,7 +414,7 @@ fn start(
                     run.config().display()
                 )));
             }
-            completer.load_weights(&dir.join(checkpoint::WEIGHTS_FILE))?;
+            network.load_weights(&dir.join(checkpoint::WEIGHTS_FILE))?;
             opt.load(&dir.join(checkpoint::OPTIMIZER_FILE))?;
             state = read_json(&dir.join(checkpoint::STATE_FILE))?;
             if lead {
@@ -444,12 +448,12 @@ fn start(
                     Variant::EarlyMa => Encoder::Resnet,
                     _ => cfg.model.context.encoder,
                 };
-                let n = crate::model::load_encoder(&completer.vs, path, &prefix, kind)?;
+                let n = crate::model::load_encoder(&network.vs, path, &prefix, kind)?;
                 eprintln!("loaded {n} encoder tensors from {}", path.display());
             }
             for (dir, prefixes) in &init.parts {
                 let prefixes: Vec<&str> = prefixes.iter().map(String::as_str).collect();
-                let loaded = completer.load_parts(dir, &prefixes, init.allow_partial)?;
+                let loaded = network.load_parts(dir, &prefixes, init.allow_partial)?;
                 eprintln!(
                     "initialised {} tensors under {prefixes:?} from {}",
                     loaded.copied,

@@ -6,10 +6,10 @@
 use super::distributed::ProcessGroup;
 use super::fit::{Init, TrainData, fit};
 use super::{RunDir, TrainConfig, TrainSummary};
-use crate::checkpoint::Completer;
 use crate::error::{Error, Result};
+use crate::infer::registry::resolve_checkpoint;
+use crate::model::checkpoint::Network;
 use crate::model::{Prior, Variant, prefix};
-use crate::models::resolve_checkpoint;
 use depthfuse_core::Size;
 use depthfuse_core::data::transform::TransformConfig;
 use depthfuse_core::data::{Sparsifier, Split};
@@ -207,7 +207,7 @@ impl TrainJob {
         let dir = resolve_checkpoint(model)?;
         let mut c = cfg.clone();
         let head = c.model.uncertainty;
-        c.model = Completer::read_config(&dir)?;
+        c.model = Network::read_config(&dir)?;
         // Its head and calibration fitted the weights it had: the head is left out (train one
         // afterwards with --stage uncertainty) unless the config asks for it.
         c.model.calibration = None;
@@ -246,7 +246,7 @@ impl TrainJob {
         let dir = resolve_checkpoint(model)?;
         let mut c = cfg.clone();
         // The trained network as it is, with a head; its calibration is fitted afresh after.
-        c.model = Completer::read_config(&dir)?;
+        c.model = Network::read_config(&dir)?;
         c.model.uncertainty = true;
         c.model.calibration = None;
         c.train_only = Some(format!("{}.", prefix::UNCERTAINTY));

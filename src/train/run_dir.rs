@@ -2,8 +2,8 @@
 //! `summary.json`, and the lock that keeps a second process out. What a resume reads back
 //! ([`TrainState`]) and how the log is cut back to it.
 
-use crate::checkpoint;
 use crate::error::{Error, Result};
+use crate::model::checkpoint;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::metrics::Metrics;
 use serde::{Deserialize, Serialize};
