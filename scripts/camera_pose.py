@@ -8,8 +8,9 @@ the columns), back-projected with the frame's intrinsics, by least squares with 
 dropped (residuals over 8 cm by the last pass). The plane gives the camera's height above the
 floor, its pitch (degrees down) and roll. A frame whose fit keeps under 80% of those pixels has
 no floor there (furniture, a wall) and is reported as such, as is a plane under 30 cm below
-the camera. Compares synthetic camera poses
-with real ones (the real rooms in ../shared/data/real/rooms). Pure Python, no numpy.
+the camera. Compares synthetic camera poses with real ones: DATASET_DIR may be a synthetic set
+or a folder of real RGB-D rooms in depthfuse's folder format (docs/data.md, "Real frames").
+Pure Python, no numpy.
 """
 import math
 import os

@@ -6,19 +6,26 @@
 # Prints a markdown table of mean RMSE (m) and a verdict: replace only when the candidate is
 # better on every row. Writes OUT/compare.json.
 #
-#   bash scripts/compare_models.sh indoor|outdoor CANDIDATE [BASE] [OUT] [REAL_DIR]
+#   bash scripts/compare_models.sh indoor|outdoor CANDIDATE BASE OUT REAL_FRAMES
 #
-# BASE defaults to the shipped model of that kind, OUT to out/compare/KIND, REAL_DIR to
-# ../shared/data/real. Both models run in one precision (eval's auto), so compare within a run.
+# REAL_FRAMES (required) is a folder of real RGB-D frames with rooms/ and streets/ in
+# depthfuse's folder format (scripts/real_check.sh; docs/data.md, "Real frames"). BASE and OUT
+# may be given as '' for their defaults: the shipped model of that kind and out/compare/KIND.
+# Relative paths are from the repository root. Both models run in one precision (eval's auto),
+# so compare within a run.
 # With REUSE_BASE=1, BASE's scores are taken from OUT/base when a finished run of the same BASE
 # left them there (OUT/base/done), so several candidates can be checked against one base run.
 set -euo pipefail
+usage="usage: bash scripts/compare_models.sh indoor|outdoor CANDIDATE BASE OUT REAL_FRAMES
+  BASE and OUT may be '' (the shipped model of that kind; out/compare/KIND); REAL_FRAMES: a
+  folder of real RGB-D frames with rooms/ and streets/ (docs/data.md, \"Real frames\")"
+[ $# -ge 5 ] && [ -n "$5" ] || { echo "$usage" >&2; exit 2; }
 cd "$(dirname "$0")/.."
 kind=${1:?indoor or outdoor}
 cand=${2:?a candidate model: run or checkpoint folder}
 base=${3:-$kind}
 out=${4:-out/compare/$kind}
-real=${5:-../shared/data/real}
+real=$5
 bin=./target/release/depthfuse
 [ -x "$bin" ] || { echo "build first: make build" >&2; exit 1; }
 case $kind in

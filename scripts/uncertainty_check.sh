@@ -5,16 +5,22 @@
 # against the distance heuristic's, the pixels kept under the model's max_std and their RMSE
 # against the full map's) and writes OUT/uncertainty_check.json.
 #
-#   bash scripts/uncertainty_check.sh indoor|outdoor [MODEL] [OUT] [REAL_DIR] [FRAMES]
+#   bash scripts/uncertainty_check.sh indoor|outdoor MODEL OUT REAL_FRAMES [FRAMES]
 #
-# MODEL defaults to the shipped model of that kind; REAL_DIR to ../shared/data/real (rooms for
-# indoor, streets for outdoor); FRAMES to 24.
+# REAL_FRAMES (required) is a folder of real RGB-D frames with rooms/ (read for indoor) and
+# streets/ (for outdoor) in depthfuse's folder format (docs/data.md, "Real frames"). MODEL and
+# OUT may be given as '' for their defaults: the shipped model of that kind and
+# out/uncertainty_check/KIND; FRAMES defaults to 24. Relative paths are from the repository root.
 set -euo pipefail
+usage="usage: bash scripts/uncertainty_check.sh indoor|outdoor MODEL OUT REAL_FRAMES [FRAMES]
+  MODEL and OUT may be '' (the shipped model of that kind; out/uncertainty_check/KIND);
+  REAL_FRAMES: a folder of real RGB-D frames with rooms/ and streets/ (docs/data.md, \"Real frames\")"
+[ $# -ge 4 ] && [ -n "$4" ] || { echo "$usage" >&2; exit 2; }
 cd "$(dirname "$0")/.."
 kind=${1:?indoor or outdoor}
 model=${2:-$kind}
 out=${3:-out/uncertainty_check/$kind}
-real=${4:-../shared/data/real}
+real=$4
 frames=${5:-24}
 bin=./target/release/depthfuse
 [ -x "$bin" ] || { echo "build first: make build" >&2; exit 1; }
