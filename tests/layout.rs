@@ -1,158 +1,98 @@
-//! The layout the README's "Architecture" section states: no import cycle between the root
-//! crate's top-level modules (test code aside), and a `main.rs` that only parses and dispatches.
+//! The layout docs/architecture.md states, for the root crate: the library's top-level modules
+//! form a strict stack ([`LIB_LAYERS`]: utilities, then model < infer < eval < train), the
+//! commands live in the binary and not in the library ([`BIN_LAYERS`]), `main.rs` only parses
+//! and dispatches, and no source file of either crate is over the line limit. The checks are
+//! the core crate's (`crates/depthfuse-core/tests/support/layout.rs`).
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
+#[path = "../crates/depthfuse-core/tests/support/layout.rs"]
+mod layout;
 
-/// Source without comments and without `#[cfg(test)]` modules (test code may reach anywhere).
-fn code(text: &str) -> String {
-    let mut out = String::new();
-    let mut skip_depth: Option<usize> = None;
-    let mut depth = 0usize;
-    let mut pending_cfg_test = false;
-    for line in text.lines() {
-        let line = line.split("//").next().unwrap_or("");
-        if skip_depth.is_none() && line.trim() == "#[cfg(test)]" {
-            pending_cfg_test = true;
-            continue;
-        }
-        if pending_cfg_test && line.trim_start().starts_with("mod ") && line.contains('{') {
-            skip_depth = Some(depth);
-        }
-        pending_cfg_test = false;
-        for c in line.chars() {
-            match c {
-                '{' => depth += 1,
-                '}' => depth = depth.saturating_sub(1),
-                _ => {}
-            }
-        }
-        if let Some(d) = skip_depth {
-            if depth <= d {
-                skip_depth = None;
-            }
-            continue;
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    out
+use layout::{MAX_LINES, layering_violations, long_files, module_graph};
+use std::path::{Path, PathBuf};
+
+/// The library's top-level modules, lowest first: each may import only those before it.
+/// Training sits above evaluation because it validates through it; `fuzz` (a test harness
+/// behind a feature) reads through everything.
+const LIB_LAYERS: [&str; 13] = [
+    "error",
+    "precision",
+    "device",
+    "convert",
+    "ui",
+    "profile",
+    "optim",
+    "loader",
+    "model",
+    "infer",
+    "eval",
+    "train",
+    "fuzz",
+];
+
+/// The binary's modules (declared in `main.rs`), lowest first: the work behind three commands,
+/// then the commands.
+const BIN_LAYERS: [&str; 4] = ["bench", "demo", "reproduce", "cmd"];
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The top-level module a source file belongs to (`src/train/fit.rs` -> `train`).
-fn top_module(src: &Path, file: &Path) -> Option<String> {
-    let rel = file.strip_prefix(src).ok()?;
-    let first = rel.components().next()?.as_os_str().to_str()?;
-    let name = first.trim_end_matches(".rs");
-    (!matches!(name, "main" | "lib" | "ffi")).then(|| name.to_string())
-}
-
-fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
-            out.push(path);
-        }
-    }
-}
-
-/// `crate::NAME` references per top-level module, test code left out.
-fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
-    let mut files = Vec::new();
-    rust_files(src, &mut files);
-    let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
-    for file in &files {
-        let Some(top) = top_module(src, file) else {
-            continue;
-        };
-        let deps = graph.entry(top.clone()).or_default();
-        // A file that is a test module as a whole (`model/tests.rs`).
-        if file.file_name().is_some_and(|n| n == "tests.rs") {
-            continue;
-        }
-        let text = code(&std::fs::read_to_string(file).unwrap());
-        for (i, _) in text.match_indices("crate::") {
-            let name: String = text[i + 7..]
-                .chars()
-                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                .collect();
-            if !name.is_empty() && name != top {
-                deps.insert(name);
-            }
-        }
-    }
-    let known: BTreeSet<String> = graph.keys().cloned().collect();
-    for deps in graph.values_mut() {
-        deps.retain(|d| known.contains(d));
-    }
-    graph
-}
-
-/// A cycle through `start`, as the list of modules along it.
-fn cycle_through(graph: &BTreeMap<String, BTreeSet<String>>, start: &str) -> Option<Vec<String>> {
-    let mut stack = vec![(start.to_string(), vec![start.to_string()])];
-    let mut seen = BTreeSet::new();
-    while let Some((node, path)) = stack.pop() {
-        for next in &graph[&node] {
-            if next == start {
-                return Some([path.clone(), vec![start.to_string()]].concat());
-            }
-            if seen.insert(next.clone()) {
-                stack.push((next.clone(), [path.clone(), vec![next.clone()]].concat()));
-            }
-        }
-    }
-    None
+fn check(layers: &[&str], crate_root: &str, skip: &[&str]) {
+    let root = root();
+    let graph = module_graph(&root.join("src"), crate_root, skip);
+    let bad = layering_violations(&graph, layers, &root);
+    assert!(
+        bad.is_empty(),
+        "the layering of src/{crate_root} (lowest first: {}) is broken:\n  {}",
+        layers.join(", "),
+        bad.join("\n  ")
+    );
 }
 
 #[test]
-fn the_root_crate_has_no_import_cycle() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let graph = module_graph(&src);
-    assert!(graph.len() > 10, "modules found: {graph:?}");
-    // The arrows the README states: commands over the work, the work over the networks.
-    assert!(graph["cmd"].contains("train") && graph["cmd"].contains("eval"));
-    assert!(!graph["train"].contains("cmd") && !graph["model"].contains("train"));
-    for module in graph.keys() {
-        if let Some(cycle) = cycle_through(&graph, module) {
-            panic!("import cycle: {}", cycle.join(" -> "));
-        }
-    }
+fn the_library_modules_form_a_strict_stack() {
+    check(&LIB_LAYERS, "lib.rs", &BIN_LAYERS);
+    let graph = module_graph(&root().join("src"), "lib.rs", &BIN_LAYERS);
+    // The arrows the stack exists for.
+    assert!(graph["infer"].contains_key("model") && graph["eval"].contains_key("infer"));
+    assert!(graph["train"].contains_key("eval") && graph["train"].contains_key("model"));
 }
 
 #[test]
-fn the_cycle_check_finds_a_cycle() {
-    let graph: BTreeMap<String, BTreeSet<String>> = [
-        ("a", vec!["b"]),
-        ("b", vec!["c"]),
-        ("c", vec!["a"]),
-        ("d", vec!["a"]),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v.into_iter().map(String::from).collect()))
-    .collect();
-    assert_eq!(cycle_through(&graph, "a").unwrap(), ["a", "b", "c", "a"]);
-    assert!(cycle_through(&graph, "d").is_none());
-    // Test modules and comments do not count as imports.
-    let text =
-        "use crate::x;\n// crate::y\n#[cfg(test)]\nmod tests {\n    use crate::z;\n}\nfn f() {}\n";
-    let kept = code(text);
-    assert!(
-        kept.contains("crate::x") && kept.contains("fn f()"),
-        "{kept}"
-    );
-    assert!(
-        !kept.contains("crate::y") && !kept.contains("crate::z"),
-        "{kept}"
-    );
+fn the_commands_are_the_binarys_not_the_librarys() {
+    let lib = std::fs::read_to_string(root().join("src/lib.rs")).unwrap();
+    for m in BIN_LAYERS {
+        assert!(
+            !lib.contains(&format!("mod {m};")),
+            "src/lib.rs declares `{m}`: commands belong to the binary (src/main.rs)"
+        );
+    }
+    let main = std::fs::read_to_string(root().join("src/main.rs")).unwrap();
+    for m in BIN_LAYERS {
+        assert!(
+            main.contains(&format!("mod {m};")),
+            "src/main.rs lacks `mod {m};`"
+        );
+    }
+    let lib_modules: Vec<&str> = LIB_LAYERS.to_vec();
+    check(&BIN_LAYERS, "main.rs", &lib_modules);
 }
 
 #[test]
 fn main_only_parses_and_dispatches() {
-    let main =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("src/main.rs")).unwrap();
+    let main = std::fs::read_to_string(root().join("src/main.rs")).unwrap();
     let lines = main.lines().count();
     assert!(lines < 300, "src/main.rs has {lines} lines");
+}
+
+#[test]
+fn no_source_file_of_either_crate_is_over_the_line_limit() {
+    let root = root();
+    let long = long_files(&root, &["src", "examples", "crates/depthfuse-core/src"]);
+    assert!(
+        long.is_empty(),
+        "source files over {MAX_LINES} lines (split them by subject): {}",
+        long.join(", ")
+    );
+    assert!(Path::new(&root.join("src/infer/mod.rs")).is_file());
 }

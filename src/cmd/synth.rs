@@ -6,6 +6,7 @@ use depthfuse::error::Result;
 use depthfuse::ui::progress_bar;
 use depthfuse_core::DepthMap;
 use depthfuse_core::Size;
+use depthfuse_core::synth::textures::TextureMode;
 use depthfuse_core::synth::{SceneKind, SynthConfig, parse_range};
 use depthfuse_core::viz::{Colormap, Tile, depth_range, overlay_points, write_panel};
 use std::path::{Path, PathBuf};
@@ -40,6 +41,10 @@ pub struct SynthArgs {
     /// Rooms: the camera's pitch, degrees looking down, LOW..HIGH (default -10..25).
     #[arg(long, value_parser = |v: &str| parse_range(v, "camera-pitch"), allow_hyphen_values = true)]
     camera_pitch: Option<(f32, f32)>,
+    /// Surface textures: procedural, photo (photographs and patterns from the bank `make
+    /// setup` installs) or mixed.
+    #[arg(long, default_value = "procedural", value_parser = |v: &str| TextureMode::parse(v))]
+    textures: TextureMode,
     /// Also write a picture of a few frames (rgb | depth | LIDAR points) to this PNG.
     #[arg(long)]
     preview: Option<PathBuf>,
@@ -73,6 +78,7 @@ impl SynthArgs {
             width: w,
             height: h,
             val_fraction: self.val_fraction,
+            textures: self.textures,
             ..SynthConfig::new(self.kind, 0, 0, self.seed)
         };
         if let Some(spec) = &self.lidar {

@@ -255,6 +255,7 @@ pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::infer::Completer;
     use crate::model::{ModelConfig, Preset, Variant};
 
     #[test]
@@ -288,10 +289,11 @@ mod tests {
         use depthfuse_core::metrics::Metrics;
         use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
         let dir = require("indoor").unwrap();
-        let fp32 = Network::load(&dir, Device::Cpu).unwrap();
-        let bf16 = Network::load(&dir, Device::Cpu)
-            .unwrap()
-            .with_precision(Precision::Bf16);
+        let fp32 = Completer::builder(&dir).build().unwrap();
+        let bf16 = Completer::builder(&dir)
+            .precision(Precision::Bf16)
+            .build()
+            .unwrap();
         // Fresh rooms (the model never saw seed 99) with their planar LIDAR.
         let cfg = SynthConfig::new(SceneKind::Indoor, 128, 96, 99);
         let (mut a, mut b) = (0.0, 0.0);
@@ -390,7 +392,7 @@ mod tests {
         let mut nets = Vec::new();
         for (seed, name) in [(1, "a"), (2, "b")] {
             tch::manual_seed(seed);
-            let c = Completer::new(&cfg, Device::Cpu).unwrap();
+            let c = Network::new(&cfg, Device::Cpu).unwrap();
             c.save(&dir.path().join(name)).unwrap();
             nets.push(c);
         }
@@ -436,7 +438,7 @@ mod tests {
         let other_dir = dir.path().join("other");
         let mut other = cfg.clone();
         other.uncertainty = true;
-        Completer::new(&other, Device::Cpu)
+        Network::new(&other, Device::Cpu)
             .unwrap()
             .save(&other_dir)
             .unwrap();
@@ -456,7 +458,7 @@ mod tests {
     fn half_export_round_trips_within_fp16_precision() {
         tch::manual_seed(3);
         let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
-        let c = Completer::new(&cfg, Device::Cpu).unwrap();
+        let c = Network::new(&cfg, Device::Cpu).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let (full, half) = (dir.path().join("full"), dir.path().join("half"));
         c.save(&full).unwrap();

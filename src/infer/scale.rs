@@ -48,7 +48,7 @@ pub const GUIDE_EPS: f64 = 1e-3;
 /// points), then the largest mean relative gain. Width 2 and weight 1, against the filter alone:
 /// indoor (24 frames, network at a fifth) 0.3911 / 0.1764 / 0.1407 m against 0.3914 / 0.1792 /
 /// 0.1493; outdoor (12 frames, at 1/4.6) 5.136 / 3.360 / 3.016 m against 5.149 / 3.394 / 3.116.
-/// Those figures are of the exact full-resolution Gaussian (the example at git 56c0811); the
+/// Those figures are of the exact full-resolution Gaussian (the example computed it then); the
 /// library runs it on a coarse grid ([`refine_residuals`]), measured on the held-out checks.
 pub const REFINE_SIGMA: f64 = 2.0;
 /// See [`REFINE_SIGMA`]: the weight, against a point's own (1 at its centre), that keeps a

@@ -23,7 +23,7 @@ fn inputs(n: i64, h: i64, w: i64, seed: i64) -> (Tensor, Tensor) {
 fn every_variant_returns_input_sized_positive_depth_at_odd_sizes() {
     for variant in Variant::ALL {
         let cfg = ModelConfig::preset(Preset::Tiny, variant);
-        let c = Completer::new(&cfg, Device::Cpu).unwrap();
+        let c = Network::new(&cfg, Device::Cpu).unwrap();
         for (h, w) in [(37, 53), (64, 96), (57, 131)] {
             let (rgb, sparse) = inputs(2, h, w, 1);
             for train in [true, false] {
@@ -44,7 +44,7 @@ fn every_variant_returns_input_sized_positive_depth_at_odd_sizes() {
 
 #[test]
 fn inductive_runs_at_full_kitti_size() {
-    let c = Completer::new(
+    let c = Network::new(
         &ModelConfig::preset(Preset::Tiny, Variant::Inductive),
         Device::Cpu,
     )
@@ -157,7 +157,7 @@ fn plain_aggregation_equals_average_pooling_and_handles_ragged_edges() {
 #[test]
 fn every_parameter_of_every_variant_gets_a_gradient() {
     for variant in Variant::ALL {
-        let c = Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+        let c = Network::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
         let (rgb, sparse) = inputs(2, 40, 56, 5);
         // The output heads start at 0, so only they learn on the first step; after it, all.
         let mut opt = nn::Sgd::default().build(&c.vs, 1e-2).unwrap();
@@ -183,10 +183,10 @@ fn save_then_load_gives_bit_identical_outputs() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
     tch::manual_seed(9);
-    let a = Completer::new(&cfg, Device::Cpu).unwrap();
+    let a = Network::new(&cfg, Device::Cpu).unwrap();
     a.save(dir.path()).unwrap();
     tch::manual_seed(10);
-    let b = Completer::load(dir.path(), Device::Cpu).unwrap();
+    let b = Network::load(dir.path(), Device::Cpu).unwrap();
     assert_eq!(b.model.config, cfg);
     let (rgb, sparse) = inputs(1, 33, 47, 6);
     let ya = tch::no_grad(|| a.model.forward_t(&rgb, &sparse, false));
@@ -194,7 +194,7 @@ fn save_then_load_gives_bit_identical_outputs() {
     assert!(ya.equal(&yb));
     // A missing weights file is a clear error.
     std::fs::remove_file(dir.path().join(crate::model::checkpoint::WEIGHTS_FILE)).unwrap();
-    let err = Completer::load(dir.path(), Device::Cpu)
+    let err = Network::load(dir.path(), Device::Cpu)
         .err()
         .unwrap()
         .to_string();
@@ -261,7 +261,7 @@ fn a_torchvision_state_dict_sets_the_encoder() {
     Tensor::write_safetensors(&named, &file).unwrap();
 
     // RGB model: every encoder tensor equals the file's.
-    let c = Completer::new(
+    let c = Network::new(
         &ModelConfig::preset(Preset::Tiny, Variant::Rgb),
         Device::Cpu,
     )
@@ -277,7 +277,7 @@ fn a_torchvision_state_dict_sets_the_encoder() {
         }
     }
     // RGB-D model: conv1's first three input channels come from the file.
-    let d = Completer::new(
+    let d = Network::new(
         &ModelConfig::preset(Preset::Tiny, Variant::EarlyFu),
         Device::Cpu,
     )
@@ -330,7 +330,7 @@ fn a_tiny_model_overfits_one_example() {
         .lt(0.05)
         .to_kind(Kind::Float);
     let sparse = &depth * keep;
-    let c = Completer::new(
+    let c = Network::new(
         &ModelConfig::preset(Preset::Tiny, Variant::Inductive),
         Device::Cpu,
     )
@@ -357,7 +357,7 @@ fn observed_depth_norm_makes_the_output_scale_with_the_lidar() {
     let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
     cfg.depth_norm = DepthNorm::Observed;
     cfg.fusion.global = true;
-    let c = Completer::new(&cfg, Device::Cpu).unwrap();
+    let c = Network::new(&cfg, Device::Cpu).unwrap();
     let (rgb, sparse) = inputs(2, 40, 52, 13);
     let y1 = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
     let y3 = tch::no_grad(|| c.model.forward_t(&rgb, &(&sparse * 3.0), false));
@@ -486,7 +486,7 @@ fn batch_norms_start_as_identity_and_encoder_convs_use_torchvision_init() {
     // Regression: tch's BatchNormConfig::default() draws the weight uniformly in [0, 1].
     for variant in [Variant::Inductive, Variant::EarlyMa, Variant::EarlyFu] {
         tch::manual_seed(14);
-        let c = Completer::new(&ModelConfig::preset(Preset::Small, variant), Device::Cpu).unwrap();
+        let c = Network::new(&ModelConfig::preset(Preset::Small, variant), Device::Cpu).unwrap();
         let vars = c.vs.variables();
         let mut bns = 0;
         for (name, t) in &vars {
@@ -578,13 +578,13 @@ fn load_parts_names_every_mismatch_unless_a_partial_load_is_asked_for() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
     tch::manual_seed(19);
-    let src = Completer::new(&cfg, Device::Cpu).unwrap();
+    let src = Network::new(&cfg, Device::Cpu).unwrap();
     src.save(dir.path()).unwrap();
     let src_vars = src.vs.variables();
 
     // The same network: everything under the prefix is copied.
     tch::manual_seed(20);
-    let mut same = Completer::new(&cfg, Device::Cpu).unwrap();
+    let mut same = Network::new(&cfg, Device::Cpu).unwrap();
     let loaded = same.load_parts(dir.path(), &["context."], false).unwrap();
     assert!(loaded.skipped.is_empty());
     let n_context = src_vars
@@ -601,7 +601,7 @@ fn load_parts_names_every_mismatch_unless_a_partial_load_is_asked_for() {
     let mut other_cfg = cfg.clone();
     other_cfg.context.out_channels = 8;
     tch::manual_seed(21);
-    let mut other = Completer::new(&other_cfg, Device::Cpu).unwrap();
+    let mut other = Network::new(&other_cfg, Device::Cpu).unwrap();
     let before = other.vs.variables();
     let before_conv1 = before["context.encoder.conv1.weight"].copy();
     let err = other
@@ -634,7 +634,7 @@ fn load_parts_names_every_mismatch_unless_a_partial_load_is_asked_for() {
     // Variables the network has under the prefix but the file lacks are mismatches too.
     let mut global_cfg = cfg.clone();
     global_cfg.fusion.global = true;
-    let mut g = Completer::new(&global_cfg, Device::Cpu).unwrap();
+    let mut g = Network::new(&global_cfg, Device::Cpu).unwrap();
     let err = g
         .load_parts(dir.path(), &["fusion."], false)
         .unwrap_err()
@@ -690,7 +690,7 @@ fn with_a_prior_every_variant_starts_at_the_nearest_fill_at_any_size() {
         for norm in [DepthNorm::Fixed, DepthNorm::Observed] {
             let mut cfg = with_prior(variant);
             cfg.depth_norm = norm;
-            let c = Completer::new(&cfg, Device::Cpu).unwrap();
+            let c = Network::new(&cfg, Device::Cpu).unwrap();
             for (h, w) in [(37, 53), (57, 131)] {
                 let (rgb, sparse) = inputs(2, h, w, 22);
                 let fill = prior::nearest_fill(&sparse);
@@ -713,7 +713,9 @@ fn a_prior_network_predicts_frames_trains_and_keeps_the_lidar_scale_invariance()
     use depthfuse_core::baselines::nearest;
     use depthfuse_core::{DepthMap, Rgb};
     // Inference path: Completer::predict on an odd-sized frame gives the fill at init.
-    let c = Completer::new(&with_prior(Variant::Inductive), Device::Cpu).unwrap();
+    let c = crate::infer::Completer::from_network(
+        Network::new(&with_prior(Variant::Inductive), Device::Cpu).unwrap(),
+    );
     let (w, h) = (29usize, 23usize);
     let rgb = Rgb::new(w, h, (0..3 * w * h).map(|i| (i % 7) as f32 / 7.0).collect()).unwrap();
     let mut sparse = DepthMap::zeros(w, h);
@@ -733,7 +735,7 @@ fn a_prior_network_predicts_frames_trains_and_keeps_the_lidar_scale_invariance()
     let mut cfg = with_prior(Variant::Inductive);
     cfg.depth_norm = DepthNorm::Observed;
     cfg.fusion.global = true;
-    let c = Completer::new(&cfg, Device::Cpu).unwrap();
+    let c = Network::new(&cfg, Device::Cpu).unwrap();
     let (rgb, sparse) = inputs(2, 40, 56, 23);
     let gt = prior::nearest_fill(&sparse) * 1.3;
     let mut opt = nn::Adam::default().build(&c.vs, 1e-2).unwrap();
@@ -800,7 +802,7 @@ fn without_a_prior_every_variant_starts_at_a_constant_fraction_of_its_depth_unit
             let mut cfg = ModelConfig::preset(Preset::Small, variant);
             cfg.prior = Prior::None;
             cfg.depth_norm = norm;
-            let c = Completer::new(&cfg, Device::Cpu).unwrap();
+            let c = Network::new(&cfg, Device::Cpu).unwrap();
             let (rgb, sparse) = inputs(1, 40, 56, 25);
             let out = tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
             let unit = match norm {
@@ -828,8 +830,7 @@ fn folding_batch_norm_keeps_eval_outputs_and_the_variables() {
         Variant::Late,
     ] {
         tch::manual_seed(3);
-        let mut c =
-            Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+        let mut c = Network::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
         let vars = c.vs.variables();
         // A BatchNorm is wherever a running_var is: its mean, weight and bias sit beside it.
         let bn_prefixes: Vec<String> = vars
@@ -852,7 +853,7 @@ fn folding_batch_norm_keeps_eval_outputs_and_the_variables() {
             }
         });
         let (rgb, sparse) = inputs(2, 40, 56, 5);
-        let eval = |c: &Completer| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
+        let eval = |c: &Network| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
         let before = eval(&c);
         let vars_before: Vec<(String, Tensor)> =
             c.vs.variables()
@@ -874,9 +875,9 @@ fn folding_batch_norm_keeps_eval_outputs_and_the_variables() {
             );
         }
         // Training forwards use the variables, not the fold.
-        let train = |c: &Completer| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, true));
+        let train = |c: &Network| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, true));
         let unfolded =
-            Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+            Network::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
         tch::no_grad(|| {
             for (name, mut t) in unfolded.vs.variables() {
                 t.copy_(&c.vs.variables()[&name]);
@@ -941,7 +942,7 @@ fn outputs_do_not_depend_on_the_input_layout() {
     use super::layers::channels_last;
     for variant in Variant::ALL {
         tch::manual_seed(2);
-        let c = Completer::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
+        let c = Network::new(&ModelConfig::preset(Preset::Tiny, variant), Device::Cpu).unwrap();
         let (rgb, sparse) = inputs(2, 37, 53, 4);
         let run = |r: &Tensor, s: &Tensor| tch::no_grad(|| c.model.forward_t(r, s, false));
         let a = run(&rgb, &sparse);
@@ -1029,11 +1030,11 @@ fn the_uncertainty_head_starts_at_a_tenth_of_the_depth_and_never_moves_the_depth
             continue;
         }
         tch::manual_seed(4);
-        let with = Completer::new(&cfg, Device::Cpu).unwrap();
+        let with = Network::new(&cfg, Device::Cpu).unwrap();
         // The same trunk without the head: its variables copied by name.
         let mut plain_cfg = cfg.clone();
         plain_cfg.uncertainty = false;
-        let mut without = Completer::new(&plain_cfg, Device::Cpu).unwrap();
+        let mut without = Network::new(&plain_cfg, Device::Cpu).unwrap();
         let src = with.vs.variables();
         tch::no_grad(|| {
             for (name, mut t) in without.vs.variables() {

@@ -1,6 +1,7 @@
 //! What to generate: the scene kinds with their cameras and LIDARs, the configuration of a set,
 //! and the range indoor camera poses are drawn from.
 
+use super::textures::TextureMode;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
@@ -110,6 +111,10 @@ pub struct SynthConfig {
     /// set; streets keep their own rule).
     #[serde(default, skip_serializing_if = "CameraRange::is_preset")]
     pub camera: CameraRange,
+    /// The surfaces' textures: procedural (the default), photographs from the bank, or both
+    /// ([`TextureMode`]). Geometry, light and cameras are the same in every mode.
+    #[serde(default, skip_serializing_if = "TextureMode::is_procedural")]
+    pub textures: TextureMode,
 }
 
 fn unit_focal_scale() -> f32 {
@@ -207,6 +212,7 @@ impl SynthConfig {
             val_fraction: 0.2,
             focal_scale: 1.0,
             camera: CameraRange::INDOOR,
+            textures: TextureMode::Procedural,
         }
     }
 
@@ -235,6 +241,9 @@ impl SynthConfig {
             )));
         }
         self.camera.validate_for(self.kind)?;
+        if !self.textures.is_procedural() {
+            super::textures::bank()?;
+        }
         self.lidar.validate()
     }
 

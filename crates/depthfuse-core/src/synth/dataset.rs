@@ -15,6 +15,7 @@
 //! decodes them again, at a quality drawn per frame. The scene generator's realism rules are
 //! untouched.
 
+use super::textures::TextureMode;
 use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
 use crate::image::{Rgb, Sample, Size};
@@ -60,6 +61,8 @@ pub struct SynthSpec {
     pub camera: CameraRange,
     /// Share of the frames saved as JPEG and decoded again (`jpeg=P`, 0 to 1; default 0).
     pub jpeg: f64,
+    /// The surfaces' textures (`textures=procedural|photo|mixed`; default procedural).
+    pub textures: TextureMode,
 }
 
 impl SynthSpec {
@@ -68,7 +71,7 @@ impl SynthSpec {
         spec.trim().starts_with(PREFIX)
     }
 
-    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P]` and, for
+    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE]` and, for
     /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH]` (the camera's height in metres and pitch
     /// in degrees down, [`CameraRange`]). The size defaults to the kind's training size (indoor
     /// 96x128, outdoor 80x256).
@@ -93,6 +96,7 @@ impl SynthSpec {
             randomize: true,
             camera: CameraRange::INDOOR,
             jpeg: 0.0,
+            textures: TextureMode::Procedural,
         };
         for part in parts {
             let (key, value) = part
@@ -140,13 +144,17 @@ impl SynthSpec {
                         _ => return Err(Error::spec(spec, "jpeg", "expected a share in 0..=1")),
                     }
                 }
+                "textures" => {
+                    s.textures = TextureMode::parse(value)
+                        .map_err(|e| Error::spec(spec, "textures", e.to_string()))?
+                }
                 "height" => s.camera.height = parse_range(value, "height")?,
                 "pitch" => s.camera.pitch = parse_range(value, "pitch")?,
                 _ => {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize, jpeg, height, pitch)",
+                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, height, pitch)",
                     ));
                 }
             }
@@ -189,6 +197,7 @@ impl SynthDataset {
         // Splits come from separate streams here, not from the scene hash.
         base.val_fraction = 0.0;
         base.camera = spec.camera;
+        base.textures = spec.textures;
         base.validate()?;
         Ok(SynthDataset { spec, split, base })
     }

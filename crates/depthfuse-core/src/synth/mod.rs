@@ -9,8 +9,8 @@
 //!
 //! One file per subject: what to generate (`config`), the camera search and the rendering of
 //! frames and data sets (`render`), the rooms and streets (`generate`), the ray caster
-//! ([`scene`]), endless training data ([`dataset`]) and the statistics of rendered sets
-//! ([`stats`]).
+//! ([`scene`]), endless training data ([`dataset`]), the statistics of rendered sets
+//! ([`stats`]) and the bank of photographs surfaces can wear ([`textures`]).
 
 mod config;
 pub mod dataset;
@@ -18,6 +18,7 @@ mod generate;
 mod render;
 pub mod scene;
 pub mod stats;
+pub mod textures;
 
 pub use config::{CameraRange, FRAMES_PER_SCENE, SceneKind, SynthConfig, parse_range};
 pub use render::{

@@ -6,6 +6,7 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use super::generate;
+use super::textures;
 use super::{Camera, FRAMES_PER_SCENE, Frame, Scene, SceneKind, SynthConfig, View};
 use crate::data::Split;
 use crate::data::folder::{FolderWriter, Manifest};
@@ -23,7 +24,7 @@ impl SynthConfig {
     pub(super) fn scene(&self, index: usize) -> (Scene, Layout) {
         let scene_no = (index / FRAMES_PER_SCENE) as u64;
         let mut rng = Rng::fork(self.seed, 2 * scene_no);
-        match self.kind {
+        let (mut scene, layout) = match self.kind {
             SceneKind::Indoor => {
                 let (s, room) = generate::indoor(&mut rng);
                 (s, Layout::Indoor(room))
@@ -32,7 +33,14 @@ impl SynthConfig {
                 let (s, street) = generate::outdoor(&mut rng);
                 (s, Layout::Outdoor(street))
             }
+        };
+        // A stream of its own, so the procedural scene's streams stay as they were. Without a
+        // bank (`validate` refuses such a config) the surfaces stay procedural.
+        if let (false, Ok(bank)) = (self.textures.is_procedural(), textures::bank()) {
+            let mut tex_rng = Rng::fork(self.seed ^ TEXTURE_STREAM, scene_no);
+            textures::retexture(&mut scene, self.textures, bank, &mut tex_rng);
         }
+        (scene, layout)
     }
 
     /// True when the camera and every LIDAR mount lie in free space, [`SceneKind::clearance`]
@@ -47,6 +55,9 @@ impl SynthConfig {
                 .all(|p| scene.clearance(camera.to_world(p.offset)) >= need)
     }
 }
+
+/// Salt of the texture stream's seed (a stream apart from the scene's, see `scene`).
+const TEXTURE_STREAM: u64 = 0x7e87_0e5a_11ce_d00d;
 
 /// The scene-level facts the camera search draws poses from.
 pub(super) enum Layout {

@@ -493,3 +493,79 @@ fn measure_frames_per_second() {
         );
     }
 }
+
+#[test]
+fn retexturing_changes_the_surfaces_only_and_mixed_keeps_about_half() {
+    use super::textures::{TextureBank, TextureMode, retexture};
+    // A bank of one 2x2 pattern, written as GIMP writes them.
+    let dir = tempfile::tempdir().unwrap();
+    let mut pat = Vec::new();
+    for v in [29u32, 1, 2, 2, 3] {
+        pat.extend_from_slice(&v.to_be_bytes());
+    }
+    pat.extend_from_slice(b"GPATtest\0");
+    pat.extend_from_slice(&[200; 12]);
+    std::fs::write(dir.path().join("t.pat"), pat).unwrap();
+    std::fs::write(
+        dir.path().join("textures.json"),
+        r#"{"textures": [{"file": "t.pat", "package": "test", "licence": "CC0", "kind": "pattern"}]}"#,
+    )
+    .unwrap();
+    let bank = TextureBank::load(dir.path()).unwrap();
+    let cfg = small(SceneKind::Indoor);
+    let (procedural, _) = cfg.scene(0);
+    let is_photo = |m: &Material| matches!(m.pattern, Pattern::Photo { .. });
+    let mut counts = Vec::new();
+    for mode in [
+        TextureMode::Procedural,
+        TextureMode::Photo,
+        TextureMode::Mixed,
+    ] {
+        let mut s = procedural.clone();
+        retexture(&mut s, mode, &bank, &mut Rng::fork(1, 0));
+        assert_eq!(s.shape_count(), procedural.shape_count(), "geometry kept");
+        let n = s.materials_mut().len();
+        counts.push((s.materials_mut().iter().filter(|m| is_photo(m)).count(), n));
+    }
+    let (none, n) = counts[0];
+    assert_eq!(none, 0);
+    assert_eq!(counts[1], (n, n), "photo: every surface");
+    let mixed = counts[2].0 as f64 / n as f64;
+    assert!(
+        n >= 10 && (0.2..=0.8).contains(&mixed),
+        "mixed: {mixed} of {n}"
+    );
+}
+
+#[test]
+fn photo_textures_change_the_image_not_the_depth() {
+    // The bank `make setup` installs (.venv/textures).
+    if let Err(e) = super::textures::bank() {
+        panic!("{e}");
+    }
+    let procedural = small(SceneKind::Indoor);
+    let photo = SynthConfig {
+        textures: super::textures::TextureMode::Photo,
+        ..procedural.clone()
+    };
+    for i in 0..3 {
+        let (a, b) = (render(&procedural, i), render(&photo, i));
+        assert_eq!(a.depth, b.depth, "frame {i}: the geometry is the same");
+        assert_eq!(a.sparse, b.sparse, "frame {i}: so is the LIDAR");
+        let differ = a
+            .rgb
+            .data()
+            .iter()
+            .zip(b.rgb.data())
+            .filter(|(x, y)| x != y)
+            .count();
+        assert!(
+            differ > a.rgb.data().len() / 2,
+            "frame {i}: {differ} values differ"
+        );
+    }
+    // A spec asks for it by name.
+    let spec = dataset::SynthSpec::parse("synth:indoor,textures=mixed").unwrap();
+    assert_eq!(spec.textures, super::textures::TextureMode::Mixed);
+    assert!(dataset::SynthSpec::parse("synth:indoor,textures=flickr").is_err());
+}

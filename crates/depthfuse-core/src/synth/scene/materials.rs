@@ -24,6 +24,14 @@ pub enum Pattern {
     /// Asphalt (noise) with a dashed centre line along the second coordinate, where the first
     /// coordinate equals the given value.
     Road(f32),
+    /// Texture `texture` of the bank ([`crate::synth::textures::bank`]), tiled every `size`
+    /// metres and multiplied by the material's first colour (a tint).
+    Photo {
+        /// Index into the bank.
+        texture: u32,
+        /// Metres per repeat.
+        size: f32,
+    },
 }
 
 /// A surface's appearance.
@@ -53,6 +61,9 @@ impl Material {
     /// Albedo at surface coordinate (s, t), metres.
     pub(super) fn albedo(&self, s: f32, t: f32) -> V3 {
         let m = match self.pattern {
+            Pattern::Photo { texture, size } => {
+                return self.photo_albedo(texture, s / size, t / size);
+            }
             Pattern::Solid => 0.0,
             Pattern::Noise(f) => fbm(s / f, t / f, self.seed),
             Pattern::Wood(f) => {
@@ -116,6 +127,20 @@ impl Material {
         let grain = 0.92 + 0.08 * value_noise(s * 1.3, t * 1.3, self.seed ^ 0x5bd1);
         let mix = |i: usize| (self.a[i] * (1.0 - m) + self.b[i] * m) * grain;
         [mix(0), mix(1), mix(2)]
+    }
+
+    /// A bank texture's texel, tinted. A scene only gets photo patterns from a loaded bank
+    /// (checked by [`crate::synth::SynthConfig::validate`]); without one the surface is grey.
+    fn photo_albedo(&self, texture: u32, u: f32, v: f32) -> V3 {
+        let texel = match crate::synth::textures::bank() {
+            Ok(bank) => bank.textures[texture as usize % bank.textures.len()].at(u, v),
+            Err(_) => [0.5; 3],
+        };
+        [
+            texel[0] * self.a[0],
+            texel[1] * self.a[1],
+            texel[2] * self.a[2],
+        ]
     }
 }
 

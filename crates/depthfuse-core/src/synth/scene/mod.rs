@@ -83,6 +83,12 @@ impl Scene {
         }
     }
 
+    /// The materials of every shape, to change their appearance after the layout is made
+    /// (texture randomisation) without touching the geometry.
+    pub fn materials_mut(&mut self) -> &mut [Material] {
+        &mut self.materials
+    }
+
     /// Adds an object made of `parts` (shapes with their materials) sharing one bounding box.
     ///
     /// # Errors
