@@ -114,8 +114,8 @@ pub enum Encoder {
     /// A torchvision ResNet of depth `resnet` (the paper).
     #[default]
     Resnet,
-    /// EfficientNet-Lite0 ([`super::efficientnet`]), whose ImageNet weights `scripts/setup.sh`
-    /// installs: `resnet` is then unused.
+    /// EfficientNet-Lite0, whose ImageNet weights `make setup` installs (`resnet` is then
+    /// unused; see the `efficientnet` module).
     EfficientnetLite0,
 }
 
