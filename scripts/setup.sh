@@ -80,4 +80,12 @@ if [ ! -f "$GLOO_INCLUDE/gloo/config.h" ]; then
     fi
     rm -rf "$tmp"
 fi
+# Headless Chromium for the report's browser test (tests/report_browser.rs): it opens the demo's
+# report.html and checks that it loads cleanly, that pictures are big and keyed, and the plot.
+if ! command -v chromium >/dev/null 2>&1; then
+    echo "setup: installing chromium (headless browser for tests/report_browser.rs)"
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium
+fi
 echo "setup: ok (torch $(.venv/bin/python -c 'import torch; print(torch.__version__)'), $(pkg-config --modversion hdf5 2>/dev/null || echo 'hdf5 via dpkg'))"

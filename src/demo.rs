@@ -18,13 +18,14 @@ use depthfuse::train::{TrainConfig, TrainJob};
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::Split;
 use depthfuse_core::data::sparsify::Sparsifier;
-use depthfuse_core::image::write_atomic;
+use depthfuse_core::image::{write_atomic, write_png_rgb8};
 use depthfuse_core::lidar::LidarSpec;
 use depthfuse_core::metrics::{Metrics, TABLE_METRICS, metric_label};
-use depthfuse_core::report::{Report, Section};
+use depthfuse_core::report::{GALLERY_MIN_WIDTH, GalleryItem, GalleryRow, Report, Section};
 use depthfuse_core::synth::{SceneKind, SynthConfig};
 use depthfuse_core::viz::{
-    Colormap, Tile, colorize, depth_range, error_map, overlay_points, write_panel,
+    Colormap, ColourScale, LineChart, Tile, colorize, depth_range, error_map, overlay_points,
+    write_panel,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -198,14 +199,20 @@ pub fn run(
             )
         })
         .collect();
+    let density = LineChart {
+        title: "RMSE against LIDAR density (angular resolution)".into(),
+        x_label: "LIDAR points per frame".into(),
+        y_label: "RMSE (m)".into(),
+        series,
+        log_x: true,
+    };
     depthfuse::eval::plot_density(
         &out.join("density.png"),
-        "RMSE against LIDAR density (angular resolution)",
-        "LIDAR points per image",
-        &series,
+        &density.title,
+        &density.x_label,
+        &density.series,
     )?;
-    examples_panel(
-        &out.join("examples.png"),
+    let example_rows = example_rows(
         &data_spec,
         &runs,
         Baseline::IpBasic,
@@ -213,6 +220,8 @@ pub fn run(
         device,
         precision,
     )?;
+    write_examples_panel(&out.join("examples.png"), &example_rows)?;
+    let gallery = write_gallery(out, "examples", &example_rows)?;
     write_atomic(
         &out.join("summary.json"),
         &serde_json::to_vec_pretty(&summary).expect("json"),
@@ -242,6 +251,22 @@ pub fn run(
             sweep_rows.push(row);
         }
     }
+    let mut inputs = vec![
+        ("rooms, planar LIDAR".to_string(), summary.clone()),
+        (
+            "rooms, 200 uniform points".to_string(),
+            summary_uniform.clone(),
+        ),
+    ];
+    inputs.extend(sweep_inputs(&all_results, plan.sweep));
+    if let Some(streets) = &outdoor {
+        inputs.push(("streets, planar LIDAR".into(), streets.planar.clone()));
+        inputs.push((
+            "streets, 200 uniform points".into(),
+            streets.uniform.clone(),
+        ));
+    }
+    let resolutions: Vec<String> = plan.sweep.iter().map(|r| r.to_string()).collect();
     let report = Report {
         title: "depthfuse demo: planar LIDAR + camera depth completion".into(),
         intro: match &shipped {
@@ -271,12 +296,40 @@ pub fn run(
             ),
         },
         sections: vec![
-            Section::Text { heading: "Reading the numbers".into(), body: reading(&summary) },
-            Section::MetricsTable { heading: "Metrics at the planar LIDAR (metres)".into(), rows: summary.iter().map(|(k, v)| (k.clone(), *v)).collect() },
-            Section::MetricsTable { heading: "Metrics at 200 uniform points (metres)".into(), rows: summary_uniform.iter().map(|(k, v)| (k.clone(), *v)).collect() },
-            Section::Image { heading: "Examples".into(), path: "examples.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | the networks | |error| of inductive".into() },
-            Section::Image { heading: "Density sweep".into(), path: "density.png".into(), caption: "RMSE against the number of LIDAR points (angular resolution 4, 2, 1, 0.5 deg)".into() },
-            Section::Table { heading: "Density sweep".into(), header: ["model", "sparsifier", "points"].map(String::from).into_iter().chain(TABLE_METRICS.map(metric_label)).collect(), rows: sweep_rows },
+            glance_table(&inputs),
+            Section::Text {
+                heading: "Reading the numbers".into(),
+                body: reading(&summary),
+            },
+            Section::MetricsTable {
+                heading: "Metrics at the planar LIDAR (metres)".into(),
+                rows: summary.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+            },
+            Section::MetricsTable {
+                heading: "Metrics at 200 uniform points (metres)".into(),
+                rows: summary_uniform
+                    .iter()
+                    .map(|(k, v)| (k.clone(), *v))
+                    .collect(),
+            },
+            gallery_section("Examples", "examples.png", gallery),
+            Section::Chart {
+                heading: "Density sweep".into(),
+                chart: density,
+                caption: format!(
+                    "Mean RMSE over the val frames against the mean number of LIDAR points per frame, as the LIDAR's angular resolution goes through {} deg (log x axis). The same plot as a picture: density.png.",
+                    resolutions.join(", ")
+                ),
+            },
+            Section::Table {
+                heading: "Density sweep".into(),
+                header: ["model", "sparsifier", "points"]
+                    .map(String::from)
+                    .into_iter()
+                    .chain(TABLE_METRICS.map(metric_label))
+                    .collect(),
+                rows: sweep_rows,
+            },
         ],
     };
     let mut report = report;
@@ -285,12 +338,18 @@ pub fn run(
     for (name, rs) in &all_results {
         report.sections.extend(uncertainty_sections(name, rs));
     }
-    if let Some((frames, planar, uniform)) = outdoor {
+    if let Some(streets) = outdoor {
+        let Streets {
+            frames,
+            planar,
+            uniform,
+            gallery,
+        } = streets;
         report.sections.extend([
             Section::Text { heading: "Streets".into(), body: format!("{frames} synthetic street scenes at {OUTDOOR_HEIGHT}x{OUTDOOR_WIDTH} (seed {DEMO_SEED}, new to every shipped model) with the shipped outdoor model: {}", reading(&planar)) },
             Section::MetricsTable { heading: "Streets: metrics at the planar LIDAR (metres)".into(), rows: planar.iter().map(|(k, v)| (k.clone(), *v)).collect() },
             Section::MetricsTable { heading: "Streets: metrics at 200 uniform points (metres)".into(), rows: uniform.iter().map(|(k, v)| (k.clone(), *v)).collect() },
-            Section::Image { heading: "Streets: examples".into(), path: "examples_outdoor.png".into(), caption: "RGB with LIDAR points | ground truth | IP-Basic | the outdoor model | |error|".into() },
+            gallery_section("Streets: examples", "examples_outdoor.png", gallery),
         ]);
     }
     let path = out.join("report.html");
@@ -298,12 +357,82 @@ pub fn run(
     Ok(path)
 }
 
+/// The density sweep's inputs for [`glance_table`]: per LIDAR resolution of `sweep` (the
+/// results after the first two of each method), its label and every method's metrics.
+fn sweep_inputs(
+    all_results: &[(String, Vec<EvalResult>)],
+    sweep: &[f32],
+) -> Vec<(String, BTreeMap<String, Metrics>)> {
+    sweep
+        .iter()
+        .enumerate()
+        .map(|(i, res)| {
+            let at = |rs: &[EvalResult]| rs.get(2 + i).cloned();
+            let points = all_results
+                .first()
+                .and_then(|(_, rs)| at(rs))
+                .map_or(f64::NAN, |r| r.mean_points);
+            let metrics = all_results
+                .iter()
+                .filter_map(|(n, rs)| at(rs).map(|r| (n.clone(), r.metrics)))
+                .collect();
+            (
+                format!("rooms, LIDAR at {res} deg ({points:.0} points)"),
+                metrics,
+            )
+        })
+        .collect()
+}
+
+/// The classical fills, in the order of the report's tables.
+const CLASSICAL: [&str; 2] = ["nearest", "ipbasic"];
+
+/// The report's first table: the RMSE of every method for each input (label, method -> metrics),
+/// and each network's over the best classical method's (below 1: the network is better).
+fn glance_table(inputs: &[(String, BTreeMap<String, Metrics>)]) -> Section {
+    let mut networks: Vec<&String> = inputs
+        .iter()
+        .flat_map(|(_, m)| m.keys())
+        .filter(|n| !CLASSICAL.contains(&n.as_str()))
+        .collect();
+    networks.sort();
+    networks.dedup();
+    let mut header = vec!["input".to_string()];
+    header.extend(CLASSICAL.iter().map(|c| format!("{c} RMSE (m)")));
+    header.extend(networks.iter().map(|n| format!("{n} RMSE (m)")));
+    header.extend(networks.iter().map(|n| format!("{n} / best classical")));
+    let rows = inputs
+        .iter()
+        .map(|(label, m)| glance_row(label, m, &networks))
+        .collect();
+    Section::Table {
+        heading: "At a glance: the model against classical fill (RMSE, metres; ratio below 1: the model is better)".into(),
+        header,
+        rows,
+    }
+}
+
+fn glance_row(label: &str, m: &BTreeMap<String, Metrics>, networks: &[&String]) -> Vec<String> {
+    let rmse = |n: &str| m.get(n).map(|x| x.rmse);
+    let cell = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    let best_classical = CLASSICAL
+        .iter()
+        .filter_map(|c| rmse(c).map(|v| (*c, v)))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    let mut row = vec![label.to_string()];
+    row.extend(CLASSICAL.iter().map(|c| cell(rmse(c))));
+    row.extend(networks.iter().map(|n| cell(rmse(n))));
+    row.extend(networks.iter().map(|n| match (rmse(n), best_classical) {
+        (Some(v), Some((c, b))) => format!("{:.2} (vs {c})", v / b),
+        _ => "-".to_string(),
+    }));
+    row
+}
+
 /// The street frames' size: the outdoor reproduction's (KITTI-like aspect).
 const OUTDOOR_HEIGHT: usize = 80;
 const OUTDOOR_WIDTH: usize = 256;
 
-/// The demo's street part: fresh outdoor frames, the shipped outdoor model `model` and the
-/// classical baselines at the planar LIDAR and at 200 uniform points. Writes `data_outdoor/`,
 /// The report's uncertainty table and plots for the first two results (planar LIDAR, 200
 /// points) of model `name`, in `eval/NAME/`; none without an uncertainty head.
 fn uncertainty_sections(name: &str, results: &[EvalResult]) -> Vec<Section> {
@@ -357,16 +486,17 @@ fn uncertainty_sections(name: &str, results: &[EvalResult]) -> Vec<Section> {
     sections
 }
 
-/// `eval_outdoor/`, `summary_outdoor.json` and `examples_outdoor.png`; returns the frame count
-/// and the two summaries.
-#[allow(clippy::type_complexity)]
+/// The demo's street part: fresh outdoor frames, the shipped outdoor model `model` and the
+/// classical baselines at the planar LIDAR and at 200 uniform points. Writes `data_outdoor/`,
+/// `eval_outdoor/`, `summary_outdoor.json`, `examples_outdoor.png` and the pictures of
+/// `examples_outdoor/`.
 fn outdoor_part(
     out: &Path,
     plan: &Plan,
     model: &Path,
     device: Device,
     precision: Precision,
-) -> Result<(usize, BTreeMap<String, Metrics>, BTreeMap<String, Metrics>)> {
+) -> Result<Streets> {
     let frames = plan.frames / 2;
     let data_dir = out.join("data_outdoor");
     let mut synth = SynthConfig::new(SceneKind::Outdoor, OUTDOOR_WIDTH, OUTDOOR_HEIGHT, DEMO_SEED);
@@ -394,8 +524,7 @@ fn outdoor_part(
         planar.insert(name.to_string(), results[0].metrics);
         uniform.insert(name.to_string(), results[1].metrics);
     }
-    examples_panel(
-        &out.join("examples_outdoor.png"),
+    let rows = example_rows(
         &data_spec,
         &[("inductive".to_string(), model.to_path_buf())],
         Baseline::IpBasic,
@@ -403,12 +532,31 @@ fn outdoor_part(
         device,
         precision,
     )?;
+    write_examples_panel(&out.join("examples_outdoor.png"), &rows)?;
+    let gallery = write_gallery(out, "examples_outdoor", &rows)?;
     write_atomic(
         &out.join("summary_outdoor.json"),
         &serde_json::to_vec_pretty(&serde_json::json!({"planar": planar, "uniform:200": uniform}))
             .expect("json"),
     )?;
-    Ok((manifest.val, planar, uniform))
+    Ok(Streets {
+        frames: manifest.val,
+        planar,
+        uniform,
+        gallery,
+    })
+}
+
+/// What the street part gives the report.
+struct Streets {
+    /// Val frames evaluated.
+    frames: usize,
+    /// Method -> metrics at the planar LIDAR.
+    planar: BTreeMap<String, Metrics>,
+    /// Method -> metrics at 200 uniform points.
+    uniform: BTreeMap<String, Metrics>,
+    /// The example pictures.
+    gallery: Vec<GalleryRow>,
 }
 
 /// Trains the small inductive network and early-ma from scratch on the demo's train split.
@@ -479,6 +627,19 @@ fn reading(summary: &BTreeMap<String, Metrics>) -> String {
     )
 }
 
+/// One picture of an example row: the tile and, for depth pictures and error maps, the colour
+/// scale that coloured it (for the report's colour bar).
+struct ExamplePicture {
+    tile: Tile,
+    scale: Option<ColourScale>,
+}
+
+/// The pictures of one val frame, left to right.
+struct ExampleRow {
+    frame: usize,
+    pictures: Vec<ExamplePicture>,
+}
+
 /// An examples picture for `rows` val frames of `data_spec` at its own LIDAR: RGB + LIDAR |
 /// ground truth | the classical `baseline` | each network of `nets` (name, run or checkpoint) |
 /// |error| of the one named `inductive`. Written to `path` (the demo's and the reproduction's
@@ -492,6 +653,29 @@ pub fn examples_panel(
     device: Device,
     precision: Precision,
 ) -> Result<()> {
+    let rows = example_rows(data_spec, nets, baseline, rows, device, precision)?;
+    write_examples_panel(path, &rows)
+}
+
+/// Writes `rows` as one labelled panel PNG (`examples.png`).
+fn write_examples_panel(path: &Path, rows: &[ExampleRow]) -> Result<()> {
+    let grid: Vec<Vec<Tile>> = rows
+        .iter()
+        .map(|r| r.pictures.iter().map(|p| p.tile.clone()).collect())
+        .collect();
+    write_panel(path, &grid, 4)?;
+    Ok(())
+}
+
+/// The pictures of [`examples_panel`], row by row, with their colour scales.
+fn example_rows(
+    data_spec: &str,
+    nets: &[(String, PathBuf)],
+    baseline: Baseline,
+    rows: usize,
+    device: Device,
+    precision: Precision,
+) -> Result<Vec<ExampleRow>> {
     let (ds, _, _) = depthfuse_core::open::open_with_format(data_spec, Split::Val)?;
     let pipeline = Pipeline::new(Arc::clone(&ds), None, Sparsifier::Dataset, 0, 1)?;
     let nets: Vec<(&str, Completer)> = nets
@@ -504,53 +688,131 @@ pub fn examples_panel(
         })
         .collect::<Result<_>>()?;
     let step = (ds.len() / rows.max(1)).max(1);
-    let mut grid = Vec::new();
-    for k in 0..rows.min(ds.len()) {
-        let p = pipeline.prepare(0, k * step)?;
-        let (w, h) = (p.sample.rgb.width(), p.sample.rgb.height());
-        let gt = &p.sample.depth;
-        let (lo, hi) = depth_range(&[gt]);
-        let tile = |rgb8: Vec<u8>, label: &str| Tile {
-            width: w,
-            height: h,
-            rgb8,
-            label: label.to_string(),
-        };
-        let classical = Predictor::Classical(baseline)
-            .predict(&p.sample.rgb, &p.sparse)?
-            .depth;
-        let mut row = vec![
-            tile(
-                overlay_points(&p.sample.rgb, &p.sparse, lo, hi, Colormap::Turbo)?,
-                "RGB + LIDAR",
-            ),
-            tile(colorize(gt, lo, hi, Colormap::Turbo), "ground truth"),
-            tile(
-                colorize(&classical, lo, hi, Colormap::Turbo),
-                baseline.name(),
-            ),
-        ];
-        let mut inductive = None;
-        for (name, c) in &nets {
-            let pred = c.predict(&p.sample.rgb, &p.sparse)?.depth;
-            row.push(tile(colorize(&pred, lo, hi, Colormap::Turbo), name));
-            if *name == "inductive" {
-                inductive = Some(pred);
-            }
-        }
-        if let Some(pred) = &inductive {
-            row.push(tile(
-                error_map(pred, gt, (hi - lo) * 0.2)?,
-                "|error| inductive",
-            ));
-        }
-        grid.push(row);
-    }
+    let grid = (0..rows.min(ds.len()))
+        .map(|k| example_row(&pipeline, k * step, &nets, baseline))
+        .collect::<Result<Vec<_>>>()?;
     if grid.is_empty() {
         return Err(depthfuse::error::Error::Invalid(format!(
             "{data_spec}: the val split is empty"
         )));
     }
-    write_panel(path, &grid, 4)?;
-    Ok(())
+    Ok(grid)
+}
+
+/// The pictures of val frame `frame`: every depth picture of the row on the ground truth's
+/// robust range, so colours compare across methods; the error map on a fifth of that range.
+fn example_row(
+    pipeline: &Pipeline,
+    frame: usize,
+    nets: &[(&str, Completer)],
+    baseline: Baseline,
+) -> Result<ExampleRow> {
+    let p = pipeline.prepare(0, frame)?;
+    let (w, h) = (p.sample.rgb.width(), p.sample.rgb.height());
+    let gt = &p.sample.depth;
+    let (lo, hi) = depth_range(&[gt]);
+    let cmap = Colormap::Turbo;
+    let depth_scale = ColourScale::depth(cmap, lo, hi);
+    let picture = |rgb8: Vec<u8>, label: &str, scale: &ColourScale| ExamplePicture {
+        tile: Tile {
+            width: w,
+            height: h,
+            rgb8,
+            label: label.to_string(),
+        },
+        scale: Some(scale.clone()),
+    };
+    let depth = |d: &depthfuse_core::DepthMap, label: &str| {
+        picture(colorize(d, lo, hi, cmap), label, &depth_scale)
+    };
+    let classical = Predictor::Classical(baseline)
+        .predict(&p.sample.rgb, &p.sparse)?
+        .depth;
+    let overlay = overlay_points(&p.sample.rgb, &p.sparse, lo, hi, cmap)?;
+    let mut pictures = vec![
+        picture(overlay, "RGB + LIDAR", &depth_scale),
+        depth(gt, "ground truth"),
+        depth(&classical, baseline.name()),
+    ];
+    let mut inductive = None;
+    for (name, c) in nets {
+        let pred = c.predict(&p.sample.rgb, &p.sparse)?.depth;
+        pictures.push(depth(&pred, name));
+        if *name == "inductive" {
+            inductive = Some(pred);
+        }
+    }
+    if let Some(pred) = &inductive {
+        let max_err = (hi - lo) * 0.2;
+        let error = error_map(pred, gt, max_err)?;
+        pictures.push(picture(
+            error,
+            "|error| inductive",
+            &ColourScale::error(max_err),
+        ));
+    }
+    Ok(ExampleRow { frame, pictures })
+}
+
+/// Writes every picture of `rows` to `out/dir/`, enlarged by nearest neighbour to at least
+/// [`GALLERY_MIN_WIDTH`] so that the linked file is as big as the report shows it, and returns
+/// the report's gallery rows (paths relative to `out`).
+fn write_gallery(out: &Path, dir: &str, rows: &[ExampleRow]) -> Result<Vec<GalleryRow>> {
+    let mut gallery = Vec::new();
+    for row in rows {
+        let mut items = Vec::new();
+        for pic in &row.pictures {
+            let big = pic.tile.upscaled_to(GALLERY_MIN_WIDTH);
+            let path = format!("{dir}/frame{:03}_{}.png", row.frame, slug(&pic.tile.label));
+            write_png_rgb8(&out.join(&path), big.width, big.height, &big.rgb8)?;
+            items.push(GalleryItem {
+                path,
+                label: pic.tile.label.clone(),
+                width: big.width,
+                height: big.height,
+                scale: pic.scale.clone(),
+            });
+        }
+        gallery.push(GalleryRow {
+            title: format!("val frame {}", row.frame),
+            items,
+        });
+    }
+    Ok(gallery)
+}
+
+/// `label` as a file-name part: lower-case letters and digits, runs of anything else as one `_`.
+fn slug(label: &str) -> String {
+    let lower = label.to_lowercase();
+    let words: Vec<&str> = lower
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .collect();
+    words.join("_")
+}
+
+/// The report's gallery of `rows` (written by [`write_gallery`]), with how to read it.
+fn gallery_section(heading: &str, all_in_one: &str, rows: Vec<GalleryRow>) -> Section {
+    Section::Gallery {
+        heading: heading.into(),
+        caption: format!(
+            "Each picture links to its file; every row is also in one picture, {all_in_one}. Depth pictures of a row share \
+             one colour scale (the ground truth's 1st to 99th percentile; values outside it take the end colours), so colours \
+             compare across methods; the LIDAR points over the camera image use it too. The error map's scale runs from 0 to \
+             a fifth of that range. Black: no ground truth."
+        ),
+        rows,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slugs_are_file_name_safe() {
+        assert_eq!(slug("RGB + LIDAR"), "rgb_lidar");
+        assert_eq!(slug("|error| inductive"), "error_inductive");
+        assert_eq!(slug("early-ma"), "early_ma");
+    }
 }

@@ -1,17 +1,26 @@
 //! Pictures and plots: colour-mapped depth ([`colorize`]), error maps ([`error_map`]), LIDAR points
-//! over the camera image ([`overlay_points`]), labelled grids of tiles ([`panel`]) and line plots
-//! ([`plot_lines`]). Every function returns interleaved 8-bit RGB (or writes a PNG atomically);
-//! text uses the DejaVu Sans font embedded in the binary, so no system font is needed.
+//! over the camera image ([`overlay_points`]), labelled grids of tiles ([`panel`]), line plots as
+//! PNG ([`plot_lines`]) or inline SVG ([`LineChart`]), and colour bars that key a picture's colours
+//! to metres ([`ColourScale`]). The raster functions return interleaved 8-bit RGB (or write a PNG
+//! atomically); their text uses the DejaVu Sans font embedded in the binary, so no system font is
+//! needed. The SVG ones return markup for the HTML report, every text escaped.
 //!
 //! Depth pictures of one figure row should share one scale ([`depth_range`]) so that colours are
 //! comparable between prediction, ground truth and baselines.
 
+mod axes;
+mod chart;
+mod colorbar;
 mod font;
 mod panel;
 mod plot;
+mod svg;
 
+pub use chart::{CHART_HEIGHT, CHART_WIDTH, LineChart};
+pub use colorbar::{COLORBAR_WIDTH, ColourScale};
 pub use panel::{LABEL_BAND, Tile, panel, write_panel};
 pub use plot::{PLOT_HEIGHT, PLOT_WIDTH, plot_lines};
+pub use svg::escape;
 
 use crate::error::{Error, Result};
 use crate::image::{DepthMap, Rgb};

@@ -72,6 +72,32 @@ impl Tile {
         }
     }
 
+    /// The tile enlarged by the smallest whole factor that makes it at least `min_width` pixels
+    /// wide, by repeating pixels (nearest neighbour): small depth maps stay sharp, and every
+    /// source pixel stays a square block. A tile already that wide is returned as it is.
+    pub fn upscaled_to(&self, min_width: usize) -> Tile {
+        let k = min_width.div_ceil(self.width.max(1)).max(1);
+        if k == 1 {
+            return self.clone();
+        }
+        let mut rgb8 = Vec::with_capacity(self.rgb8.len() * k * k);
+        for row in self.rgb8.chunks_exact(3 * self.width.max(1)) {
+            let wide: Vec<u8> = row
+                .chunks_exact(3)
+                .flat_map(|px| std::iter::repeat_n(px, k).flatten().copied())
+                .collect();
+            for _ in 0..k {
+                rgb8.extend_from_slice(&wide);
+            }
+        }
+        Tile {
+            width: self.width * k,
+            height: self.height * k,
+            rgb8,
+            label: self.label.clone(),
+        }
+    }
+
     fn check(&self) -> Result<()> {
         if self.rgb8.len() != 3 * self.width * self.height {
             return Err(Error::Invalid(format!(
@@ -265,6 +291,19 @@ mod tests {
             "{err}"
         );
         assert!(Tile::new(1, 1, vec![0; 2], "y").is_err());
+    }
+
+    #[test]
+    fn upscaling_repeats_pixels_by_a_whole_factor() {
+        let t = Tile::new(2, 1, vec![1, 2, 3, 4, 5, 6], "x").unwrap();
+        let big = t.upscaled_to(5);
+        assert_eq!((big.width, big.height, big.label.as_str()), (6, 3, "x"));
+        big.check().unwrap();
+        let row = [1, 2, 3, 1, 2, 3, 1, 2, 3, 4, 5, 6, 4, 5, 6, 4, 5, 6];
+        assert_eq!(&big.rgb8[..18], &row);
+        assert_eq!(&big.rgb8[36..], &row);
+        assert_eq!(t.upscaled_to(2), t);
+        assert_eq!(solid(400, 3, 9, "").upscaled_to(320).width, 400);
     }
 
     #[test]

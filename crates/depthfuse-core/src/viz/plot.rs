@@ -1,12 +1,15 @@
-//! Line plots (points joined by lines, with a legend) for the density sweep (RMSE against the
-//! number of depth points) and training curves (loss against epoch).
+//! Line plots as PNG (points joined by lines, with a legend right of the plot area, never over a
+//! line) for the density sweep (RMSE against the number of depth points), training curves and
+//! the uncertainty plots. Ranges and ticks are [`super::axes`]'s, as in the SVG chart.
 
+use super::axes::{Axes, SERIES_COLOURS, Series, axes, clean_series, tick_label};
 use super::font;
 use crate::error::{Error, Result};
 use crate::image::write_png_rgb8;
 use plotters::backend::RGBPixel;
 use plotters::coord::Shift;
-use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
+use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::ops::Range;
 use std::path::Path;
@@ -15,23 +18,14 @@ use std::path::Path;
 pub const PLOT_WIDTH: usize = 800;
 /// Height of a [`plot_lines`] picture in pixels.
 pub const PLOT_HEIGHT: usize = 500;
+/// Font size of the legend entries.
+const LEGEND_FONT: f64 = 14.0;
 
-/// Series colours (matplotlib's tab10), cycled.
-const COLOURS: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
+type Area<'a> = DrawingArea<BitMapBackend<'a, RGBPixel>, Shift>;
 
 /// Writes a [`PLOT_WIDTH`] x [`PLOT_HEIGHT`] PNG line plot of `series` (name, points) to `path`,
-/// atomically, with a title, axis labels and a legend. With `log_x` the x axis is logarithmic.
+/// atomically, with a title, axis labels, at least four ticks per axis and a legend right of the
+/// plot area. With `log_x` the x axis is logarithmic.
 ///
 /// Points with a non-finite coordinate (and, with `log_x`, x <= 0) are skipped, and a series left
 /// without points is left out of the plot and legend; a single point gets a padded axis range.
@@ -47,162 +41,199 @@ pub fn plot_lines(
     series: &[(String, Vec<(f64, f64)>)],
     log_x: bool,
 ) -> Result<()> {
-    let usable = |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!log_x || x > 0.0);
-    let clean: Vec<(&str, Vec<(f64, f64)>)> = series
-        .iter()
-        .map(|(name, pts)| {
-            (
-                name.as_str(),
-                pts.iter().copied().filter(usable).collect::<Vec<_>>(),
-            )
-        })
-        .filter(|(_, pts)| !pts.is_empty())
-        .collect();
-    let all = clean.iter().flat_map(|(_, p)| p.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for &(x, y) in all {
-        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-    }
-    if clean.is_empty() {
+    let clean = clean_series(series, log_x);
+    let Some(axes) = axes(&clean, log_x) else {
         return Err(Error::Invalid(format!(
             "plot {}: no finite points{} in {} series",
             path.display(),
             if log_x { " with x > 0" } else { "" },
             series.len()
         )));
-    }
-    // Pad so a single point or a flat line still has an axis, and points are not on the frame.
-    let (x_range, y_range) = if log_x {
-        let (a, b) = if x1 > x0 {
-            (x0, x1)
-        } else {
-            (x0 / 2.0, x0 * 2.0)
-        };
-        let f = (b / a).powf(0.03);
-        ((a / f)..(b * f), pad(y0, y1))
-    } else {
-        (pad(x0, x1), pad(y0, y1))
     };
-
     font::ensure()?;
+    let text = Texts {
+        title,
+        x_label,
+        y_label,
+    };
     let mut buf = vec![255u8; 3 * PLOT_WIDTH * PLOT_HEIGHT];
-    {
-        let backend = BitMapBackend::<RGBPixel>::with_buffer_and_format(
-            &mut buf,
-            (PLOT_WIDTH as u32, PLOT_HEIGHT as u32),
-        )
+    render(&mut buf, &axes, &text, &clean)
         .map_err(|e| Error::format(path, format!("plotting failed: {e}")))?;
-        let root = backend.into_drawing_area();
-        let drawn = if log_x {
-            draw(
-                &root,
-                x_range.log_scale(),
-                y_range,
-                title,
-                x_label,
-                y_label,
-                &clean,
-            )
-        } else {
-            draw(&root, x_range, y_range, title, x_label, y_label, &clean)
-        };
-        drawn.map_err(|e| Error::format(path, format!("plotting failed: {e}")))?;
-    }
     write_png_rgb8(path, PLOT_WIDTH, PLOT_HEIGHT, &buf)
 }
 
-/// `lo..hi` widened by 5% of the span on each side (by 5% of |lo|, at least 1, when flat).
-fn pad(lo: f64, hi: f64) -> Range<f64> {
-    let span = if hi > lo {
-        hi - lo
-    } else {
-        (lo.abs() * 2.0).max(20.0)
+/// The words on a plot.
+struct Texts<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+}
+
+/// Draws the whole picture into `buf`: the title, then the chart left and the legend right.
+fn render(
+    buf: &mut [u8],
+    axes: &Axes,
+    text: &Texts,
+    series: &[Series],
+) -> std::result::Result<(), String> {
+    let s = |e: &dyn std::fmt::Display| e.to_string();
+    let backend = BitMapBackend::<RGBPixel>::with_buffer_and_format(
+        buf,
+        (PLOT_WIDTH as u32, PLOT_HEIGHT as u32),
+    )
+    .map_err(|e| s(&e))?;
+    let root = backend.into_drawing_area();
+    root.fill(&WHITE).map_err(|e| s(&e))?;
+    let body = root
+        .titled(text.title, (font::FAMILY, 22))
+        .map_err(|e| s(&e))?;
+    let legend_w = legend_width(&body, series);
+    let (chart_area, legend_area) = body.split_horizontally(PLOT_WIDTH as u32 - legend_w);
+    let ticked = |inner, ticks: &[f64]| Ticked {
+        inner,
+        ticks: ticks.to_vec(),
     };
-    (lo - 0.05 * span)..(hi + 0.05 * span)
-}
-
-/// A tick label with about three significant digits and no trailing zeros.
-fn tick(v: f64) -> String {
-    let a = v.abs();
-    if a == 0.0 || !a.is_finite() {
-        return format!("{v}").replace("-0", "0");
-    }
-    if !(1e-3..1e6).contains(&a) {
-        return format!("{v:.1e}");
-    }
-    let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
-    let s = format!("{v:.decimals$}");
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    let y_spec = ticked(RangedCoordf64::from(axes.y.clone()), &axes.y_ticks);
+    if axes.log_x {
+        let x_spec = Ticked {
+            inner: LogCoord::from(axes.x.clone().log_scale()),
+            ticks: axes.x_ticks.clone(),
+        };
+        draw(&chart_area, x_spec, y_spec, text, series)?;
     } else {
-        s
+        let x_spec = ticked(RangedCoordf64::from(axes.x.clone()), &axes.x_ticks);
+        draw(&chart_area, x_spec, y_spec, text, series)?;
     }
+    draw_legend(&legend_area, series)?;
+    root.present().map_err(|e| s(&e))?;
+    Ok(())
 }
 
-fn draw<X>(
-    root: &DrawingArea<BitMapBackend<'_, RGBPixel>, Shift>,
+/// Pixels the legend column needs: its longest name, the line sample and margins.
+fn legend_width(area: &Area, series: &[Series]) -> u32 {
+    let style = TextStyle::from((font::FAMILY, LEGEND_FONT).into_font());
+    let widest = series
+        .iter()
+        .filter_map(|(n, _)| area.estimate_text_size(n, &style).ok())
+        .map(|(w, _)| w)
+        .max()
+        .unwrap_or(0);
+    (widest + 60).clamp(100, PLOT_WIDTH as u32 / 3)
+}
+
+/// The axes, mesh and lines; the tick positions are the key points bound to the specs.
+fn draw<X, Y>(
+    area: &Area,
     x_spec: X,
-    y_range: Range<f64>,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    series: &[(&str, Vec<(f64, f64)>)],
+    y_spec: Y,
+    text: &Texts,
+    series: &[Series],
 ) -> std::result::Result<(), String>
 where
-    X: AsRangedCoord<Value = f64>,
-    X::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
     let s = |e: &dyn std::fmt::Display| e.to_string();
-    root.fill(&WHITE).map_err(|e| s(&e))?;
-    let mut chart = ChartBuilder::on(root)
-        .caption(title, (font::FAMILY, 22))
+    let mut chart = ChartBuilder::on(area)
         .margin(15)
+        .margin_right(5)
         .x_label_area_size(45)
         .y_label_area_size(65)
-        .build_cartesian_2d(x_spec, y_range)
+        .build_cartesian_2d(x_spec, y_spec)
         .map_err(|e| s(&e))?;
     chart
         .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
+        .x_desc(text.x_label)
+        .y_desc(text.y_label)
         .label_style((font::FAMILY, 13))
         .axis_desc_style((font::FAMILY, 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        // Few, short tick labels: plotters' log axis would otherwise label every 100 as "100.0".
-        .x_labels(8)
-        .y_labels(8)
-        .max_light_lines(2)
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .bold_line_style(RGBColor(225, 225, 225))
         .draw()
         .map_err(|e| s(&e))?;
-    for (i, (name, pts)) in series.iter().enumerate() {
-        let colour = COLOURS[i % COLOURS.len()];
+    for (i, (_, pts)) in series.iter().enumerate() {
+        let colour = colour(i);
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
-            .map_err(|e| s(&e))?
-            .label(*name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-            });
+            .map_err(|e| s(&e))?;
         chart
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
             .map_err(|e| s(&e))?;
     }
-    chart
-        .configure_series_labels()
-        .label_font((font::FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| s(&e))?;
-    root.present().map_err(|e| s(&e))?;
+    Ok(())
+}
+
+/// An axis `R` ticked exactly at `ticks`: plotters' own choice gives a narrow log axis a single
+/// label, and this way the PNG and the SVG chart tick alike.
+struct Ticked<R> {
+    inner: R,
+    ticks: Vec<f64>,
+}
+
+impl<R: Ranged<ValueType = f64>> Ranged for Ticked<R> {
+    type FormatOption = NoDefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.inner.map(value, limit)
+    }
+
+    /// The ticks as bold lines and labels; no light lines between them.
+    fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            Vec::new()
+        } else {
+            self.ticks.clone()
+        }
+    }
+
+    fn range(&self) -> Range<f64> {
+        self.inner.range()
+    }
+
+    fn axis_pixel_range(&self, limit: (i32, i32)) -> Range<i32> {
+        self.inner.axis_pixel_range(limit)
+    }
+}
+
+impl<R> ValueFormatter<f64> for Ticked<R> {
+    fn format(value: &f64) -> String {
+        tick_label(*value)
+    }
+}
+
+fn colour(i: usize) -> RGBColor {
+    let [r, g, b] = SERIES_COLOURS[i % SERIES_COLOURS.len()];
+    RGBColor(r, g, b)
+}
+
+/// A framed legend at the top of `area`: a line sample and the name of each series.
+fn draw_legend(area: &Area, series: &[Series]) -> std::result::Result<(), String> {
+    let s = |e: &dyn std::fmt::Display| e.to_string();
+    let (w, _) = area.dim_in_pixel();
+    let row = 22;
+    let (x0, y0) = (4, 15);
+    let h = 10 + row * series.len() as i32;
+    area.draw(&Rectangle::new(
+        [(x0, y0), (w as i32 - 10, y0 + h)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(|e| s(&e))?;
+    let style = TextStyle::from((font::FAMILY, LEGEND_FONT).into_font()).pos(
+        plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Left,
+            plotters::style::text_anchor::VPos::Center,
+        ),
+    );
+    for (i, (name, _)) in series.iter().enumerate() {
+        let y = y0 + 16 + row * i as i32;
+        let c = colour(i);
+        let sample = PathElement::new(vec![(x0 + 8, y), (x0 + 32, y)], c.stroke_width(2));
+        area.draw(&sample).map_err(|e| s(&e))?;
+        area.draw(&Circle::new((x0 + 20, y), 3, c.filled()))
+            .map_err(|e| s(&e))?;
+        area.draw(&Text::new(name.to_string(), (x0 + 40, y), style.clone()))
+            .map_err(|e| s(&e))?;
+    }
     Ok(())
 }
 
@@ -248,15 +279,6 @@ mod tests {
             // The first series colour is drawn somewhere.
             assert!(img.pixels().any(|px| px.0 == [31, 119, 180]));
         }
-    }
-
-    #[test]
-    fn tick_labels_are_short() {
-        assert_eq!(tick(1000.0), "1000");
-        assert_eq!(tick(0.35), "0.35");
-        assert_eq!(tick(1.4), "1.4");
-        assert_eq!(tick(0.0), "0");
-        assert_eq!(tick(2.5e7), "2.5e7");
     }
 
     #[test]
