@@ -88,4 +88,10 @@ if ! command -v chromium >/dev/null 2>&1; then
     $SUDO apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium
 fi
+# ONNX for the TorchScript export's test (tests/export.rs): scripts/to_onnx.py converts a traced
+# module with PyTorch's TorchScript-based exporter (which needs `onnx`) and runs it in onnxruntime.
+if ! .venv/bin/python -c "import onnx, onnxruntime" 2>/dev/null; then
+    echo "setup: installing onnx and onnxruntime into .venv (export tests)"
+    .venv/bin/pip install --quiet "onnx==1.24.0" "onnxruntime==1.32.0"
+fi
 echo "setup: ok (torch $(.venv/bin/python -c 'import torch; print(torch.__version__)'), $(pkg-config --modversion hdf5 2>/dev/null || echo 'hdf5 via dpkg'))"

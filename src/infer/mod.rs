@@ -25,6 +25,7 @@
 //! ```
 
 pub mod batch;
+pub mod export;
 pub mod predictor;
 pub mod registry;
 pub mod scale;
