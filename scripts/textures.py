@@ -3,7 +3,8 @@
     python3 scripts/textures.py DEST SKIMAGE_WHEEL
 
 Copies into DEST the GIMP patterns of Debian's `gimp-data` (wood, stone, fabric, paper, plants,
-water, sky, animal skins; the synthetic-looking `Legacy/` ones left out) and the photographic
+water, sky, animal skins; the synthetic-looking `Legacy/` ones and three mostly black ones left
+out) and the photographic
 textures and photographs of the scikit-image wheel (brick, grass, gravel; astronaut, coffee,
 chelsea, rocket), and writes DEST/textures.json with each file's package and licence. The
 stereo photograph scripts/stereo_photo.py scores on (motorcycle) is left out on purpose: a
@@ -18,6 +19,8 @@ import sys
 import zipfile
 
 GIMP = "/usr/share/gimp/2.0/patterns"
+# Night skies and sparks: black surfaces with a few bright points, nothing a room or street wears.
+MOSTLY_BLACK = {"starfield.pat", "electric.pat", "lightning.pat"}
 GIMP_LICENCE = "GPL-3+ (gimp-data, /usr/share/doc/gimp-data/copyright)"
 SKIMAGE = {
     # file in the wheel: (kind, licence per skimage/data's docstrings)
@@ -39,7 +42,10 @@ def main():
     shutil.rmtree(tmp, ignore_errors=True)
     os.makedirs(tmp)
     entries = []
-    pats = sorted(p for p in glob.glob(os.path.join(GIMP, "*", "*.pat")) if "/Legacy/" not in p)
+    pats = sorted(
+        p for p in glob.glob(os.path.join(GIMP, "*", "*.pat"))
+        if "/Legacy/" not in p and os.path.basename(p) not in MOSTLY_BLACK
+    )
     if not pats:
         sys.exit(f"textures.py: no GIMP patterns under {GIMP} (apt-get install gimp-data)")
     for p in pats:

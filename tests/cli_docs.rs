@@ -104,7 +104,10 @@ fn docs_cli_md_is_the_binarys_help() {
 fn every_listed_command_is_documented() {
     let top = help(&[]);
     let listed = commands(&top);
-    assert!(listed.len() >= 10, "too few commands parsed from --help: {listed:?}");
+    assert!(
+        listed.len() >= 10,
+        "too few commands parsed from --help: {listed:?}"
+    );
     for c in ["synth", "train", "eval", "complete", "demo", "bench"] {
         assert!(listed.iter().any(|l| l == c), "{c} missing from {listed:?}");
     }

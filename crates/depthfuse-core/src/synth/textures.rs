@@ -83,7 +83,7 @@ struct Manifest {
     textures: Vec<ManifestEntry>,
 }
 
-/// A texture in linear RGB, row-major.
+/// A texture, RGB values in [0, 1], row-major.
 #[derive(Clone, Debug)]
 pub struct Texture {
     /// Width, pixels.
@@ -91,6 +91,8 @@ pub struct Texture {
     /// Height, pixels.
     pub height: usize,
     texels: Vec<[f32; 3]>,
+    /// The mean colour.
+    mean: [f32; 3],
 }
 
 impl Texture {
@@ -103,27 +105,24 @@ impl Texture {
 
     /// The mean colour.
     pub fn mean(&self) -> [f32; 3] {
-        let n = self.texels.len() as f32;
-        let mut m = [0.0; 3];
-        for t in &self.texels {
-            for c in 0..3 {
-                m[c] += t[c] / n;
-            }
-        }
-        m
+        self.mean
     }
 
-    /// From 8-bit sRGB pixels (`channels` 1 to 4, alpha ignored), downsampled by whole factors
-    /// (box filter) until the longest side is at most [`MAX_SIDE`].
-    fn from_srgb8(width: usize, height: usize, channels: usize, data: &[u8]) -> Self {
-        let lin = |b: u8| {
-            let c = b as f32 / 255.0;
-            if c <= 0.04045 {
-                c / 12.92
-            } else {
-                ((c + 0.055) / 1.055).powf(2.4)
-            }
-        };
+    /// The texel's brightness under (u, v) over the texture's mean brightness, times `colour`,
+    /// each channel at most 1: the photograph's structure and contrast in the colour of a
+    /// material (the palette's), so photographed surfaces have the colour statistics of the
+    /// procedural ones instead of the bank's (mostly dark, warm wood and stone). Brightness, not
+    /// each channel: a channel a texture hardly has (the blue of wood) would only add noise.
+    pub fn in_colour(&self, u: f32, v: f32, colour: [f32; 3]) -> [f32; 3] {
+        let ratio = luma(self.at(u, v)) / luma(self.mean).max(1e-3);
+        colour.map(|c| (c * ratio).min(1.0))
+    }
+
+    /// From 8-bit pixels (`channels` 1 to 4, alpha ignored) as values in [0, 1], downsampled by
+    /// whole factors (box filter) until the longest side is at most [`MAX_SIDE`]. The values stay
+    /// as encoded: the scene renderer's colours are display values (it applies no gamma).
+    fn from_rgb8(width: usize, height: usize, channels: usize, data: &[u8]) -> Self {
+        let lin = |b: u8| b as f32 / 255.0;
         let f = width.max(height).div_ceil(MAX_SIDE).max(1);
         let (w, h) = ((width / f).max(1), (height / f).max(1));
         let mut texels = vec![[0.0f32; 3]; w * h];
@@ -143,12 +142,25 @@ impl Texture {
                 t.iter_mut().for_each(|v| *v /= n);
             }
         }
+        let n = texels.len() as f32;
+        let mut mean = [0.0f32; 3];
+        for t in &texels {
+            for c in 0..3 {
+                mean[c] += t[c] / n;
+            }
+        }
         Texture {
             width: w,
             height: h,
             texels,
+            mean,
         }
     }
+}
+
+/// Rec. 601 brightness.
+fn luma(c: [f32; 3]) -> f32 {
+    0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]
 }
 
 /// Reads a GIMP pattern (`.pat`): a big-endian header (header size, version 1, width, height,
@@ -175,7 +187,7 @@ pub fn read_gimp_pattern(bytes: &[u8], path: &Path) -> Result<Texture> {
     let pixels = bytes
         .get(header..header + width * height * channels)
         .ok_or_else(|| bad("truncated pixels"))?;
-    Ok(Texture::from_srgb8(width, height, channels, pixels))
+    Ok(Texture::from_rgb8(width, height, channels, pixels))
 }
 
 /// The bank: every texture of the manifest, in its order.
@@ -230,7 +242,7 @@ fn read_texture(path: &Path) -> Result<Texture> {
         .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?
         .to_rgb8();
     let (w, h) = (img.width() as usize, img.height() as usize);
-    Ok(Texture::from_srgb8(w, h, 3, img.as_raw()))
+    Ok(Texture::from_rgb8(w, h, 3, img.as_raw()))
 }
 
 /// The bank's folder: `$DEPTHFUSE_TEXTURES`, else `.venv/textures` of the source tree.
@@ -255,8 +267,8 @@ pub fn bank() -> Result<&'static TextureBank> {
 
 /// Gives the surfaces of `scene` bank textures under `mode`, drawing from `rng` only (the scene's
 /// own streams are untouched, so the geometry is that of the procedural scene). Each retextured
-/// material keeps its seed and gets a random bank texture, a repeat of 0.3 to 2 m and a tint
-/// (brightness x0.7-1.3, each channel x0.9-1.1).
+/// material keeps its seed and its first colour (the palette's, [`Texture::in_colour`]) and gets
+/// a random bank texture and a repeat of 0.3 to 2 m.
 pub fn retexture(scene: &mut Scene, mode: TextureMode, bank: &TextureBank, rng: &mut Rng) {
     if mode.is_procedural() || bank.textures.is_empty() {
         return;
@@ -272,12 +284,10 @@ pub fn retexture(scene: &mut Scene, mode: TextureMode, bank: &TextureBank, rng: 
 fn photo_material(m: &Material, bank: &TextureBank, rng: &mut Rng) -> Material {
     let texture = rng.below(bank.textures.len()) as u32;
     let size = rng.range(0.3, 2.0) as f32;
-    let k = rng.range(0.7, 1.3) as f32;
-    let a = std::array::from_fn(|_| k * rng.range(0.9, 1.1) as f32);
     Material {
         pattern: Pattern::Photo { texture, size },
-        a,
-        b: a,
+        a: m.a,
+        b: m.a,
         seed: m.seed,
     }
 }
@@ -300,20 +310,37 @@ mod tests {
     }
 
     #[test]
-    fn a_gimp_pattern_reads_as_linear_rgb_and_tiles() {
-        // 2x1: white, then 50% grey (sRGB 188 is about linear 0.5).
-        let bytes = pattern_bytes(2, 1, 3, &[255, 255, 255, 188, 188, 188]);
+    fn a_gimp_pattern_reads_as_rgb_and_tiles() {
+        // 2x1: white, then grey 51 (0.2).
+        let bytes = pattern_bytes(2, 1, 3, &[255, 255, 255, 51, 51, 51]);
         let t = read_gimp_pattern(&bytes, Path::new("t.pat")).unwrap();
         assert_eq!((t.width, t.height), (2, 1));
         assert_eq!(t.at(0.1, 0.0), [1.0; 3]);
-        let g = t.at(0.6, 0.0)[0];
-        assert!((g - 0.503).abs() < 0.01, "{g}");
+        assert_eq!(t.at(0.6, 0.0), [0.2; 3]);
         // Coordinates wrap: u = 1.1 is u = 0.1, and negative ones wrap too.
         assert_eq!(t.at(1.1, 3.0), t.at(0.1, 0.0));
         assert_eq!(t.at(-0.4, 0.0), t.at(0.6, 0.0));
         // A grey pattern gives equal channels.
         let grey = read_gimp_pattern(&pattern_bytes(1, 1, 1, &[255]), Path::new("g.pat")).unwrap();
         assert_eq!(grey.at(0.0, 0.0), [1.0; 3]);
+    }
+
+    #[test]
+    fn a_texture_in_a_colour_keeps_its_contrast_around_that_colour() {
+        // 0.2 and 0.6 (mean 0.4): in grey 0.5 they become 0.25 and 0.75.
+        let t = Texture::from_rgb8(2, 1, 1, &[51, 153]);
+        let (a, b) = (t.at(0.1, 0.0)[0], t.at(0.6, 0.0)[0]);
+        let (ca, cb) = (
+            t.in_colour(0.1, 0.0, [0.5; 3])[0],
+            t.in_colour(0.6, 0.0, [0.5; 3])[0],
+        );
+        assert!((ca / cb - a / b).abs() < 1e-6, "the ratio is kept");
+        assert!(
+            ((ca + cb) / 2.0 - 0.5).abs() < 1e-6,
+            "the mean is the colour"
+        );
+        // Never above 1: white stays white.
+        assert_eq!(t.in_colour(0.6, 0.0, [1.0; 3]), [1.0; 3]);
     }
 
     #[test]
@@ -335,7 +362,7 @@ mod tests {
     fn large_images_are_box_filtered_to_the_longest_side() {
         // 600 x 2 grey ramp: a factor of 3 gives 200 x 1 (the height floors at 1 row).
         let data: Vec<u8> = (0..1200).map(|i| (i % 600 / 3) as u8).collect();
-        let t = Texture::from_srgb8(600, 2, 1, &data);
+        let t = Texture::from_rgb8(600, 2, 1, &data);
         assert_eq!((t.width, t.height), (200, 1));
         let m = t.mean();
         assert!(m[0] > 0.0 && m[0] == m[2]);

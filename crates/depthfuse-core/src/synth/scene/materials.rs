@@ -25,7 +25,7 @@ pub enum Pattern {
     /// coordinate equals the given value.
     Road(f32),
     /// Texture `texture` of the bank ([`crate::synth::textures::bank`]), tiled every `size`
-    /// metres and multiplied by the material's first colour (a tint).
+    /// metres, in the material's first colour ([`crate::synth::textures::Texture::in_colour`]).
     Photo {
         /// Index into the bank.
         texture: u32,
@@ -129,18 +129,16 @@ impl Material {
         [mix(0), mix(1), mix(2)]
     }
 
-    /// A bank texture's texel, tinted. A scene only gets photo patterns from a loaded bank
-    /// (checked by [`crate::synth::SynthConfig::validate`]); without one the surface is grey.
+    /// A bank texture's texel in the material's colour. A scene only gets photo patterns from a
+    /// loaded bank (checked by [`crate::synth::SynthConfig::validate`]); without one the surface
+    /// keeps its plain colour.
     fn photo_albedo(&self, texture: u32, u: f32, v: f32) -> V3 {
-        let texel = match crate::synth::textures::bank() {
-            Ok(bank) => bank.textures[texture as usize % bank.textures.len()].at(u, v),
-            Err(_) => [0.5; 3],
-        };
-        [
-            texel[0] * self.a[0],
-            texel[1] * self.a[1],
-            texel[2] * self.a[2],
-        ]
+        match crate::synth::textures::bank() {
+            Ok(bank) => {
+                bank.textures[texture as usize % bank.textures.len()].in_colour(u, v, self.a)
+            }
+            Err(_) => self.a,
+        }
     }
 }
 
