@@ -19,12 +19,7 @@ use depthfuse::tch::Tensor;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = common::Tuning::from_args()?;
     let (kind, seed, h, w) = (t.kind, t.seed, t.size.height, t.size.width);
-    let camera = t
-        .completer
-        .model
-        .config
-        .camera
-        .expect("checked by from_args");
+    let camera = t.completer.config().camera.expect("checked by from_args");
     let methods: Vec<(String, Option<(i64, f64)>)> =
         std::iter::once(("bilinear".to_string(), None))
             .chain([2i64, 4, 8].into_iter().flat_map(|r| {

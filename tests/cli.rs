@@ -1107,7 +1107,7 @@ fn training_killed_at_20_random_moments_resumes_to_bit_identical_weights() {
                 "kill {kill}: took {}",
                 ck.display()
             );
-            let c = depthfuse::Completer::load(&ck, depthfuse::tch::Device::Cpu)
+            let c = depthfuse::model::checkpoint::Network::load(&ck, depthfuse::tch::Device::Cpu)
                 .unwrap_or_else(|e| panic!("kill {kill}: {} does not load: {e}", ck.display()));
             let cfg: depthfuse::train::TrainConfig =
                 serde_json::from_str(&std::fs::read_to_string(killed.join("train.json")).unwrap())
@@ -1448,7 +1448,7 @@ fn a_killed_rank_stops_the_group_naming_it_and_the_run_resumes() {
     );
     // The checkpoint is whole, and the group resumes from it.
     let ck = depthfuse::model::checkpoint::resumable(&d.join("run/last")).expect("a checkpoint");
-    depthfuse::Completer::load(&ck, depthfuse::tch::Device::Cpu).unwrap();
+    depthfuse::model::checkpoint::Network::load(&ck, depthfuse::tch::Device::Cpu).unwrap();
     let resume = train_args(
         &DEPTH,
         "run",

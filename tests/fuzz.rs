@@ -1,11 +1,11 @@
 //! A short round of the reader fuzzer (`depthfuse::fuzz`; the long run is
 //! `cargo run --release --example fuzz`), and one regression test per defect it found.
 
-use depthfuse::Completer;
 use depthfuse::core::data::Dataset;
 use depthfuse::core::data::sparsify::Sparsifier;
 use depthfuse::core::{DepthMap, Rng};
 use depthfuse::fuzz::{Options, PeakAlloc, fix_png_crcs, run};
+use depthfuse::model::checkpoint::Network;
 use depthfuse::model::{ModelConfig, Preset, Variant};
 use depthfuse::tch::{Device, Kind, Tensor};
 use std::path::Path;
@@ -155,7 +155,7 @@ fn invalid_configs_are_refused_naming_the_file() {
             serde_json::to_value(ModelConfig::preset(Preset::Tiny, Variant::Inductive)).unwrap();
         cfg["fusion"][field] = serde_json::from_str(value).unwrap();
         std::fs::write(dir.path().join("config.json"), cfg.to_string()).unwrap();
-        let err = Completer::read_config(dir.path()).unwrap_err().to_string();
+        let err = Network::read_config(dir.path()).unwrap_err().to_string();
         assert_names(
             &err,
             &dir.path().join("config.json"),
@@ -185,9 +185,9 @@ fn a_huge_line_count_takes_every_row_without_allocating_them() {
 
 /// A tiny network saved as a training checkpoint (two frames of one step, so BatchNorm's
 /// running statistics are finite).
-fn tiny_checkpoint(dir: &Path) -> Completer {
+fn tiny_checkpoint(dir: &Path) -> Network {
     depthfuse::tch::manual_seed(0);
-    let c = Completer::new(
+    let c = Network::new(
         &ModelConfig::preset(Preset::Tiny, Variant::Inductive),
         Device::Cpu,
     )
@@ -252,7 +252,7 @@ fn checkpoints_with_nan_weights_or_mismatched_state_are_refused() {
                 t.shallow_clone()
             }
         });
-        let err = Completer::load(&ck, Device::Cpu)
+        let err = Network::load(&ck, Device::Cpu)
             .err()
             .expect("refused")
             .to_string();
@@ -260,7 +260,7 @@ fn checkpoints_with_nan_weights_or_mismatched_state_are_refused() {
         assert!(err.contains(why), "{err}");
         Tensor::write_safetensors(&original, &weights).unwrap();
     }
-    assert!(Completer::load(&ck, Device::Cpu).is_ok());
+    assert!(Network::load(&ck, Device::Cpu).is_ok());
 
     let opt_path = ck.join("optimizer.safetensors");
     let mut opt = depthfuse::optim::Optimizer::new(&c.vs, adam());

@@ -47,7 +47,7 @@ impl Tuning {
         let device = Device::Cpu;
         let completer =
             Completer::open(kind.name(), device)?.with_precision(Precision::auto(device));
-        if completer.model.config.camera.is_none() {
+        if completer.config().camera.is_none() {
             return Err("the model records no training camera".into());
         }
         Ok(Tuning {
@@ -66,7 +66,7 @@ impl Tuning {
         let sparse = sparsifier.apply(&sample, &mut Rng::fork(0, i as u64))?;
         let low_size = scale::network_size(
             ScaleRule::Auto,
-            self.completer.model.config.camera.as_ref(),
+            self.completer.config().camera.as_ref(),
             self.size,
             Some(&sample.intrinsics),
         );
@@ -78,7 +78,11 @@ impl Tuning {
             low_size.width,
         ))
         .unsqueeze(0);
-        let low = inference_mode(|| self.completer.forward(&rgb_low, &sparse_low, false));
+        let low = inference_mode(|| {
+            self.completer
+                .network()
+                .forward(&rgb_low, &sparse_low, false)
+        });
         Ok(Run {
             factor: width as f64 / low_size.width as f64,
             sample,
