@@ -284,7 +284,7 @@ impl EfficientNetLite {
         (EncoderFeatures { stem, stages }, h)
     }
 
-    /// The encoder's features (see [`EfficientNetLite::forward_all`]).
+    /// The encoder's features at strides 2, 4, 8, 16 and 32.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> EncoderFeatures {
         self.forward_all(x, train).0
     }

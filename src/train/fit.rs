@@ -68,7 +68,7 @@ pub struct Init {
     /// Checkpoints whose variables under the given name prefixes initialise the network
     /// (`""`: every variable).
     pub parts: Vec<(PathBuf, Vec<String>)>,
-    /// Let `parts` copy only the variables that fit (see [`Completer::load_parts`]).
+    /// Let `parts` copy only the variables that fit (see [`Network::load_parts`](crate::model::checkpoint::Network::load_parts)).
     pub allow_partial: bool,
     /// Torchvision ResNet weights (safetensors) for the encoder.
     pub pretrained: Option<PathBuf>,

@@ -36,7 +36,7 @@ impl Role {
 }
 
 /// Decides this process's [`Role`]: with `nproc` > 1 it starts that many ranks of this same
-/// command and waits ([`launch_local`]); under a launcher's environment (`WORLD_SIZE` > 1) it
+/// command and waits (`launch_local`); under a launcher's environment (`WORLD_SIZE` > 1) it
 /// joins the group, its rendezvous store bound to `rdzv_bind` when given.
 ///
 /// # Errors

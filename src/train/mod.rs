@@ -1,6 +1,6 @@
 //! Training: a job from the flags ([`TrainJob`]: one run, the paper's stages, training on, or
 //! the uncertainty head alone), its config ([`config`]), the run folder with its lock, log,
-//! checkpoints and resume ([`run_dir`]), the loop ([`fit`]), the objective ([`loss`]), the
+//! checkpoints and resume ([`run_dir`]), the loop ([`fit`](mod@fit)), the objective ([`loss`]), the
 //! loss plot, and data-parallel training ([`distributed`], started by [`launch`]).
 //!
 //! The loop minimises masked L1 on valid ground truth (or the prior-relative L1), with SGD with

@@ -21,7 +21,7 @@ pub struct TrainState {
     pub step: usize,
     /// Validation RMSE of `best`.
     pub best_rmse: Option<f64>,
-    /// Validation NLL of `best` in a run that chooses it by NLL ([`TrainConfig::train_only`]).
+    /// Validation NLL of `best` in a run that chooses it by NLL ([`TrainConfig::train_only`](super::TrainConfig::train_only)).
     #[serde(default)]
     pub best_nll: Option<f64>,
     /// The epoch (0-based) that gave `best`.
@@ -59,7 +59,7 @@ pub struct TrainSummary {
     pub final_train_loss: f64,
     /// Best validation RMSE and its epoch.
     pub best_rmse: f64,
-    /// Val NLL of the best epoch when chosen by it ([`TrainConfig::train_only`]).
+    /// Val NLL of the best epoch when chosen by it ([`TrainConfig::train_only`](super::TrainConfig::train_only)).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub best_nll: Option<f64>,
     /// Epoch of the best checkpoint (0-based).
@@ -86,7 +86,7 @@ pub struct RunDir(pub PathBuf);
 
 impl RunDir {
     /// `RUN/epochs/NNN`: the weights at the end of (0-based) epoch `epoch`
-    /// ([`TrainConfig::keep_epochs`]).
+    /// ([`TrainConfig::keep_epochs`](super::TrainConfig::keep_epochs)).
     pub fn epoch(&self, epoch: usize) -> PathBuf {
         self.0.join("epochs").join(format!("{epoch:03}"))
     }
