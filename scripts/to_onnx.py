@@ -108,11 +108,11 @@ def check(args):
     sparse = raw(args.sparse, (1, 1, h, w))
     with torch.no_grad():
         ts = module(torch.from_numpy(rgb), torch.from_numpy(sparse)).numpy()
-    session = ort.InferenceSession(args.onnx, providers=["CPUExecutionProvider"])
-    names = [i.name for i in session.get_inputs()]
+    runner = ort.InferenceSession(args.onnx, providers=["CPUExecutionProvider"])
+    names = [i.name for i in runner.get_inputs()]
     if names != INPUTS:
         sys.exit(f"to_onnx.py: {args.onnx}: inputs {names}, expected {INPUTS}")
-    (ox,) = session.run([OUTPUT], {"rgb": rgb, "sparse": sparse})
+    (ox,) = runner.run([OUTPUT], {"rgb": rgb, "sparse": sparse})
     os.makedirs(args.out, exist_ok=True)
     for name, a in [("torchscript", ts), ("onnx", ox)]:
         if a.shape != (1, 1, h, w):
