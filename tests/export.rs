@@ -10,7 +10,7 @@
 use depthfuse::convert::{depth_tensor, rgb_tensor};
 use depthfuse::core::Size;
 use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
-use depthfuse::infer::export::{Traceable, export_torchscript, nearest_fill};
+use depthfuse::infer::export::export_torchscript;
 use depthfuse::infer::registry::resolve_checkpoint;
 use depthfuse::model::checkpoint::Network;
 use depthfuse::model::{DepthNorm, ModelConfig, Preset, Prior, Variant, prior};
@@ -280,6 +280,15 @@ fn every_variant_traces_to_its_networks_depth() {
             configs.push(tiny(variant, Prior::Nearest, DepthNorm::Observed, head));
         }
     }
+    // The ImageNet-trained encoder's network too (its input normalisation differs).
+    let mut lite0 = tiny(
+        Variant::Inductive,
+        Prior::Nearest,
+        DepthNorm::Observed,
+        true,
+    );
+    lite0.context.encoder = depthfuse::model::Encoder::EfficientnetLite0;
+    configs.push(lite0);
     for (i, config) in configs.iter().enumerate() {
         let what = format!(
             "{} prior={:?} norm={:?}",
@@ -291,21 +300,17 @@ fn every_variant_traces_to_its_networks_depth() {
         let e = export_torchscript(&ckpt, Some(size), &pt).unwrap();
         assert_eq!(e.dropped_uncertainty, config.uncertainty);
         let module = CModule::load(&pt).unwrap();
-        let traceable = Traceable::from_network(&net).unwrap();
         for (rgb, sparse) in &inputs {
             let reference = values(&depthfuse::tch::no_grad(|| net.forward(rgb, sparse, false)));
-            let twin = values(&depthfuse::tch::no_grad(|| traceable.forward(rgb, sparse)));
             let traced = values(&depthfuse::tch::no_grad(|| {
                 module_forward(&module, rgb, sparse)
             }));
             let scale = reference.iter().fold(1f32, |m, d| m.max(d.abs()));
-            let (d_twin, d_traced) = (max_diff(&twin, &reference), max_diff(&traced, &reference));
-            eprintln!(
-                "{what}: max |difference| {d_twin:.2e} (depth path), {d_traced:.2e} (traced)"
-            );
+            let d_traced = max_diff(&traced, &reference);
+            eprintln!("{what}: max |difference| {d_traced:.2e} (traced)");
             assert!(
-                d_twin <= 1e-5 * scale && d_traced <= 1e-5 * scale,
-                "{what}: {d_twin} / {d_traced} from the network's depth (up to {scale})"
+                d_traced <= 1e-5 * scale,
+                "{what}: {d_traced} from the network's depth (up to {scale})"
             );
         }
     }
@@ -335,7 +340,7 @@ fn the_tensor_nearest_fill_is_the_cpu_fill() {
             let _ = flat.get(2).fill_(-3.0);
         }
         let cpu = values(&prior::nearest_fill(&sparse));
-        let tensor = values(&nearest_fill(&sparse));
+        let tensor = values(&prior::nearest_fill_traceable(&sparse));
         assert_eq!(
             cpu.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             tensor.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),

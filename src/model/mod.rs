@@ -96,6 +96,13 @@ pub struct DepthModel {
     pub config: ModelConfig,
     net: Net,
     uncertainty: Option<UncertaintyHead>,
+    /// The encoder's input normalisation (mean, std), (1, 3, 1, 1) each, made once: a tensor
+    /// made from host memory inside a trace would be recorded as a constant of zeros.
+    rgb_stats: (Tensor, Tensor),
+    /// Compute the prior in tensor operations, so that a trace records it ([`set_traceable`]).
+    ///
+    /// [`set_traceable`]: DepthModel::set_traceable
+    traceable: bool,
 }
 
 /// Channels of the dense input with a prior: sparse depth, mask, prior.
@@ -218,7 +225,16 @@ impl DepthModel {
             config: config.clone(),
             net,
             uncertainty,
+            rgb_stats: rgb_stats(config.context.encoder, p.device()),
+            traceable: false,
         })
+    }
+
+    /// Makes the forward pass traceable (TorchScript, ONNX): the nearest-neighbour prior in
+    /// tensor operations ([`prior::nearest_fill_traceable`], the same values, more memory)
+    /// instead of on the CPU outside libtorch.
+    pub fn set_traceable(&mut self, traceable: bool) {
+        self.traceable = traceable;
     }
 
     /// Dense depth in metres (N, 1, H, W), > 0 everywhere, from `rgb` (N, 3, H, W) in [0, 1] and
@@ -275,7 +291,12 @@ impl DepthModel {
         let prior = match self.config.prior {
             Prior::None => None,
             Prior::Nearest => {
-                let p = prior::nearest_fill(sparse) / &scale;
+                let fill = if self.traceable {
+                    prior::nearest_fill_traceable(sparse)
+                } else {
+                    prior::nearest_fill(sparse)
+                };
+                let p = fill / &scale;
                 Some(p.where_self(&p.gt(0.0), &p.ones_like()))
             }
         };
@@ -292,7 +313,7 @@ impl DepthModel {
             )
         });
         let image =
-            layers::channels_last(&normalize_rgb(rgb, self.config.context.encoder).to_kind(act));
+            layers::channels_last(&((rgb - &self.rgb_stats.0) / &self.rgb_stats.1).to_kind(act));
         let rgbd = || match &dense {
             Some(x) => layers::cat_channels(&[image.shallow_clone(), x.shallow_clone()]),
             None => layers::cat_channels(&[image.shallow_clone(), d.shallow_clone()]),
@@ -370,22 +391,21 @@ impl DepthModel {
     }
 }
 
-/// The input normalisation of `encoder`'s ImageNet training: torchvision's per-channel mean and
-/// std for the ResNet, (x - 127) / 128 for EfficientNet-Lite.
-fn normalize_rgb(rgb: &Tensor, encoder: Encoder) -> Tensor {
-    if encoder == Encoder::EfficientnetLite0 {
-        return (rgb - efficientnet::INPUT_MEAN) / efficientnet::INPUT_STD;
-    }
-    let dev = rgb.device();
-    let mean = Tensor::from_slice(&IMAGENET_MEAN)
-        .to_kind(Kind::Float)
-        .to_device(dev)
-        .view([1, 3, 1, 1]);
-    let std = Tensor::from_slice(&IMAGENET_STD)
-        .to_kind(Kind::Float)
-        .to_device(dev)
-        .view([1, 3, 1, 1]);
-    (rgb - mean) / std
+/// The input normalisation of `encoder`'s ImageNet training as (mean, std), (1, 3, 1, 1) on
+/// `device`: torchvision's per-channel mean and std for the ResNet, (x - 127) / 128 for
+/// EfficientNet-Lite.
+fn rgb_stats(encoder: Encoder, device: Device) -> (Tensor, Tensor) {
+    let (mean, std) = match encoder {
+        Encoder::Resnet => (IMAGENET_MEAN, IMAGENET_STD),
+        Encoder::EfficientnetLite0 => ([efficientnet::INPUT_MEAN; 3], [efficientnet::INPUT_STD; 3]),
+    };
+    let stat = |v: [f64; 3]| {
+        Tensor::from_slice(&v)
+            .to_kind(Kind::Float)
+            .to_device(device)
+            .view([1, 3, 1, 1])
+    };
+    (stat(mean), stat(std))
 }
 
 /// Number of trainable scalars in `vs`.
