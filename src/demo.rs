@@ -101,6 +101,12 @@ pub fn run(
 ) -> Result<PathBuf> {
     let started = Instant::now();
     let plan = scale.plan();
+    // The flag that reruns this demo at its size.
+    let quick_flag = if matches!(scale, Scale::Quick) {
+        " --quick"
+    } else {
+        ""
+    };
     std::fs::create_dir_all(out).map_err(|e| depthfuse_core::Error::io(out, e))?;
     // Fail before any work when the shipped model is missing.
     let shipped = match networks {
@@ -273,7 +279,7 @@ pub fn run(
             Some(dir) => format!(
                 "{} synthetic indoor scenes at {}x{} (seed {DEMO_SEED}, which no shipped model was trained on), sparse input from a simulated planar LIDAR \
                  mounted 10 cm below the camera. The network is the shipped model {} (the small inductive preset; its recipe is in that folder); \
-                 classical baselines need no training. Total time {:.0} s. Reproduce with `depthfuse demo --out {}`.",
+                 classical baselines need no training. Total time {:.0} s. Reproduce with `depthfuse demo{quick_flag} --out {}`.",
                 manifest.val,
                 plan.height,
                 plan.width,
@@ -284,7 +290,7 @@ pub fn run(
             None => format!(
                 "Synthetic indoor scenes ({} train / {} val frames at {}x{}), sparse input from a simulated planar LIDAR mounted 10 cm below the camera. \
                  Networks trained {} epochs with Adam on the CPU ({} preset); classical baselines need no training. Total time {:.0} s. \
-                 Reproduce with `depthfuse demo --train --out {}`.",
+                 Reproduce with `depthfuse demo{quick_flag} --train --out {}`.",
                 manifest.train,
                 manifest.val,
                 plan.height,
