@@ -15,7 +15,7 @@ use depthfuse::infer::registry::resolve_checkpoint;
 use depthfuse::model::checkpoint::Network;
 use depthfuse::model::{DepthNorm, ModelConfig, Preset, Prior, Variant, prior};
 use depthfuse::tch::{CModule, Device, IValue, Kind, Tensor};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 /// The largest |difference| allowed between an exported module's depth and the network's, metres.
@@ -25,11 +25,12 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("depthfuse-export-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A scratch folder removed when dropped, also when the test fails.
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("depthfuse-export-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn show(what: &str, out: &Output) {
@@ -131,7 +132,8 @@ fn module_forward(module: &CModule, rgb: &Tensor, sparse: &Tensor) -> Tensor {
 
 #[test]
 fn the_shipped_indoor_model_runs_the_same_in_libtorch_pytorch_and_onnxruntime() {
-    let dir = temp_dir("indoor");
+    let tmp = temp_dir("indoor");
+    let dir = tmp.path();
     let net = Network::load(
         &resolve_checkpoint(Path::new("indoor")).unwrap(),
         Device::Cpu,
@@ -236,7 +238,6 @@ fn the_shipped_indoor_model_runs_the_same_in_libtorch_pytorch_and_onnxruntime() 
         }
     }
     eprintln!("max |difference| (metres): {}", report.join("; "));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `ModelConfig` of `variant` (Tiny preset) with the given prior and normalisation.
@@ -269,7 +270,8 @@ fn perturbed(config: &ModelConfig, dir: &Path) -> Network {
 
 #[test]
 fn every_variant_traces_to_its_networks_depth() {
-    let dir = temp_dir("variants");
+    let tmp = temp_dir("variants");
+    let dir = tmp.path();
     let size = Size::new(48, 64);
     let inputs = [frame(size, 0), frame(size, 5)];
     let mut configs = Vec::new();
@@ -314,7 +316,6 @@ fn every_variant_traces_to_its_networks_depth() {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -351,7 +352,8 @@ fn the_tensor_nearest_fill_is_the_cpu_fill() {
 
 #[test]
 fn the_default_export_still_writes_a_shipped_model() {
-    let dir = temp_dir("shipped");
+    let tmp = temp_dir("shipped");
+    let dir = tmp.path();
     let out = dir.join("indoor");
     let out_s = out.to_str().unwrap();
     let o = depthfuse(&["export", "--checkpoint", "indoor", "--out", out_s]);
@@ -371,12 +373,12 @@ fn the_default_export_still_writes_a_shipped_model() {
     ]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--size"));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn exporting_a_missing_checkpoint_names_it() {
-    let dir = temp_dir("missing");
+    let tmp = temp_dir("missing");
+    let dir = tmp.path();
     let missing = dir.join("no-such-run");
     let pt = dir.join("model.pt");
     let err = export_torchscript(&missing, None, &pt)
@@ -410,5 +412,4 @@ fn exporting_a_missing_checkpoint_names_it() {
     ]);
     assert!(!o.status.success());
     assert!(!pt.exists());
-    let _ = std::fs::remove_dir_all(&dir);
 }
