@@ -9,6 +9,7 @@
 //! tf gives for parent = the camera's optical frame, child = the laser).
 
 pub mod bag;
+pub mod pair;
 pub mod project;
 pub mod ros;
 pub mod sequence;

@@ -17,8 +17,9 @@ mod read;
 mod synthetic;
 mod write;
 
+pub use crate::robot::ros::RawMessage;
 pub use pair::{BagContents, BagFrame, BagFrames, BagItem, BagOptions, DEFAULT_MAX_DT, read_all};
-pub use read::{ChannelInfo, RECORD_LIMIT, RawMessage, TopicRequest, Topics, channels, read_topic};
+pub use read::{ChannelInfo, RECORD_LIMIT, TopicRequest, Topics, channels, read_topic};
 pub use synthetic::{SyntheticBag, synthetic_topics, write_synthetic};
 pub use write::BagWriter;
 

@@ -1,43 +1,18 @@
-//! Pairing a bag's images with its scans: each image with the scan nearest in time, decoded and
-//! projected with the transforms of the bag's tf topics ([`BagFrames`]).
+//! Reading a bag's frames: its messages handed, by topic, to the pairer that a live node uses
+//! too ([`crate::robot::pair`]).
 
 use super::read::{
-    RawMessage, TopicRequest, Topics, channel_infos, kind_of, message_reader, next_message,
-    read_summary,
+    TopicRequest, Topics, channel_infos, kind_of, message_reader, next_message, read_summary,
 };
 use crate::error::{Error, Result};
-use crate::image::{DepthMap, Rgb};
-use crate::robot::ros::{
-    self, CameraInfo, Header, LaserScanMsg, MsgType, TfTree, TransformStamped,
-};
-use crate::robot::{Occlusion, ProjectionStats, project_scan};
+use crate::robot::Occlusion;
+use crate::robot::pair::{PairOptions, Paired, Pairer};
+use crate::robot::ros::{self, MsgType, RawMessage, TransformStamped};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::{BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
 
-/// The default largest time between an image and its scan, seconds.
-pub const DEFAULT_MAX_DT: f64 = 0.05;
-
-/// One camera frame of a bag with its projected scan.
-#[derive(Clone, Debug)]
-pub struct BagFrame {
-    /// The image's stamp as `SEC.NANOSEC`, a name for its outputs.
-    pub id: String,
-    /// The image's header (stamp and optical frame).
-    pub header: Header,
-    /// The image.
-    pub rgb: Rgb,
-    /// The scan projected into it.
-    pub sparse: DepthMap,
-    /// What the projection did.
-    pub stats: ProjectionStats,
-    /// Seconds between the image and its scan.
-    pub scan_dt: f64,
-    /// The camera's calibration.
-    pub camera_info: CameraInfo,
-    /// The image message itself.
-    pub image: RawMessage,
-}
+pub use crate::robot::pair::{BagFrame, DEFAULT_MAX_DT};
 
 /// What reading a bag yields, in order.
 #[derive(Clone, Debug)]
@@ -64,6 +39,8 @@ pub struct BagOptions {
     pub max_dt: f64,
     /// The projection's occlusion test.
     pub occlusion: Occlusion,
+    /// The laser's pose in the camera's optical frame, instead of the bag's tf topics.
+    pub laser_to_camera: Option<crate::robot::Transform>,
 }
 
 impl Default for BagOptions {
@@ -72,6 +49,7 @@ impl Default for BagOptions {
             topics: TopicRequest::default(),
             max_dt: DEFAULT_MAX_DT,
             occlusion: Occlusion::default(),
+            laser_to_camera: None,
         }
     }
 }
@@ -86,19 +64,12 @@ enum Role {
     Ignored,
 }
 
-/// An image waiting for the scans around it.
-struct PendingImage {
-    stamp: f64,
-    raw: RawMessage,
-}
-
 /// The frames of a bag, streamed: each image paired with the scan nearest in time (once every
 /// scan that could be nearer has been read), decoded and projected. A damaged bag yields the
 /// frames read before the damage, then one error, then ends.
 pub struct BagFrames {
     path: PathBuf,
     messages: mcap::io::MessageReader<BufReader<std::fs::File>>,
-    options: BagOptions,
     /// The topics read: all three chosen from the summary when the bag has one, else those
     /// named (the others are the first of their type met).
     wanted: TopicRequest,
@@ -107,14 +78,7 @@ pub struct BagFrames {
     roles: HashMap<u16, Role>,
     /// Topics seen with their schema names, for messages.
     seen: BTreeMap<String, String>,
-    scans: VecDeque<LaserScanMsg>,
-    latest_scan: f64,
-    pending: VecDeque<PendingImage>,
-    /// Recent calibrations, in arrival order: an image takes the last one stamped at or before
-    /// it (or the first after).
-    camera_infos: VecDeque<CameraInfo>,
-    tf: TfTree,
-    images_seen: usize,
+    pairer: Pairer,
     out: VecDeque<Result<BagItem>>,
     done: bool,
     /// Images in the bag (from the summary), for a progress bar.
@@ -156,20 +120,28 @@ impl BagFrames {
                 None => (options.topics.clone(), false, None),
             };
         file.rewind().map_err(|e| Error::io(path, e))?;
+        let mut pairer = Pairer::new(PairOptions {
+            max_dt: options.max_dt,
+            occlusion: options.occlusion,
+            wait: options.max_dt,
+            laser_to_camera: options.laser_to_camera.clone(),
+            max_pending: usize::MAX,
+        });
+        pairer.topics.image = wanted.image.clone().unwrap_or_else(|| "(none)".into());
+        pairer.topics.scan = wanted.scan.clone().unwrap_or_else(|| "(none)".into());
+        pairer.topics.camera_info = wanted
+            .camera_info
+            .clone()
+            .unwrap_or_else(|| "(none)".into());
+        pairer.topics.tf = "the bag's tf topics".into();
         Ok(BagFrames {
             path: path.to_path_buf(),
             messages: message_reader(file),
-            options,
             wanted,
             from_summary,
             roles: HashMap::new(),
             seen: BTreeMap::new(),
-            scans: VecDeque::new(),
-            latest_scan: f64::NEG_INFINITY,
-            pending: VecDeque::new(),
-            camera_infos: VecDeque::new(),
-            tf: TfTree::default(),
-            images_seen: 0,
+            pairer,
             out: VecDeque::new(),
             done: false,
             image_count,
@@ -246,24 +218,6 @@ impl BagFrames {
         Ok(Role::Ignored)
     }
 
-    fn topic_of(&self, role: Role) -> String {
-        let wanted = match role {
-            Role::Image(_) => &self.wanted.image,
-            Role::Scan => &self.wanted.scan,
-            Role::CameraInfo => &self.wanted.camera_info,
-            _ => &None,
-        };
-        wanted
-            .clone()
-            .or_else(|| {
-                self.roles
-                    .iter()
-                    .find(|(_, r)| **r == role)
-                    .and_then(|(id, _)| self.messages.get_channel(*id).map(|c| c.topic.clone()))
-            })
-            .unwrap_or_else(|| "(none)".into())
-    }
-
     /// Handles one message.
     fn take(&mut self, message: mcap::Message<'static>) -> Result<()> {
         let id = message.channel.id;
@@ -272,6 +226,13 @@ impl BagFrames {
             None => {
                 let r = self.role(&message.channel)?;
                 self.roles.insert(id, r);
+                let name = message.channel.topic.clone();
+                match r {
+                    Role::Image(_) => self.pairer.topics.image = name,
+                    Role::Scan => self.pairer.topics.scan = name,
+                    Role::CameraInfo => self.pairer.topics.camera_info = name,
+                    Role::Tf { .. } | Role::Ignored => {}
+                }
                 r
             }
         };
@@ -280,24 +241,20 @@ impl BagFrames {
         match role {
             Role::Ignored => {}
             Role::Scan => match ros::decode_laser_scan(&data) {
-                Ok(scan) => {
-                    self.latest_scan = self.latest_scan.max(scan.scan.stamp);
-                    self.scans.push_back(scan);
-                    self.release(false);
-                }
+                Ok(scan) => self.pairer.scan(scan),
                 Err(e) => self.out.push_back(Ok(BagItem::Skipped {
                     id: format!("scan at {:.3} s", message.log_time as f64 * 1e-9),
                     why: format!("{topic}: {e}"),
                 })),
             },
             Role::CameraInfo => match ros::decode_camera_info(&data) {
-                Ok(info) => self.camera_infos.push_back(info),
+                Ok(info) => self.pairer.camera_info(info),
                 Err(e) => return Err(self.bad(format!("{topic}: {e}"))),
             },
             Role::Tf { copy } => {
                 let transforms: Vec<TransformStamped> =
                     ros::decode_tf_message(&data).map_err(|e| self.bad(format!("{topic}: {e}")))?;
-                transforms.iter().for_each(|t| self.tf.add(t));
+                self.pairer.transforms(&transforms);
                 if copy {
                     self.out.push_back(Ok(BagItem::Static(RawMessage {
                         topic: topic.clone(),
@@ -307,156 +264,31 @@ impl BagFrames {
                     })));
                 }
             }
-            Role::Image(kind) => {
-                self.images_seen += 1;
-                // The stamp without decoding the pixels: the header leads both image types.
-                let stamp = ros::CdrReader::new(&data)
-                    .and_then(|mut r| r.header())
-                    .map(|h| h.stamp.secs());
-                match stamp {
-                    Ok(stamp) => {
-                        self.pending.push_back(PendingImage {
-                            stamp,
-                            raw: RawMessage {
-                                topic: topic.clone(),
-                                kind,
-                                log_time: message.log_time,
-                                data,
-                            },
-                        });
-                        self.release(false);
-                    }
-                    Err(e) => self.out.push_back(Ok(BagItem::Skipped {
-                        id: format!("image {}", self.images_seen),
-                        why: format!("{topic}: {e}"),
-                    })),
-                }
-            }
+            Role::Image(kind) => self.pairer.image(RawMessage {
+                topic: topic.clone(),
+                kind,
+                log_time: message.log_time,
+                data,
+            }),
         }
+        self.drain();
         Ok(())
     }
 
-    /// Pairs the images whose scans are all in (or all of them, at the end).
-    fn release(&mut self, all: bool) {
-        while let Some(p) = self.pending.front() {
-            if !all && self.latest_scan < p.stamp + self.options.max_dt {
-                break;
-            }
-            let p = self.pending.pop_front().expect("front exists");
-            let item = self.pair(p);
-            self.out.push_back(Ok(item));
-        }
-        // Scans older than any later image could use.
-        let horizon =
-            self.pending.front().map_or(self.latest_scan, |p| p.stamp) - self.options.max_dt;
-        while self.scans.len() > 1 && self.scans[1].scan.stamp < horizon {
-            self.scans.pop_front();
-        }
-        while self.camera_infos.len() > 1 && self.camera_infos[1].header.stamp.secs() <= horizon {
-            self.camera_infos.pop_front();
-        }
-    }
-
-    fn pair(&self, p: PendingImage) -> BagItem {
-        let topic = p.raw.topic.clone();
-        let skipped = |why: String| BagItem::Skipped {
-            id: format!("{:.9}", p.stamp),
-            why,
-        };
-        let nearest = self
-            .scans
-            .iter()
-            .map(|s| (s, (s.scan.stamp - p.stamp).abs()))
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        let (scan, dt) = match nearest {
-            Some((s, dt)) if dt <= self.options.max_dt => (s, dt),
-            Some((_, dt)) => {
-                return skipped(format!(
-                    "{topic}: no scan on {} within {:.0} ms (the nearest is {:.0} ms away)",
-                    self.topic_of(Role::Scan),
-                    self.options.max_dt * 1e3,
-                    dt * 1e3
-                ));
-            }
-            None => {
-                return skipped(format!(
-                    "{topic}: no scan on {} near it",
-                    self.topic_of(Role::Scan)
-                ));
-            }
-        };
-        let info = self
-            .camera_infos
-            .iter()
-            .rev()
-            .find(|c| c.header.stamp.secs() <= p.stamp)
-            .or(self.camera_infos.front());
-        let Some(info) = info else {
-            return skipped(format!(
-                "{topic}: no CameraInfo on {}",
-                self.topic_of(Role::CameraInfo)
-            ));
-        };
-        let decoded = match p.raw.kind {
-            MsgType::CompressedImage => ros::decode_compressed_image(&p.raw.data)
-                .and_then(|m| Ok((m.header.clone(), m.to_rgb()?))),
-            _ => ros::decode_image(&p.raw.data).and_then(|m| Ok((m.header.clone(), m.to_rgb()?))),
-        };
-        let (header, rgb) = match decoded {
-            Ok(d) => d,
-            Err(e) => return skipped(format!("{topic}: {e}")),
-        };
-        if (rgb.width(), rgb.height()) != (info.width as usize, info.height as usize) {
-            return skipped(format!(
-                "{topic}: the image is {}x{} but its CameraInfo on {} says {}x{}",
-                rgb.width(),
-                rgb.height(),
-                self.topic_of(Role::CameraInfo),
-                info.width,
-                info.height
-            ));
-        }
-        let camera = match info.camera() {
-            Ok(c) => c,
-            Err(e) => {
-                return skipped(format!("{}: {e}", self.topic_of(Role::CameraInfo)));
-            }
-        };
-        let (cam_frame, laser_frame) = (&header.frame_id, &scan.header.frame_id);
-        let Some(laser_to_camera) = self.tf.lookup(cam_frame, laser_frame) else {
-            let known = self.tf.frames();
-            return skipped(format!(
-                "no transform from the laser's frame `{laser_frame}` to the camera's `{cam_frame}` on the bag's tf topics ({})",
-                if known.is_empty() {
-                    "none seen".to_string()
-                } else {
-                    format!("frames known: {}", known.join(", "))
-                }
-            ));
-        };
-        match project_scan(
-            &scan.scan,
-            &camera,
-            &laser_to_camera,
-            self.options.occlusion,
-        ) {
-            Ok((sparse, stats)) => BagItem::Frame(Box::new(BagFrame {
-                id: format!("{}.{:09}", header.stamp.sec, header.stamp.nanosec),
-                header,
-                rgb,
-                sparse,
-                stats,
-                scan_dt: dt,
-                camera_info: info.clone(),
-                image: p.raw,
-            })),
-            Err(e) => skipped(format!("{}: {e}", self.topic_of(Role::Scan))),
+    /// Moves what the pairer has done to the output.
+    fn drain(&mut self) {
+        while let Some(p) = self.pairer.next() {
+            self.out.push_back(Ok(match p {
+                Paired::Frame(f) => BagItem::Frame(f),
+                Paired::Skipped { id, why, .. } => BagItem::Skipped { id, why },
+            }));
         }
     }
 
     /// At the end: the images left, and an error for a role nothing was found for.
     fn finish(&mut self) {
-        self.release(true);
+        self.pairer.flush();
+        self.drain();
         let listing = || {
             self.seen
                 .iter()
@@ -465,7 +297,7 @@ impl BagFrames {
                 .join(", ")
         };
         let has = |r: fn(&Role) -> bool| self.roles.values().any(r);
-        if self.images_seen == 0 {
+        if self.pairer.images_seen() == 0 {
             let why = match &self.wanted.image {
                 Some(t) => format!("no messages on {t} (the bag has: {})", listing()),
                 None if !has(|r| matches!(r, Role::Image(_))) => format!(
@@ -494,14 +326,15 @@ impl Iterator for BagFrames {
                 Some(Ok(m)) => {
                     if let Err(e) = self.take(m) {
                         // A wrong or broken topic: what is paired so far, then the error.
-                        self.release(true);
+                        self.pairer.flush();
+                        self.drain();
                         self.out.push_back(Err(e));
                         self.done = true;
                     }
                 }
                 Some(Err(e)) => {
                     self.finish();
-                    let read = self.images_seen;
+                    let read = self.pairer.images_seen();
                     self.out.push_back(Err(self.bad(format!(
                         "the bag is damaged or ends early (after {read} images): {e}"
                     ))));

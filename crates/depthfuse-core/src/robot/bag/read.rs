@@ -2,7 +2,7 @@
 //! messages one by one, with the record size capped and the reader's panics caught.
 
 use crate::error::{Error, Result};
-use crate::robot::ros::MsgType;
+use crate::robot::ros::{MsgType, RawMessage};
 use std::io::{BufReader, Read, Seek};
 use std::path::Path;
 
@@ -237,19 +237,6 @@ fn camera_info_beside(image: &str) -> String {
         Some((ns, _)) => format!("{ns}/camera_info"),
         None => "camera_info".into(),
     }
-}
-
-/// A message as it was in the bag, to be copied into another.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RawMessage {
-    /// Topic.
-    pub topic: String,
-    /// Type.
-    pub kind: MsgType,
-    /// Log time, nanoseconds.
-    pub log_time: u64,
-    /// The CDR bytes.
-    pub data: Vec<u8>,
 }
 
 /// The next message of a bag, or why there is none. mcap 0.26 can panic on some corrupt

@@ -1,8 +1,8 @@
 //! Writing a bag: ROS 2 messages in CDR with their schemas, renamed into place when finished.
 
-use super::read::RawMessage;
 use crate::error::{Error, Result};
 use crate::robot::ros::MsgType;
+use crate::robot::ros::RawMessage;
 use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};

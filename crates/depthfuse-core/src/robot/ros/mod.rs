@@ -23,7 +23,8 @@ pub use codec::{
     encode_laser_scan, encode_tf_message,
 };
 pub use msgs::{
-    CameraInfo, CompressedImage, Header, Image, LaserScanMsg, MsgType, Stamp, TransformStamped,
+    CameraInfo, CompressedImage, Header, Image, LaserScanMsg, MsgType, RawMessage, Stamp,
+    TransformStamped,
 };
 pub use tf::TfTree;
 

@@ -4,6 +4,19 @@
 use crate::error::Result;
 use crate::robot::{CameraModel, LaserScan, Transform};
 
+/// A serialised message (CDR, with its encapsulation header) as a bag or DDS carries it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawMessage {
+    /// Topic.
+    pub topic: String,
+    /// Type.
+    pub kind: MsgType,
+    /// Log (or arrival) time, nanoseconds.
+    pub log_time: u64,
+    /// The CDR bytes.
+    pub data: Vec<u8>,
+}
+
 /// A ROS time: seconds and nanoseconds (`builtin_interfaces/msg/Time`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Stamp {
