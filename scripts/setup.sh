@@ -94,4 +94,10 @@ if ! .venv/bin/python -c "import onnx, onnxruntime" 2>/dev/null; then
     echo "setup: installing onnx and onnxruntime into .venv (export tests)"
     .venv/bin/pip install --quiet "onnx==1.24.0" "onnxruntime==1.32.0"
 fi
+# Cyclone DDS for the ROS 2 node's tests (`depthfuse ros`): tests/support/dds_peer.py plays a
+# bag into DDS and records the node's outputs, as an independent (non-Rust) DDS peer.
+if ! .venv/bin/python -c "import cyclonedds" 2>/dev/null; then
+    echo "setup: installing cyclonedds into .venv (ROS 2 node tests)"
+    .venv/bin/pip install --quiet "cyclonedds==11.0.1"
+fi
 echo "setup: ok (torch $(.venv/bin/python -c 'import torch; print(torch.__version__)'), $(pkg-config --modversion hdf5 2>/dev/null || echo 'hdf5 via dpkg'))"

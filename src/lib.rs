@@ -51,6 +51,7 @@ pub mod fuzz;
 pub mod infer;
 pub mod loader;
 pub mod model;
+pub mod node;
 pub mod optim;
 pub mod precision;
 pub mod profile;

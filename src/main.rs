@@ -47,6 +47,9 @@ enum Command {
     /// Fit a model's uncertainty calibration (and the distance-heuristic baseline) on a
     /// calibration split; stored in its config.json.
     Calibrate(cmd::calibrate::CalibrateArgs),
+    /// A live ROS 2 node (no ROS install needed): camera + CameraInfo + LaserScan in over DDS,
+    /// completed depth, its standard deviation and the projected scan out, at the camera's rate.
+    Ros(cmd::ros::RosArgs),
 }
 
 /// libtorch allocates and frees tensors of tens of MB every step. glibc serves those with fresh
@@ -75,6 +78,7 @@ fn main() {
         Command::Info(a) => a.run(),
         Command::Project(a) => a.run(),
         Command::Calibrate(a) => a.run(),
+        Command::Ros(a) => a.run(),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

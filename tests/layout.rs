@@ -11,9 +11,10 @@ use layout::{MAX_LINES, layering_violations, long_files, module_graph};
 use std::path::{Path, PathBuf};
 
 /// The library's top-level modules, lowest first: each may import only those before it.
-/// Training sits above evaluation because it validates through it; `fuzz` (a test harness
+/// The live node runs inference only; training sits above evaluation because it validates
+/// through it; `fuzz` (a test harness
 /// behind a feature) reads through everything.
-const LIB_LAYERS: [&str; 13] = [
+const LIB_LAYERS: [&str; 14] = [
     "error",
     "precision",
     "device",
@@ -24,6 +25,7 @@ const LIB_LAYERS: [&str; 13] = [
     "loader",
     "model",
     "infer",
+    "node",
     "eval",
     "train",
     "fuzz",

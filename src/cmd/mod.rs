@@ -18,6 +18,7 @@ pub mod export;
 pub mod info;
 pub mod project;
 pub mod reproduce;
+pub mod ros;
 pub mod synth;
 pub mod train;
 

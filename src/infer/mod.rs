@@ -175,6 +175,12 @@ impl Completer {
         self
     }
 
+    /// Turns the standard deviation on or off in place (a live node computes it only while
+    /// someone reads it).
+    pub fn set_std(&mut self, with_std: bool) {
+        self.computes_std = with_std;
+    }
+
     /// The network's configuration (variant, training camera, calibration).
     pub fn config(&self) -> &ModelConfig {
         &self.net.model.config

@@ -19,7 +19,9 @@ mod write;
 
 pub use crate::robot::ros::RawMessage;
 pub use pair::{BagContents, BagFrame, BagFrames, BagItem, BagOptions, DEFAULT_MAX_DT, read_all};
-pub use read::{ChannelInfo, RECORD_LIMIT, TopicRequest, Topics, channels, read_topic};
+pub use read::{
+    ChannelInfo, RECORD_LIMIT, TopicRequest, Topics, camera_info_beside, channels, read_topic,
+};
 pub use synthetic::{SyntheticBag, synthetic_topics, write_synthetic};
 pub use write::BagWriter;
 

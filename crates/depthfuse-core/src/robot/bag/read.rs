@@ -231,7 +231,7 @@ impl Topics {
 
 /// `/ns/camera_info` for `/ns/image_raw` or `/ns/image_raw/compressed` (image_transport's
 /// convention).
-fn camera_info_beside(image: &str) -> String {
+pub fn camera_info_beside(image: &str) -> String {
     let base = image.strip_suffix("/compressed").unwrap_or(image);
     match base.rsplit_once('/') {
         Some((ns, _)) => format!("{ns}/camera_info"),
