@@ -56,12 +56,15 @@ fn recording(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
     (bag, yaml)
 }
 
-fn node(dir: &Path, domain: &str, args: &[&str]) -> Child {
+/// Starts `depthfuse ros ARGS` in `domain`, on every interface or (`localhost`) on the
+/// loopback one only.
+fn node(dir: &Path, domain: &str, localhost: bool, args: &[&str]) -> Child {
+    let range = if localhost { "LOCALHOST" } else { "SUBNET" };
     Command::new(env!("CARGO_BIN_EXE_depthfuse"))
         .arg("ros")
         .args(args)
         .env("ROS_DOMAIN_ID", domain)
-        .env_remove("ROS_AUTOMATIC_DISCOVERY_RANGE")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", range)
         .env_remove("ROS_LOCALHOST_ONLY")
         .current_dir(dir)
         .stdout(Stdio::piped())
@@ -200,6 +203,7 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
     let child = node(
         dir,
         &domain,
+        false,
         &[
             "--checkpoint",
             "indoor",
@@ -340,15 +344,18 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
 }
 
 #[test]
-fn without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environments_are_refused() {
+fn on_loopback_without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environments_are_refused()
+ {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let (bag, _) = recording(dir, 0.5);
     let domain = domain(1);
-    // The peer plays no /tf_static: the node cannot place the laser and says so per frame.
+    // The peer plays no /tf_static: the node cannot place the laser and says so per frame. Both
+    // stay on this host's loopback interface.
     let child = node(
         dir,
         &domain,
+        true,
         &["--model", "nearest", "--summary", "summary.json"],
     );
     peer(
@@ -360,6 +367,7 @@ fn without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environmen
             "/camera/image_raw,/camera/camera_info,/scan",
             "--linger",
             "1",
+            "--localhost",
         ],
     );
     let (_, stderr, _) = interrupt(child);
@@ -374,6 +382,7 @@ fn without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environmen
         stderr.contains("no transform from the laser's frame `laser`"),
         "{stderr}"
     );
+    assert!(stderr.contains("(this host only)"), "{stderr}");
 
     for (var, value) in [
         ("ROS_DOMAIN_ID", "999"),

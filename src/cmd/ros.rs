@@ -109,6 +109,8 @@ impl RosArgs {
             max_frames: self.max_frames,
             summary: self.summary.clone(),
             threads: self.threads,
+            domain: None,
+            range: None,
         };
         // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
         unsafe {

@@ -57,6 +57,10 @@ pub struct NodeOptions {
     pub max_frames: Option<u64>,
     /// Where the summary JSON goes at the end.
     pub summary: Option<PathBuf>,
+    /// The DDS domain, instead of `ROS_DOMAIN_ID`'s (a benchmark's own).
+    pub domain: Option<u16>,
+    /// The discovery range, instead of the one `ROS_AUTOMATIC_DISCOVERY_RANGE` names.
+    pub range: Option<dds::DiscoveryRange>,
     /// The network's threads (None: one less than the CPU's cores, at least one, so that DDS
     /// and decoding have a core of their own).
     pub threads: Option<usize>,
@@ -77,6 +81,8 @@ impl Default for NodeOptions {
             max_frames: None,
             summary: None,
             threads: None,
+            domain: None,
+            range: None,
         }
     }
 }
@@ -231,7 +237,11 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<NodeSummary> {
     let started = Instant::now();
-    let (domain, range) = dds::ros_environment(|k| std::env::var(k).ok())?;
+    let (env_domain, env_range) = dds::ros_environment(|k| std::env::var(k).ok())?;
+    let (domain, range) = (
+        options.domain.unwrap_or(env_domain),
+        options.range.unwrap_or(env_range),
+    );
     if device == Device::Cpu {
         tch::set_num_threads(options.threads.unwrap_or_else(default_threads).max(1) as i32);
     }
@@ -398,7 +408,25 @@ pub fn run(
                 c.set_std(on);
             }
             let predictor = loaded.as_ref().expect("loaded above").predictor();
-            model_name.get_or_insert_with(|| predictor.name());
+            if model_name.is_none() {
+                let frame = &job.frame;
+                let at = match loaded.as_ref().and_then(|l| l.network()) {
+                    Some(c) => {
+                        let k = frame.camera_info.camera().ok().map(|c| c.intrinsics);
+                        let size = depthfuse_core::Size::new(frame.rgb.height(), frame.rgb.width());
+                        let n = c.network_size(size, k.as_ref());
+                        format!(", the network at {}x{}", n.width, n.height)
+                    }
+                    None => String::new(),
+                };
+                eprintln!(
+                    "ros: {} on {}x{} frames{at}",
+                    predictor.name(),
+                    frame.rgb.width(),
+                    frame.rgb.height()
+                );
+                model_name = Some(predictor.name());
+            }
             let t0 = Instant::now();
             let frame = &job.frame;
             let intrinsics = frame.camera_info.camera().ok().map(|c| c.intrinsics);

@@ -23,6 +23,10 @@ Usage:
     --inject-bad      after the 10th good image, publish bad messages (see INJECTION below)
     --wait-match S    wait up to S s for the node to match before playing (default 20)
     --linger S        keep listening S s after the last message (default 3)
+    --outputs LIST    the node's outputs to subscribe to (default: all four); an output nobody
+                      subscribes to costs the node nothing
+    --localhost       loopback only, no multicast (for a node run with
+                      ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
 
 The first Image (or CompressedImage) topic in --topics is "the camera": --max-frames counts
 its messages, latencies are measured against it, --inject-bad imitates it.
@@ -676,6 +680,9 @@ def parse_args(argv):
     p.add_argument("--domain", type=int, default=None)
     p.add_argument("--topics", default=DEFAULT_TOPICS)
     p.add_argument("--namespace", default="/depthfuse")
+    p.add_argument("--localhost", action="store_true",
+                   help="discovery and traffic on the loopback interface only (a node run with "
+                        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
     p.add_argument("--outputs", default="depth,depth_std,sparse,camera_info",
                    help="the node's outputs to subscribe to (an output nobody subscribes to "
                         "costs the node no traffic): any of depth, depth_std, sparse, camera_info")
@@ -718,6 +725,18 @@ def main(argv=None):
         raise PeerError("--inject-bad needs at least 11 images in the bag")
 
     os.makedirs(args.out, exist_ok=True)
+    if args.localhost:
+        # This host only, as ROS 2's rmw_cyclonedds configures ROS_AUTOMATIC_DISCOVERY_RANGE=
+        # LOCALHOST: the loopback interface, no multicast, the local host as the one peer.
+        os.environ["CYCLONEDDS_URI"] = (
+            "<CycloneDDS><Domain Id=\"any\"><General><Interfaces>"
+            "<NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
+            "<AllowMulticast>false</AllowMulticast></General>"
+            "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
+            "<Peers><Peer address=\"localhost\"/></Peers></Discovery>"
+            "<Internal><SocketReceiveBufferSize min=\"default\" max=\"4MB\"/></Internal>"
+            "</Domain></CycloneDDS>"
+        )
     participant = DomainParticipant(domain)
     recorder = Recorder(participant, args.namespace, args.out,
                         [o.strip() for o in args.outputs.split(",") if o.strip()])

@@ -1,6 +1,8 @@
 //! `depthfuse bench`: speed tables (not tests). Network forward and training step per variant,
 //! the data loader with the NYU train transform, the scene generator and the endless synthetic
-//! loader, and one camera frame completed end to end.
+//! loader, one camera frame completed end to end, and the live ROS 2 node (`ros`).
+
+mod ros;
 
 use depthfuse::error::Result;
 use depthfuse::infer::Completer;
@@ -33,6 +35,9 @@ pub enum Target {
     /// One camera frame completed end to end with a shipped model (read PNGs, the network at its
     /// training scale, guided upsampling, write the PNG): rooms at 640x480, streets at 1242x375.
     Complete,
+    /// The live ROS 2 node (`depthfuse ros`) fed over DDS by a 640x480 camera at 30 Hz and a
+    /// LIDAR at 15 Hz in real time: frames completed per second, dropped, latency.
+    Ros,
     /// Everything.
     All,
 }
@@ -364,6 +369,12 @@ pub fn run(
     }
     if all || target == Target::Complete {
         complete_table(device, precisions)?;
+    }
+    if all || target == Target::Ros {
+        let dir = tempfile_dir()?;
+        let result = ros::table(device, precisions, &dir);
+        let _ = std::fs::remove_dir_all(&dir);
+        result?;
     }
     Ok(())
 }
