@@ -200,12 +200,14 @@ def speed(out):
     small = bench_tables(f"{out}/speed/model_small.md")
     paper = bench_tables(f"{out}/speed/model_paper.md")
     train = bench_tables(f"{out}/speed/train_small.md")
+    ros = bench_tables(f"{out}/speed/ros.md")
     room = find(complete, "complete one frame", model="indoor", stage="PNGs in, PNG out")
     street = find(complete, "complete one frame", model="outdoor", stage="PNGs in, PNG out")
     bag = find(complete, "ROS 2 bag")
     fs = find(small, "forward", variant="inductive", preset="Small", size="228x304")
     fp = find(paper, "forward", variant="inductive", preset="Paper", size="228x304")
     ts = find(train, "training step", variant="inductive", preset="Small")
+    live = find(ros, "ROS 2 node live")
     cb = "`depthfuse bench complete --precision fp32`"
     lines = [
         "| what | command | model | time |",
@@ -213,6 +215,8 @@ def speed(out):
         f"| a 640x480 room, PNGs in, PNG out | {cb} | `indoor` | {room['fp32 ms']} ms |",
         f"| a 1242x375 street, PNGs in, PNG out | {cb} | `outdoor` | {street['fp32 ms']} ms |",
         f"| a 640x480 ROS 2 bag into a bag, with uncertainty | {cb} | `indoor` | {bag['fp32 frames/s']} frames/s |",
+        f"| the live ROS 2 node, 640x480 at 30 Hz + LIDAR at 15 Hz, {live['precision']} | `depthfuse bench ros --precision auto` "
+        f"| `indoor` | {live['completed/s']} frames/s, latency p95 {live['arrival to publish p50 / p95 ms'].split('/')[-1].strip()} ms |",
         f"| forward, batch 1, 228x304, fp32 / bf16 | `depthfuse bench model --variant inductive --preset small --size 228x304` "
         f"| `small` inductive (ResNet-18) | {fs['fp32 ms']} / {fs['bf16 ms']} ms |",
         f"| forward, batch 1, 228x304, fp32 / bf16 | `depthfuse bench model --variant inductive --preset paper` "

@@ -128,6 +128,7 @@ speed() {
   run_to "$out/speed/model_small.md" "$bin" bench model --variant inductive --preset small --size 228x304
   run_to "$out/speed/model_paper.md" "$bin" bench model --variant inductive --preset paper
   run_to "$out/speed/train_small.md" "$bin" bench train --variant inductive --preset small
+  run_to "$out/speed/ros.md" "$bin" bench ros --precision auto
 }
 
 demo() {

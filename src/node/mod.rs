@@ -311,8 +311,9 @@ pub fn run(
     let mut pairer = Pairer::new(PairOptions {
         max_dt: options.max_dt,
         wait: 0.0,
-        laser_to_camera: options.transform.clone(),
+        laser_to_camera: options.transform,
         max_pending: 8,
+        anticipate: true,
         ..Default::default()
     });
     pairer.topics.image = options.image_topic.clone();

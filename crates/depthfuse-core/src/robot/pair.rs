@@ -107,6 +107,12 @@ pub struct PairOptions {
     /// The most images waiting for scans: beyond it the oldest is paired with what is there
     /// (a live laser that stopped must not hold images forever).
     pub max_pending: usize,
+    /// Live: pair an image at once when the laser's own rhythm says that no later scan can be
+    /// nearer (the image lies in the first 40% of a scan period after the newest scan, and the
+    /// next scan cannot come sooner than 80% of the shortest recent period). The pairs are the
+    /// same as waiting gives, unless the laser's period shrinks by a fifth from one scan to
+    /// the next.
+    pub anticipate: bool,
 }
 
 impl Default for PairOptions {
@@ -117,9 +123,13 @@ impl Default for PairOptions {
             wait: DEFAULT_MAX_DT,
             laser_to_camera: None,
             max_pending: usize::MAX,
+            anticipate: false,
         }
     }
 }
+
+/// Scan intervals remembered for the laser's period.
+const INTERVALS: usize = 8;
 
 /// The topic names used in messages about a role.
 #[derive(Clone, Debug)]
@@ -158,6 +168,8 @@ pub struct Pairer {
     pub topics: PairTopics,
     scans: VecDeque<LaserScanMsg>,
     latest_scan: f64,
+    /// The last intervals between consecutive scans, seconds.
+    intervals: VecDeque<f64>,
     latest_image: f64,
     pending: VecDeque<PendingImage>,
     /// Recent calibrations, in arrival order: an image takes the last one stamped at or before
@@ -176,6 +188,7 @@ impl Pairer {
             topics: PairTopics::default(),
             scans: VecDeque::new(),
             latest_scan: f64::NEG_INFINITY,
+            intervals: VecDeque::new(),
             latest_image: f64::NEG_INFINITY,
             pending: VecDeque::new(),
             camera_infos: VecDeque::new(),
@@ -199,6 +212,12 @@ impl Pairer {
                 self.topics.scan,
                 self.latest_scan - stamp
             ));
+        }
+        if stamp > self.latest_scan && self.latest_scan.is_finite() {
+            self.intervals.push_back(stamp - self.latest_scan);
+            if self.intervals.len() > INTERVALS {
+                self.intervals.pop_front();
+            }
         }
         self.latest_scan = self.latest_scan.max(stamp);
         self.scans.push_back(scan);
@@ -281,6 +300,7 @@ impl Pairer {
             });
         }
         self.scans.clear();
+        self.intervals.clear();
         self.latest_scan = f64::NEG_INFINITY;
         self.latest_image = f64::NEG_INFINITY;
         while self.camera_infos.len() > 1 {
@@ -290,8 +310,15 @@ impl Pairer {
 
     /// Pairs the images whose scans are all in (or all of them, at the end).
     fn release(&mut self, all: bool) {
+        // The shortest recent period, when the laser has shown one.
+        let period = (self.options.anticipate && self.intervals.len() >= 2)
+            .then(|| self.intervals.iter().copied().fold(f64::INFINITY, f64::min));
         while let Some(p) = self.pending.front() {
-            if !all && self.latest_scan < p.stamp + self.options.wait {
+            let scans_in = self.latest_scan >= p.stamp + self.options.wait;
+            // The next scan comes at latest + 0.8 period or later, at least 0.4 period from
+            // an image within 0.4 period of the latest: no nearer than the latest is.
+            let none_nearer = period.is_some_and(|t| p.stamp - self.latest_scan <= 0.4 * t);
+            if !all && !scans_in && !none_nearer {
                 break;
             }
             let p = self.pending.pop_front().expect("front exists");
@@ -385,7 +412,7 @@ impl Pairer {
             }
         };
         let laser_to_camera = match &self.options.laser_to_camera {
-            Some(t) => t.clone(),
+            Some(t) => *t,
             None => {
                 let (cam_frame, laser_frame) = (&header.frame_id, &scan.header.frame_id);
                 let Some(t) = self.tf.lookup(cam_frame, laser_frame) else {
@@ -548,6 +575,43 @@ mod tests {
             }
             other => panic!("expected a frame, got {other:?}"),
         }
+    }
+
+    #[test]
+    fn anticipating_pairs_an_image_early_only_when_no_later_scan_can_be_nearer() {
+        let mut p = Pairer::new(PairOptions {
+            wait: 0.0,
+            laser_to_camera: Some(laser_to_camera()),
+            anticipate: true,
+            ..Default::default()
+        });
+        p.camera_info(info(9.0, W, H));
+        for t in [10.0, 10.1, 10.2] {
+            p.scan(scan(t));
+        }
+        // 15 ms after the latest scan of a 100 ms laser: the next (>= 10.28) is farther.
+        p.image(image(10.215));
+        let out = frame_stamps(&drain(&mut p));
+        assert_eq!(out.len(), 1, "paired at once");
+        assert!((out[0].1 - 0.015).abs() < 1e-9);
+        // 70 ms after it: the next scan may be nearer, so it waits, and takes that one.
+        p.image(image(10.27));
+        assert!(drain(&mut p).is_empty());
+        p.scan(scan(10.3));
+        let out = frame_stamps(&drain(&mut p));
+        assert_eq!(out.len(), 1);
+        assert!((out[0].1 - 0.03).abs() < 1e-9, "{out:?}");
+        // Without a rhythm yet (one scan), nothing is anticipated.
+        let mut p = Pairer::new(PairOptions {
+            wait: 0.0,
+            laser_to_camera: Some(laser_to_camera()),
+            anticipate: true,
+            ..Default::default()
+        });
+        p.camera_info(info(9.0, W, H));
+        p.scan(scan(10.0));
+        p.image(image(10.001));
+        assert!(drain(&mut p).is_empty());
     }
 
     #[test]

@@ -124,8 +124,9 @@ impl BagFrames {
             max_dt: options.max_dt,
             occlusion: options.occlusion,
             wait: options.max_dt,
-            laser_to_camera: options.laser_to_camera.clone(),
+            laser_to_camera: options.laser_to_camera,
             max_pending: usize::MAX,
+            anticipate: false,
         });
         pairer.topics.image = wanted.image.clone().unwrap_or_else(|| "(none)".into());
         pairer.topics.scan = wanted.scan.clone().unwrap_or_else(|| "(none)".into());
