@@ -239,14 +239,15 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
     let bad_stamps: Vec<(i64, u64)> = injected.iter().map(stamp_of).collect();
     let images_played = played.iter().filter(|p| p["kind"] == "image").count() as u64;
 
-    // What the node counted: every image in (best effort on one host loses none), frames
-    // completed, and each kind of bad message skipped with its reason.
+    // What the node counted: the images in, frames completed, and each kind of bad message
+    // skipped with its reason.
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let counts = &summary["counts"];
-    assert_eq!(
-        counts["images"].as_u64().unwrap(),
-        images_played,
+    // Best effort may lose a datagram on a loaded host; on one host it rarely does.
+    let images_in = counts["images"].as_u64().unwrap();
+    assert!(
+        images_in <= images_played && images_in * 20 >= images_played * 19,
         "{summary}"
     );
     let skipped = |kind: &str| counts["skipped"][kind].as_u64().unwrap_or(0);

@@ -167,8 +167,10 @@ mod tests {
 
     #[test]
     fn counts_since_give_the_changes_only() {
-        let mut before = Counts::default();
-        before.images = 3;
+        let mut before = Counts {
+            images: 3,
+            ..Default::default()
+        };
         before.skip("scan");
         let mut now = before.clone();
         now.images = 10;
