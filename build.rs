@@ -1,7 +1,9 @@
-//! Embeds an rpath to libtorch so the binary and tests run without LD_LIBRARY_PATH, links
-//! libtorch_cuda eagerly (`--no-as-needed`) so that `--device cuda` finds the CUDA backend (tch
-//! never references a CUDA symbol directly, so an as-needed linker would drop the library), and
-//! compiles the autocast and distributed shims (src/ffi/) against libtorch's headers.
+//! Embeds an rpath to libtorch so the binary and tests run without LD_LIBRARY_PATH, and compiles
+//! the autocast and distributed shims (src/ffi/) against libtorch's headers. The binary does not
+//! link libtorch's CUDA part: loading it and the CUDA libraries behind it took 0.17 s and 370 MB
+//! at every start, GPU or not. `depthfuse::device` opens `libtorch_cuda.so` when a command asks
+//! for a CUDA device (its path is `DEPTHFUSE_TORCH_LIB`), and the NCCL backend is a shared library
+//! of its own (`libdepthfuse_nccl.so`, which links it) that a GPU process group opens.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -97,15 +99,10 @@ fn main() {
                 && nccl.join("nccl.h").is_file()
                 && lib.join("libtorch_cuda.so").exists() =>
         {
-            dist.file("src/ffi/distributed_nccl.cpp")
-                .include(cuda)
-                .include(nccl)
-                .define("USE_C10D_NCCL", None)
-                .define("USE_CUDA", None)
-                .define("DEPTHFUSE_NCCL", None);
-            println!(
-                "cargo:rustc-link-arg=-Wl,-L{},--no-as-needed,-lc10_cuda,--as-needed",
-                lib.display()
+            let so = nccl_library(&lib, &include, &cuda, &nccl);
+            dist.define("DEPTHFUSE_NCCL", None).define(
+                "DEPTHFUSE_NCCL_SO",
+                Some(format!("\"{}\"", so.display()).as_str()),
             );
         }
         _ => println!(
@@ -114,10 +111,39 @@ fn main() {
     }
     dist.compile("depthfuse_distributed");
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
-    if lib.join("libtorch_cuda.so").exists() {
-        println!(
-            "cargo:rustc-link-arg=-Wl,-L{},--no-as-needed,-ltorch_cuda,--as-needed",
-            lib.display()
-        );
-    }
+    println!("cargo:rustc-env=DEPTHFUSE_TORCH_LIB={}", lib.display());
+}
+
+/// Builds src/ffi/distributed_nccl.cpp into `OUT_DIR/libdepthfuse_nccl.so`, linked against
+/// libtorch's CUDA part with an rpath to it; returns its path.
+fn nccl_library(
+    lib: &std::path::Path,
+    include: &std::path::Path,
+    cuda: &std::path::Path,
+    nccl: &std::path::Path,
+) -> PathBuf {
+    let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
+    let so = out.join("libdepthfuse_nccl.so");
+    let compiler = cc::Build::new().cpp(true).get_compiler();
+    let status = Command::new(compiler.path())
+        .args(["-shared", "-fPIC", "-O2", "-std=c++20", "-w"])
+        .args(["-DUSE_C10D_NCCL", "-DUSE_CUDA", "-DUSE_DISTRIBUTED"])
+        .arg("-I")
+        .arg(include)
+        .arg("-I")
+        .arg(include.join("torch/csrc/api/include"))
+        .arg("-I")
+        .arg(cuda)
+        .arg("-I")
+        .arg(nccl)
+        .arg("src/ffi/distributed_nccl.cpp")
+        .arg("-o")
+        .arg(&so)
+        .arg(format!("-L{}", lib.display()))
+        .args(["-ltorch_cuda", "-lc10_cuda", "-ltorch_cpu", "-lc10"])
+        .arg(format!("-Wl,-rpath,{}", lib.display()))
+        .status()
+        .expect("the C++ compiler runs");
+    assert!(status.success(), "building {} failed", so.display());
+    so
 }

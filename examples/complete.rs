@@ -14,7 +14,8 @@ use depthfuse::tch::Device;
 use std::path::Path;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let device = Device::cuda_if_available();
+    // libtorch's CUDA part is opened on request: this opens it and picks a GPU if there is one.
+    let device: Device = depthfuse::device::cuda_if_available();
     // A shipped model's name or a run / checkpoint folder; bf16 where the hardware has it.
     let completer = Completer::open("indoor", device)?.with_precision(Precision::auto(device));
     let args: Vec<String> = std::env::args().skip(1).collect();

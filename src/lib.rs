@@ -21,7 +21,7 @@
 //!
 //! ```
 //! use depthfuse::core::synth::{SceneKind, SynthConfig, try_render};
-//! use depthfuse::{Completer, tch::Device};
+//! use depthfuse::Completer;
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! // A synthetic room with its planar LIDAR: an RGB image and a sparse depth map in metres.
@@ -29,7 +29,9 @@
 //! let lidar = frame.sparse.as_ref().expect("synthetic frames carry their LIDAR");
 //!
 //! // A shipped model by name (or a run / checkpoint folder), on the CPU or a GPU.
-//! let completer = Completer::open("indoor", Device::cuda_if_available())?;
+//! // (`depthfuse::device::cuda_if_available` first opens libtorch's CUDA part, which is
+//! // loaded on request only.)
+//! let completer = Completer::open("indoor", depthfuse::device::cuda_if_available())?;
 //! let completion = completer.predict(&frame.rgb, lidar)?;
 //! let dense = &completion.depth;
 //! assert_eq!((dense.width(), dense.height()), (128, 96));

@@ -2087,3 +2087,27 @@ fn train_init_trains_on_from_every_tensor_of_a_model_with_its_network() {
     );
     assert!(e.contains("--init applies to"), "{e}");
 }
+
+#[test]
+fn the_binary_does_not_load_cuda_until_a_cuda_device_is_asked_for() {
+    // libtorch's CUDA part (and CUDA's libraries behind it) is opened on request only: it is no
+    // dependency of the binary, and `--device cuda` reaches the CUDA check, not a missing backend.
+    let ldd = Command::new("ldd").arg(bin()).output().expect("ldd runs");
+    let libs = String::from_utf8_lossy(&ldd.stdout);
+    assert!(libs.contains("libtorch_cpu.so"), "{libs}");
+    assert!(
+        !libs.contains("libtorch_cuda.so") && !libs.contains("libcublas"),
+        "{libs}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    // Without a GPU the device check refuses it; with one, the missing file does.
+    let args = [
+        "complete", "--device", "cuda", "--rgb", "none.png", "--sparse", "none.png", "--out",
+        "x.png",
+    ];
+    let err = fails(dir.path(), &args);
+    assert!(
+        err.contains("CUDA device not available") || err.contains("none.png"),
+        "{err}"
+    );
+}

@@ -91,8 +91,24 @@ int listen_on(const std::string& host, int port) {
 }  // namespace
 
 #ifdef DEPTHFUSE_NCCL
-c10::intrusive_ptr<c10d::Backend> depthfuse_nccl_backend(
-    const c10::intrusive_ptr<c10d::Store>& store, int rank, int world, std::chrono::milliseconds timeout);
+#include <dlfcn.h>
+// The NCCL backend lives in libdepthfuse_nccl.so (distributed_nccl.cpp), which links libtorch's
+// CUDA part: opened on the first NCCL group, so that nothing else loads CUDA.
+using NcclBackendNew = c10d::Backend* (*)(c10d::Store*, int, int, long);
+static NcclBackendNew nccl_backend_new() {
+  static NcclBackendNew f = [] {
+    void* lib = dlopen(DEPTHFUSE_NCCL_SO, RTLD_NOW | RTLD_GLOBAL);
+    if (!lib) {
+      throw std::runtime_error(std::string("cannot load the NCCL backend: ") + dlerror());
+    }
+    auto sym = reinterpret_cast<NcclBackendNew>(dlsym(lib, "depthfuse_nccl_backend_new"));
+    if (!sym) {
+      throw std::runtime_error(std::string(DEPTHFUSE_NCCL_SO) + ": no depthfuse_nccl_backend_new");
+    }
+    return sym;
+  }();
+  return f;
+}
 #endif
 
 extern "C" {
@@ -139,7 +155,8 @@ void* depthfuse_dist_init(const char* backend, const char* host, const char* bin
 #endif
     } else if (name == "nccl") {
 #ifdef DEPTHFUSE_NCCL
-      b = depthfuse_nccl_backend(store, rank, world, timeout);
+      b = c10::intrusive_ptr<c10d::Backend>::reclaim(
+          nccl_backend_new()(store.get(), rank, world, static_cast<long>(timeout.count())));
 #else
       throw std::runtime_error("this build of depthfuse has no NCCL (built without the CUDA headers)");
 #endif
