@@ -216,7 +216,7 @@ def speed(out):
         f"| a 1242x375 street, PNGs in, PNG out | {cb} | `outdoor` | {street['fp32 ms']} ms |",
         f"| a 640x480 ROS 2 bag into a bag, with uncertainty | {cb} | `indoor` | {bag['fp32 frames/s']} frames/s |",
         f"| the live ROS 2 node, 640x480 at 30 Hz + LIDAR at 15 Hz, {live['precision']} | `depthfuse bench ros --precision auto` "
-        f"| `indoor` | {live['completed/s']} frames/s, latency p95 {live['arrival to publish p50 / p95 ms'].split('/')[-1].strip()} ms |",
+        f"| `indoor` | {live['depth received/s']} frames/s, latency p95 {live['arrival to publish p50 / p95 ms'].split('/')[-1].strip()} ms |",
         f"| forward, batch 1, 228x304, fp32 / bf16 | `depthfuse bench model --variant inductive --preset small --size 228x304` "
         f"| `small` inductive (ResNet-18) | {fs['fp32 ms']} / {fs['bf16 ms']} ms |",
         f"| forward, batch 1, 228x304, fp32 / bf16 | `depthfuse bench model --variant inductive --preset paper` "

@@ -188,7 +188,7 @@ fn f32s(path: &Path) -> Vec<f32> {
 }
 
 #[test]
-fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
+fn on_loopback_the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let (bag, transform) = recording(dir, 1.5);
@@ -200,10 +200,12 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
     );
 
     let domain = domain(0);
+    // On loopback: best effort there loses nothing in practice, and a lost scan would change
+    // a pair (the other test runs on every interface).
     let child = node(
         dir,
         &domain,
-        false,
+        true,
         &[
             "--checkpoint",
             "indoor",
@@ -226,11 +228,24 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
         dir,
         &domain,
         &bag,
-        &["--speed", "0.5", "--repeat", "2", "--inject-bad"],
+        &[
+            "--speed",
+            "0.5",
+            "--repeat",
+            "2",
+            "--inject-bad",
+            "--localhost",
+        ],
     );
     let (stdout, stderr, took) = interrupt(child);
     assert!(stdout.contains("ros: stopped after"), "{stdout}");
-    eprintln!("the node ended {} ms after SIGINT", took.as_millis());
+    assert!(stderr.contains("(this host only)"), "{stderr}");
+    // Idle by now, it ends as soon as it looks (every 50 ms); 2 s leaves room for a loaded host.
+    assert!(
+        took < Duration::from_secs(2),
+        "{} ms after SIGINT",
+        took.as_millis()
+    );
 
     let played = jsonl(&out.join("played.jsonl"));
     let received = jsonl(&out.join("received.jsonl"));
@@ -317,22 +332,23 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
             "{stamp:?}: the node's depth is {worst} m from complete --bag's"
         );
     }
-    // Both repeats were completed: time went back and the node went on.
-    let firsts = depth
-        .iter()
-        .filter(|r| stamp_of(r).0 == 1000 && stamp_of(r).1 < 500_000_000);
-    assert!(
-        firsts.count() >= 2,
-        "frames of the recording's first half second, in both plays"
-    );
-    // The standard deviation, the projected scan and the CameraInfo ride with each depth.
+    // Both plays were completed: time went back and the node went on, so some frame was
+    // published twice.
+    let mut seen = std::collections::HashSet::new();
+    let twice = depth.iter().filter(|r| !seen.insert(stamp_of(r))).count();
+    assert!(twice >= 5, "{twice} frames published in both plays");
+    // The standard deviation, the projected scan and the CameraInfo ride with each depth (the
+    // first frames may go out before the node has matched the subscribers of the first two).
     for topic in [
         "/depthfuse/depth_std",
         "/depthfuse/sparse",
         "/depthfuse/camera_info",
     ] {
         let n = received.iter().filter(|r| r["topic"] == topic).count() as u64;
-        assert_eq!(n, completed, "{topic}");
+        assert!(
+            n <= completed && n + 3 >= completed,
+            "{topic}: {n} of {completed}"
+        );
     }
     let info = received
         .iter()
@@ -345,18 +361,17 @@ fn the_node_publishes_what_complete_bag_computes_and_survives_bad_messages() {
 }
 
 #[test]
-fn on_loopback_without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environments_are_refused()
- {
+fn without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environments_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let (bag, _) = recording(dir, 0.5);
     let domain = domain(1);
-    // The peer plays no /tf_static: the node cannot place the laser and says so per frame. Both
-    // stay on this host's loopback interface.
+    // The peer plays no /tf_static: the node cannot place the laser and says so per frame. On
+    // every interface, as ROS 2 runs by default.
     let child = node(
         dir,
         &domain,
-        true,
+        false,
         &["--model", "nearest", "--summary", "summary.json"],
     );
     peer(
@@ -368,7 +383,6 @@ fn on_loopback_without_a_transform_every_frame_is_skipped_with_the_reason_and_ba
             "/camera/image_raw,/camera/camera_info,/scan",
             "--linger",
             "1",
-            "--localhost",
         ],
     );
     let (_, stderr, _) = interrupt(child);
@@ -383,7 +397,7 @@ fn on_loopback_without_a_transform_every_frame_is_skipped_with_the_reason_and_ba
         stderr.contains("no transform from the laser's frame `laser`"),
         "{stderr}"
     );
-    assert!(stderr.contains("(this host only)"), "{stderr}");
+    assert!(!stderr.contains("(this host only)"), "{stderr}");
 
     for (var, value) in [
         ("ROS_DOMAIN_ID", "999"),

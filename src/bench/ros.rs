@@ -192,7 +192,7 @@ pub fn table(device: Device, precisions: &[Precision], dir: &Path) -> anyhow::Re
         default_threads()
     );
     println!(
-        "| precision | completed/s | dropped/s | arrival to publish p50 / p95 ms | image sent to depth received p50 / p95 ms | network ms p50 |"
+        "| precision | depth received/s | dropped/s (whole run) | arrival to publish p50 / p95 ms | image sent to depth received p50 / p95 ms | network ms p50 |"
     );
     println!("|---|---|---|---|---|---|");
     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));

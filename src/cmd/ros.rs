@@ -69,15 +69,20 @@ pub struct RosArgs {
 /// Set by SIGINT or SIGTERM.
 static STOP: AtomicBool = AtomicBool::new(false);
 
-extern "C" fn on_signal(_: libc::c_int) {
+extern "C" fn on_signal(signal: libc::c_int) {
     STOP.store(true, Ordering::Relaxed);
+    // A second Ctrl-C ends the process at once, should the first not be heard.
+    // SAFETY: signal(2) is async-signal-safe.
+    unsafe {
+        libc::signal(signal, libc::SIG_DFL);
+    }
 }
 
 fn seconds(flag: &str, v: f64) -> anyhow::Result<Duration> {
-    if !(v.is_finite() && v > 0.0) {
-        anyhow::bail!("{flag} {v}: must be a number of seconds > 0");
+    match Duration::try_from_secs_f64(v) {
+        Ok(d) if v > 0.0 => Ok(d),
+        _ => anyhow::bail!("{flag} {v}: must be a number of seconds > 0"),
     }
-    Ok(Duration::from_secs_f64(v))
 }
 
 impl RosArgs {

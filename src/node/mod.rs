@@ -24,7 +24,7 @@ use depthfuse_core::robot::pair::{BagFrame, PairOptions, Paired, Pairer};
 use depthfuse_core::robot::ros::{self, Image, MsgType, RawMessage};
 use rustdds::StatusEvented;
 use stats::{Counts, Latency, NodeSummary, log_line};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -89,7 +89,7 @@ impl Default for NodeOptions {
 
 /// The network's threads by default: one less than the cores, at least one. On 2 cores one
 /// thread completes a frame faster than two that share their cores with DDS (measured in
-/// docs/ros.md).
+/// docs/robot.md).
 pub fn default_threads() -> usize {
     std::thread::available_parallelism()
         .map(|n| n.get())
@@ -349,12 +349,16 @@ pub fn run(
         logged: Mutex::new((Instant::now(), 0)),
     });
     let receiving = AtomicBool::new(true);
-    let mut latencies = Vec::new();
-    let mut computes = Vec::new();
+    // The summary's latencies are the last RECENT frames' (a node runs for days); the log
+    // line's, those since the last line.
+    let (mut latencies, mut computes, mut window) = (VecDeque::new(), VecDeque::new(), Vec::new());
     let mut model_name = None;
     let result = std::thread::scope(|scope| -> Result<()> {
+        // However this thread leaves the loop (a panic too), the receiver stops, so the scope
+        // can end.
+        let _stop_receiver = ClearOnDrop(&receiving);
         let receiver = scope.spawn(|| receive(inputs, pairer, &shared, &receiving, started));
-        let mut last_log = (Instant::now(), Counts::default(), 0usize);
+        let mut last_log = (Instant::now(), Counts::default());
         let outcome = loop {
             let done = stop.load(Ordering::Relaxed)
                 || options.duration.is_some_and(|d| started.elapsed() >= d)
@@ -367,11 +371,9 @@ pub fn run(
             if last_log.0.elapsed() >= options.log_every {
                 let now = shared.counts.lock().expect("counts").clone();
                 let secs = last_log.0.elapsed().as_secs_f64();
-                eprintln!(
-                    "{}",
-                    log_line(&now.since(&last_log.1), secs, &latencies[last_log.2..])
-                );
-                last_log = (Instant::now(), now, latencies.len());
+                eprintln!("{}", log_line(&now.since(&last_log.1), secs, &window));
+                last_log = (Instant::now(), now);
+                window.clear();
             }
             let job = {
                 let slot = shared.slot.lock().expect("slot");
@@ -383,6 +385,13 @@ pub fn run(
             };
             let Some(job) = job else { continue };
             if loaded.is_none() {
+                // The shipped model is chosen by the scan's depths: a scan with none in the
+                // image cannot choose, the next may.
+                if job.frame.sparse.count_valid() == 0 {
+                    let why = "no scan point in the image to choose the shipped model by";
+                    shared.skip("scan", &job.frame.id, why);
+                    continue;
+                }
                 match source.load(device, precision, scale, Some(&job.frame.sparse)) {
                     Ok(l) => {
                         let check = UncertaintyOutputs {
@@ -395,11 +404,7 @@ pub fn run(
                         }
                         loaded = Some(l);
                     }
-                    // No model suits this frame (no valid scan points to choose by): the next may.
-                    Err(e) => {
-                        shared.skip("scan", &job.frame.id, &e.to_string());
-                        continue;
-                    }
+                    Err(e) => break Err(e),
                 }
             }
             // The standard deviation costs a head and an upsampling: only when it is used.
@@ -442,7 +447,7 @@ pub fn run(
                     continue;
                 }
             };
-            computes.push(t0.elapsed().as_secs_f64() * 1e3);
+            push_recent(&mut computes, t0.elapsed().as_secs_f64() * 1e3);
             let depth = UncertaintyOutputs {
                 std: None,
                 max_std: options.max_std,
@@ -452,7 +457,9 @@ pub fn run(
                 shared.skip("publish", &frame.id, &e.to_string());
                 continue;
             }
-            latencies.push(job.arrived.elapsed().as_secs_f64() * 1e3);
+            let latency = job.arrived.elapsed().as_secs_f64() * 1e3;
+            push_recent(&mut latencies, latency);
+            window.push(latency);
             shared.counts.lock().expect("counts").completed += 1;
         };
         receiving.store(false, Ordering::Relaxed);
@@ -470,8 +477,8 @@ pub fn run(
         seconds,
         completed_per_s: counts.completed as f64 / seconds.max(1e-9),
         counts,
-        latency: Latency::of(&latencies),
-        compute: Latency::of(&computes),
+        latency: Latency::of(latencies.make_contiguous()),
+        compute: Latency::of(computes.make_contiguous()),
         first_skip: shared.first_skip.lock().expect("first skips").clone(),
     };
     if let Some(path) = &options.summary {
@@ -479,6 +486,25 @@ pub fn run(
         depthfuse_core::image::write_atomic(path, json.as_bytes())?;
     }
     result.map(|()| summary)
+}
+
+/// Frames the summary's latencies cover: the last ones.
+const RECENT: usize = 10_000;
+
+fn push_recent(v: &mut VecDeque<f64>, x: f64) {
+    if v.len() == RECENT {
+        v.pop_front();
+    }
+    v.push_back(x);
+}
+
+/// Clears a flag when dropped.
+struct ClearOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for ClearOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(false, Ordering::Relaxed);
+    }
 }
 
 /// Takes every message off DDS as it comes and pairs images with scans, until `running`
@@ -493,17 +519,6 @@ fn receive(
     let since_start = || started.elapsed().as_nanos() as u64;
     while running.load(Ordering::Relaxed) {
         let mut got = false;
-        let (topic, kind, reader) = &mut inputs.image;
-        while let Some(data) = take(reader, topic, shared) {
-            got = true;
-            shared.counts.lock().expect("counts").images += 1;
-            pairer.image(RawMessage {
-                topic: topic.clone(),
-                kind: *kind,
-                log_time: since_start(),
-                data,
-            });
-        }
         let (topic, reader) = &mut inputs.camera_info;
         while let Some(data) = take(reader, topic, shared) {
             got = true;
@@ -530,6 +545,18 @@ fn receive(
                 Ok(scan) => pairer.scan(scan),
                 Err(e) => shared.skip("scan", "a scan", &format!("{topic}: {e}")),
             }
+        }
+        // Images last: an image and its CameraInfo or scan taken in the same look pair as one.
+        let (topic, kind, reader) = &mut inputs.image;
+        while let Some(data) = take(reader, topic, shared) {
+            got = true;
+            shared.counts.lock().expect("counts").images += 1;
+            pairer.image(RawMessage {
+                topic: topic.clone(),
+                kind: *kind,
+                log_time: since_start(),
+                data,
+            });
         }
         while let Some(p) = pairer.next() {
             match p {

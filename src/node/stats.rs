@@ -50,8 +50,8 @@ pub struct Counts {
     pub completed: u64,
     /// Paired frames replaced by a newer one before the network was free.
     pub dropped: u64,
-    /// Images or messages skipped, by reason (`image`, `no_scan`, `camera_info`, `transform`,
-    /// `scan`, `time_jump`).
+    /// Images or messages skipped, by reason: `image`, `no_scan`, `camera_info`, `transform`,
+    /// `scan`, `time_jump` (the pairing's), `dds` (a read failed), `network`, `publish`.
     pub skipped: BTreeMap<String, u64>,
 }
 
@@ -124,9 +124,9 @@ pub struct NodeSummary {
     pub counts: Counts,
     /// Completed frames per second over the run.
     pub completed_per_s: f64,
-    /// Arrival of the image to the publication of its depth, over every completed frame.
+    /// Arrival of the image to the publication of its depth, over the last 10,000 frames.
     pub latency: Latency,
-    /// The network's own time per frame (completion only), milliseconds.
+    /// The network's own time per frame (completion only), the last 10,000 frames.
     pub compute: Latency,
     /// The first reason seen of each kind of skip, in full.
     pub first_skip: BTreeMap<String, String>,

@@ -743,14 +743,14 @@ def main(argv=None):
     player = Player(participant, types, args.speed)
     recorder.start()
 
-    # Wait for the node: sensor writers matched by its subscriptions, depth reader by its writer.
+    # Wait for the node: sensor writers matched by its subscriptions, every output reader by
+    # its writer (a node sends some outputs only to subscribers it has matched).
     sensor_topics = [t for t in types if types[t] is not TFMessage]
     deadline = time.monotonic() + args.wait_match
     while True:
         mw, mr = player.matched(), recorder.matched()
         missing = [t for t in sensor_topics if mw[t] == 0]
-        if mr[recorder.depth_topic] == 0:
-            missing.append(recorder.depth_topic + " (publisher)")
+        missing += [t + " (publisher)" for t, n in mr.items() if n == 0]
         if not missing or time.monotonic() >= deadline:
             break
         time.sleep(0.1)

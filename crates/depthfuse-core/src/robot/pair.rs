@@ -128,6 +128,9 @@ impl Default for PairOptions {
     }
 }
 
+/// The most scans kept (a camera that stopped while the laser runs must not grow them).
+const MAX_SCANS: usize = 256;
+
 /// Scan intervals remembered for the laser's period.
 const INTERVALS: usize = 8;
 
@@ -325,10 +328,19 @@ impl Pairer {
             let item = self.pair(p);
             self.out.push_back(item);
         }
-        // Scans older than any later image could use.
-        let horizon =
-            self.pending.front().map_or(self.latest_scan, |p| p.stamp) - self.options.max_dt;
-        while self.scans.len() > 1 && self.scans[1].scan.stamp < horizon {
+        // Scans older than any later image could use. Images come in stamp order, so none is
+        // older than the newest seen; the scans of an image's time may come well before it
+        // (a large image travels slower than a scan), so the newest scan does not bound them.
+        // Before the first image, a second of scans is kept.
+        let newest_image = if self.latest_image.is_finite() {
+            self.latest_image
+        } else {
+            self.latest_scan - TIME_JUMP
+        };
+        let horizon = self.pending.front().map_or(newest_image, |p| p.stamp) - self.options.max_dt;
+        while self.scans.len() > 1
+            && (self.scans[1].scan.stamp < horizon || self.scans.len() > MAX_SCANS)
+        {
             self.scans.pop_front();
         }
         while self.camera_infos.len() > 1 && self.camera_infos[1].header.stamp.secs() <= horizon {
@@ -612,6 +624,26 @@ mod tests {
         p.scan(scan(10.0));
         p.image(image(10.001));
         assert!(drain(&mut p).is_empty());
+    }
+
+    #[test]
+    fn an_image_that_arrives_after_later_scans_still_gets_its_nearest_scan() {
+        // The scans of 10.0 to 10.3 come in before the image of 10.01 (a camera that lags).
+        let mut p = live();
+        p.camera_info(info(9.0, W, H));
+        p.image(image(9.9));
+        p.scan(scan(9.9));
+        drain(&mut p);
+        for t in [10.0, 10.1, 10.2, 10.3] {
+            p.scan(scan(t));
+        }
+        p.image(image(10.01));
+        let out = frame_stamps(&drain(&mut p));
+        assert_eq!(out.len(), 1);
+        assert!(
+            (out[0].1 - 0.01).abs() < 1e-9,
+            "paired with the scan 10 ms away: {out:?}"
+        );
     }
 
     #[test]
