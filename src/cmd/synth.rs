@@ -59,7 +59,8 @@ pub struct SynthArgs {
     sequence: bool,
     /// Write a ROS 2 bag (MCAP) to OUT instead: a camera panning in one scene, --count frames
     /// at 30 Hz on /camera/image_raw with /camera/camera_info, the planar LIDAR on /scan at
-    /// --lidar-hz on its own clock, the mounts on /tf_static, the true depth on /synth/depth.
+    /// --lidar-hz on its own clock, the mounts on /tf_static, the true depth on /synth/depth;
+    /// and the LIDAR's mount beside it as OUT.laser_to_camera.yaml (for `ros --transform`).
     #[arg(long, conflicts_with_all = ["stats", "sequence"])]
     bag: bool,
     /// With --bag: the LIDAR's rate, Hz.
@@ -98,12 +99,16 @@ impl SynthArgs {
                 self.lidar_hz,
                 &self.out,
             )?;
+            // The mount also as a file, for `ros --transform` and robots without tf.
+            let mount = self.out.with_extension("laser_to_camera.yaml");
+            depthfuse_core::robot::sequence::write_laser_to_camera(&cfg, &mount)?;
             println!(
-                "wrote a ROS 2 bag of {} frames ({h}x{w}, 30 Hz) and {} scans ({} Hz) to {}",
+                "wrote a ROS 2 bag of {} frames ({h}x{w}, 30 Hz) and {} scans ({} Hz) to {}, and the LIDAR's mount to {}",
                 b.images,
                 b.scans,
                 self.lidar_hz,
-                self.out.display()
+                self.out.display(),
+                mount.display()
             );
             return Ok(());
         }

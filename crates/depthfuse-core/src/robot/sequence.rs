@@ -148,13 +148,23 @@ pub fn write_synthetic(cfg: &crate::synth::SynthConfig, count: usize, out: &Path
         cfg.width, cfg.height, k.fx, k.cx, k.fy, k.cy
     );
     crate::image::write_atomic(&out.join(CAMERA_INFO), camera_info.as_bytes())?;
+    write_laser_to_camera(cfg, &out.join(LASER_TO_CAMERA))?;
+    Ok(count)
+}
+
+/// Writes where the simulated LIDAR of `cfg` sits in the camera's optical frame, as the
+/// `laser_to_camera.yaml` that `project`, `--sequence` and `ros --transform` read.
+///
+/// # Errors
+/// A LIDAR that is not one full-turn plane, or a failed write.
+pub fn write_laser_to_camera(cfg: &crate::synth::SynthConfig, path: &Path) -> Result<()> {
+    let mount = LaserMount::of(cfg)?;
     let (o, rotation) = (mount.pose.translation, mount.pose.rotation);
     let tf = format!(
         "# p_camera = R p_laser + t: the laser's pose in the camera's optical frame\ntranslation: [{}, {}, {}]\nrotation: [{}, {}, {}, {}]\n",
         o[0], o[1], o[2], rotation[0], rotation[1], rotation[2], rotation[3]
     );
-    crate::image::write_atomic(&out.join(LASER_TO_CAMERA), tf.as_bytes())?;
-    Ok(count)
+    crate::image::write_atomic(path, tf.as_bytes())
 }
 
 /// A simulated planar LIDAR as a ROS laser: its pose in the camera's optical frame and its
