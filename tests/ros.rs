@@ -99,11 +99,12 @@ fn peer(dir: &Path, domain: &str, bag: &Path, args: &[&str]) -> PathBuf {
     out
 }
 
-/// Sends SIGINT and waits for the node to end; returns its stdout and stderr.
-fn interrupt(mut child: Child) -> (String, String, Duration) {
+/// Sends `signal` (SIGINT or SIGTERM) and waits for the node to end; returns its stdout and
+/// stderr and how long it took.
+fn interrupt(mut child: Child, signal: i32) -> (String, String, Duration) {
     // SAFETY: kill(2) on our own child's pid.
     unsafe {
-        libc::kill(child.id() as i32, libc::SIGINT);
+        libc::kill(child.id() as i32, signal);
     }
     let asked = Instant::now();
     let status = loop {
@@ -237,7 +238,7 @@ fn on_loopback_the_node_publishes_what_complete_bag_computes_and_survives_bad_me
             "--localhost",
         ],
     );
-    let (stdout, stderr, took) = interrupt(child);
+    let (stdout, stderr, took) = interrupt(child, libc::SIGINT);
     assert!(stdout.contains("ros: stopped after"), "{stdout}");
     assert!(stderr.contains("(this host only)"), "{stderr}");
     // Idle by now, it ends as soon as it looks (every 50 ms); 2 s leaves room for a loaded host.
@@ -385,7 +386,9 @@ fn without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environmen
             "1",
         ],
     );
-    let (_, stderr, _) = interrupt(child);
+    // SIGTERM, as a launch system or systemd stops it, ends it as SIGINT does.
+    let (stdout, stderr, _) = interrupt(child, libc::SIGTERM);
+    assert!(stdout.contains("ros: stopped after"), "{stdout}");
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["counts"]["completed"], 0, "{summary}");
