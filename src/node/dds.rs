@@ -228,6 +228,22 @@ pub fn dds_topic_name(ros_topic: &str) -> Result<String> {
     Ok(format!("rt{ros_topic}"))
 }
 
+/// The DDS topic of `ros_topic` carrying `kind`.
+fn topic(
+    dp: &DomainParticipant,
+    ros_topic: &str,
+    kind: MsgType,
+    qos: &QosPolicies,
+) -> Result<rustdds::Topic> {
+    dp.create_topic(
+        dds_topic_name(ros_topic)?,
+        dds_type_name(kind),
+        qos,
+        TopicKind::NoKey,
+    )
+    .map_err(|e| Error::Invalid(format!("topic {ros_topic}: {e}")))
+}
+
 /// A reader of `ros_topic`.
 ///
 /// # Errors
@@ -238,15 +254,9 @@ pub fn reader(
     kind: MsgType,
     qos: &QosPolicies,
 ) -> Result<Reader> {
-    let name = dds_topic_name(ros_topic)?;
-    let topic = dp
-        .create_topic(name, dds_type_name(kind), qos, TopicKind::NoKey)
-        .map_err(|e| Error::Invalid(format!("topic {ros_topic}: {e}")))?;
-    let subscriber = dp
-        .create_subscriber(qos)
-        .map_err(|e| Error::Invalid(format!("topic {ros_topic}: {e}")))?;
-    subscriber
-        .create_datareader_no_key::<Cdr, RawCdr>(&topic, Some(qos.clone()))
+    let topic = topic(dp, ros_topic, kind, qos)?;
+    dp.create_subscriber(qos)
+        .and_then(|s| s.create_datareader_no_key::<Cdr, RawCdr>(&topic, Some(qos.clone())))
         .map_err(|e| Error::Invalid(format!("reader of {ros_topic}: {e}")))
 }
 
@@ -260,15 +270,9 @@ pub fn writer(
     kind: MsgType,
     qos: &QosPolicies,
 ) -> Result<Writer> {
-    let name = dds_topic_name(ros_topic)?;
-    let topic = dp
-        .create_topic(name, dds_type_name(kind), qos, TopicKind::NoKey)
-        .map_err(|e| Error::Invalid(format!("topic {ros_topic}: {e}")))?;
-    let publisher = dp
-        .create_publisher(qos)
-        .map_err(|e| Error::Invalid(format!("topic {ros_topic}: {e}")))?;
-    publisher
-        .create_datawriter_no_key::<Cdr, RawCdr>(&topic, Some(qos.clone()))
+    let topic = topic(dp, ros_topic, kind, qos)?;
+    dp.create_publisher(qos)
+        .and_then(|p| p.create_datawriter_no_key::<Cdr, RawCdr>(&topic, Some(qos.clone())))
         .map_err(|e| Error::Invalid(format!("writer of {ros_topic}: {e}")))
 }
 
