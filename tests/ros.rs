@@ -293,6 +293,21 @@ fn on_loopback_the_node_publishes_what_complete_bag_computes_and_survives_bad_me
     );
     assert!(stderr.contains("skipped"), "skips are logged");
     let completed = counts["completed"].as_u64().unwrap();
+    // In the ROS 2 graph: the node announced itself on ros_discovery_info (as `ros2 node list`
+    // reads it) with its three readers (camera, CameraInfo, scan; tf not, as --transform
+    // stands in) and four writers.
+    let peer_summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let nodes = peer_summary["ros_nodes"].as_array().unwrap();
+    let node = nodes
+        .iter()
+        .find(|n| n["name"] == "depthfuse")
+        .unwrap_or_else(|| panic!("no node depthfuse on ros_discovery_info: {nodes:?}"));
+    assert_eq!(node["namespace"], "/");
+    assert_eq!(
+        (node["readers"].as_u64(), node["writers"].as_u64()),
+        (Some(3), Some(4))
+    );
     assert!(completed >= 10, "{summary}");
 
     // Every published depth: the camera's stamp and frame, 32FC1 at its size, never a bad

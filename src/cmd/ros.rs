@@ -37,6 +37,9 @@ pub struct RosArgs {
     /// The outputs' namespace: NS/depth, NS/depth_std, NS/sparse, NS/camera_info.
     #[arg(long, default_value = "/depthfuse")]
     namespace: String,
+    /// The node's name in the ROS 2 graph (`ros2 node list`).
+    #[arg(long, default_value = "depthfuse")]
+    node_name: String,
     /// The largest image-to-scan time difference, seconds.
     #[arg(long, default_value_t = 0.05)]
     max_dt: f64,
@@ -104,6 +107,7 @@ impl RosArgs {
                 .map(Transform::read_yaml)
                 .transpose()?,
             namespace: self.namespace.clone(),
+            node_name: self.node_name.clone(),
             max_dt: self.max_dt,
             max_std: self.max_std,
             log_every: seconds("--log-every", self.log_every)?,

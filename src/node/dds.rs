@@ -228,6 +228,82 @@ pub fn dds_topic_name(ros_topic: &str) -> Result<String> {
     Ok(format!("rt{ros_topic}"))
 }
 
+/// ROS 2's graph topic: each participant says which nodes it holds and their readers and
+/// writers, so that `ros2 node list` and `ros2 node info` see them.
+const DISCOVERY_TOPIC: &str = "ros_discovery_info";
+const DISCOVERY_TYPE: &str = "rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_";
+
+/// `rmw_dds_common/msg/ParticipantEntitiesInfo` (ROS 2 Iron and later: 16-byte GIDs) for one
+/// node of the participant `participant`, CDR with its encapsulation header.
+pub fn participant_entities_info(
+    participant: rustdds::GUID,
+    namespace: &str,
+    name: &str,
+    readers: &[rustdds::GUID],
+    writers: &[rustdds::GUID],
+) -> Vec<u8> {
+    let mut w = depthfuse_core::robot::ros::CdrWriter::new();
+    // A Gid is `uint8[16] data`: the GUID's bytes.
+    let gid = |w: &mut depthfuse_core::robot::ros::CdrWriter, g: rustdds::GUID| {
+        g.to_bytes().iter().for_each(|b| w.u8(*b));
+    };
+    gid(&mut w, participant);
+    w.u32(1);
+    w.string(namespace);
+    w.string(name);
+    for entities in [readers, writers] {
+        w.u32(entities.len() as u32);
+        entities.iter().for_each(|g| gid(&mut w, *g));
+    }
+    w.finish()
+}
+
+/// Announces the node `namespace/name` with its readers and writers on `ros_discovery_info`
+/// (reliable, transient local: a tool started later still hears it). Keep the writer while the
+/// node runs.
+///
+/// # Errors
+/// DDS refused the writer or the message.
+pub fn announce(
+    dp: &DomainParticipant,
+    namespace: &str,
+    name: &str,
+    readers: &[rustdds::GUID],
+    writers: &[rustdds::GUID],
+) -> Result<Writer> {
+    let qos = QosPolicyBuilder::new()
+        .reliability(Reliability::Reliable {
+            max_blocking_time: rustdds::Duration::from_millis(100),
+        })
+        .history(History::KeepLast { depth: 1 })
+        .durability(Durability::TransientLocal)
+        .build();
+    let bad = |e: String| Error::Invalid(format!("{DISCOVERY_TOPIC}: {e}"));
+    let topic = dp
+        .create_topic(
+            DISCOVERY_TOPIC.into(),
+            DISCOVERY_TYPE.into(),
+            &qos,
+            TopicKind::NoKey,
+        )
+        .map_err(|e| bad(e.to_string()))?;
+    let writer = dp
+        .create_publisher(&qos)
+        .and_then(|p| p.create_datawriter_no_key::<Cdr, RawCdr>(&topic, Some(qos.clone())))
+        .map_err(|e| bad(e.to_string()))?;
+    let info = participant_entities_info(
+        rustdds::RTPSEntity::guid(dp),
+        namespace,
+        name,
+        readers,
+        writers,
+    );
+    writer
+        .write(Cdr(info), None)
+        .map_err(|e| bad(e.to_string()))?;
+    Ok(writer)
+}
+
 /// The DDS topic of `ros_topic` carrying `kind`.
 fn topic(
     dp: &DomainParticipant,
@@ -348,6 +424,25 @@ mod tests {
         for bad in ["scan", "/", "/a//b", "/a b", "/depth/"] {
             assert!(dds_topic_name(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn the_node_announcement_is_rmw_dds_commons_layout() {
+        let g = |n: u8| rustdds::GUID::from_bytes([n; 16]);
+        let info = participant_entities_info(g(1), "/", "depthfuse", &[g(2)], &[g(3), g(4)]);
+        let mut want = vec![0u8, 1, 0, 0];
+        want.extend([1u8; 16]); // the participant's gid
+        want.extend(1u32.to_le_bytes()); // one node
+        want.extend(2u32.to_le_bytes()); // "/" with its NUL
+        want.extend(b"/\0\0\0"); // padded to 4
+        want.extend(10u32.to_le_bytes());
+        want.extend(b"depthfuse\0\0\0"); // padded to 4
+        want.extend(1u32.to_le_bytes());
+        want.extend([2u8; 16]);
+        want.extend(2u32.to_le_bytes());
+        want.extend([3u8; 16]);
+        want.extend([4u8; 16]);
+        assert_eq!(info, want);
     }
 
     #[test]

@@ -22,7 +22,7 @@ use dds::{Cdr, Reader, Writer};
 use depthfuse_core::robot::Transform;
 use depthfuse_core::robot::pair::{BagFrame, PairOptions, Paired, Pairer};
 use depthfuse_core::robot::ros::{self, Image, MsgType, RawMessage};
-use rustdds::StatusEvented;
+use rustdds::{RTPSEntity, StatusEvented};
 use stats::{Counts, Latency, NodeSummary, log_line};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
@@ -45,6 +45,8 @@ pub struct NodeOptions {
     pub transform: Option<Transform>,
     /// The outputs' namespace: `NS/depth`, `NS/depth_std`, `NS/sparse`, `NS/camera_info`.
     pub namespace: String,
+    /// The node's name in the ROS 2 graph (`ros2 node list` shows `/NAME`).
+    pub node_name: String,
     /// The largest image-to-scan time difference, seconds.
     pub max_dt: f64,
     /// Depth 0 wherever the standard deviation exceeds this (a model with uncertainty).
@@ -74,6 +76,7 @@ impl Default for NodeOptions {
             scan_topic: "/scan".into(),
             transform: None,
             namespace: "/depthfuse".into(),
+            node_name: "depthfuse".into(),
             max_dt: depthfuse_core::robot::pair::DEFAULT_MAX_DT,
             max_std: None,
             log_every: Duration::from_secs(1),
@@ -308,6 +311,25 @@ pub fn run(
             &out_qos,
         )?),
     };
+    // In the ROS 2 graph as a node, with its readers and writers.
+    let readers: Vec<rustdds::GUID> = [
+        inputs.image.2.guid(),
+        inputs.camera_info.1.guid(),
+        inputs.scan.1.guid(),
+    ]
+    .into_iter()
+    .chain(inputs.tf.iter().map(|(_, r)| r.guid()))
+    .collect();
+    let writers: Vec<rustdds::GUID> = [
+        &outputs.depth,
+        &outputs.std,
+        &outputs.sparse,
+        &outputs.camera_info,
+    ]
+    .iter()
+    .map(|o| o.writer.guid())
+    .collect();
+    let _announcement = dds::announce(&dp, "/", &options.node_name, &readers, &writers)?;
     let mut pairer = Pairer::new(PairOptions {
         max_dt: options.max_dt,
         wait: 0.0,
@@ -321,7 +343,8 @@ pub fn run(
     pairer.topics.camera_info = camera_info_topic.clone();
     pairer.topics.tf = "/tf_static and /tf".into();
     eprintln!(
-        "ros: domain {domain}{}: {} + {} + {}{} -> {}, {}, {}, {}",
+        "ros: node /{} in domain {domain}{}: {} + {} + {}{} -> {}, {}, {}, {}",
+        options.node_name,
         if range == dds::DiscoveryRange::Localhost {
             " (this host only)"
         } else {

@@ -138,6 +138,27 @@ class Header(IdlStruct, typename="std_msgs.msg.dds_.Header_"):
     frame_id: str
 
 
+# ROS 2's graph (rmw_dds_common, Iron and later: 16-byte GIDs), on the topic ros_discovery_info.
+@dataclass
+class Gid(IdlStruct, typename="rmw_dds_common.msg.dds_.Gid_"):
+    data: array[uint8, 16]
+
+
+@dataclass
+class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common.msg.dds_.NodeEntitiesInfo_"):
+    node_namespace: str
+    node_name: str
+    reader_gid_seq: sequence[Gid]
+    writer_gid_seq: sequence[Gid]
+
+
+@dataclass
+class ParticipantEntitiesInfo(IdlStruct,
+                              typename="rmw_dds_common.msg.dds_.ParticipantEntitiesInfo_"):
+    gid: Gid
+    node_entities_info_seq: sequence[NodeEntitiesInfo]
+
+
 @dataclass
 class Image(IdlStruct, typename="sensor_msgs.msg.dds_.Image_"):
     header: Header
@@ -409,6 +430,10 @@ class Recorder:
             self.readers[ros] = DataReader(participant, topic, qos=QOS_OUTPUT)
             self.counts[ros] = 0
         self.depth_topic = f"{namespace}/depth"
+        # The nodes other participants announce (transient local: heard however late we join).
+        self.discovery = DataReader(
+            participant, Topic(participant, "ros_discovery_info", ParticipantEntitiesInfo),
+            qos=QOS_TF_STATIC)
         self.waitset = WaitSet(participant)
         self.conditions = {}
         for ros, r in self.readers.items():
@@ -426,6 +451,19 @@ class Recorder:
 
     def matched(self):
         return {ros: len(r.get_matched_publications()) for ros, r in self.readers.items()}
+
+    def ros_nodes(self):
+        """The ROS 2 nodes announced on ros_discovery_info: namespace, name, reader and writer
+        counts."""
+        nodes = []
+        for info in self.discovery.read(N=64):
+            if not isinstance(info, ParticipantEntitiesInfo):
+                continue
+            for n in info.node_entities_info_seq:
+                nodes.append({"namespace": n.node_namespace, "name": n.node_name,
+                              "readers": len(n.reader_gid_seq), "writers": len(n.writer_gid_seq),
+                              "participant_gid": bytes(info.gid.data).hex()})
+        return nodes
 
     def _run(self):
         while not self.stop.is_set():
@@ -668,6 +706,7 @@ def summarize(args, domain, player, recorder, matched_start, cam_topic, status):
         "depth_rate_hz": rate,
         # Camera stamps published (good or injected) that never came back as depth.
         "depth_missing": sorted(set(pub_by_stamp) - got),
+        "ros_nodes": recorder.ros_nodes(),
     }
 
 
