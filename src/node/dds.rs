@@ -163,37 +163,40 @@ pub fn participant(domain: u16, range: DiscoveryRange) -> Result<DomainParticipa
         .map_err(|e| Error::Invalid(format!("DDS domain {domain}: cannot join: {e}")))
 }
 
+/// A QoS profile: reliable (blocking a write at most `reliable_ms`) or best effort, keep the
+/// last `depth`, volatile or transient local.
+fn qos(reliable_ms: Option<u64>, depth: i32, transient_local: bool) -> QosPolicies {
+    QosPolicyBuilder::new()
+        .reliability(match reliable_ms {
+            Some(ms) => Reliability::Reliable {
+                max_blocking_time: rustdds::Duration::from_millis(ms as i64),
+            },
+            None => Reliability::BestEffort,
+        })
+        .history(History::KeepLast { depth })
+        .durability(if transient_local {
+            Durability::TransientLocal
+        } else {
+            Durability::Volatile
+        })
+        .build()
+}
+
 /// ROS 2's sensor-data profile: best effort, keep the last 5, volatile.
 pub fn sensor_qos() -> QosPolicies {
-    QosPolicyBuilder::new()
-        .reliability(Reliability::BestEffort)
-        .history(History::KeepLast { depth: 5 })
-        .durability(Durability::Volatile)
-        .build()
+    qos(None, 5, false)
 }
 
 /// `/tf_static`: reliable and transient local, so a late joiner gets the transforms sent
 /// before it started.
 pub fn tf_static_qos() -> QosPolicies {
-    QosPolicyBuilder::new()
-        .reliability(Reliability::Reliable {
-            max_blocking_time: rustdds::Duration::from_millis(100),
-        })
-        .history(History::KeepLast { depth: 100 })
-        .durability(Durability::TransientLocal)
-        .build()
+    qos(Some(100), 100, true)
 }
 
 /// The node's outputs: reliable (so RViz's and Foxglove's default reliable subscribers match,
 /// as do best-effort ones), keep the last 2, volatile.
 pub fn output_qos() -> QosPolicies {
-    QosPolicyBuilder::new()
-        .reliability(Reliability::Reliable {
-            max_blocking_time: rustdds::Duration::from_millis(20),
-        })
-        .history(History::KeepLast { depth: 2 })
-        .durability(Durability::Volatile)
-        .build()
+    qos(Some(20), 2, false)
 }
 
 /// The DDS type name of a ROS 2 message (`sensor_msgs::msg::dds_::Image_`).
@@ -271,13 +274,8 @@ pub fn announce(
     readers: &[rustdds::GUID],
     writers: &[rustdds::GUID],
 ) -> Result<Writer> {
-    let qos = QosPolicyBuilder::new()
-        .reliability(Reliability::Reliable {
-            max_blocking_time: rustdds::Duration::from_millis(100),
-        })
-        .history(History::KeepLast { depth: 1 })
-        .durability(Durability::TransientLocal)
-        .build();
+    // As ROS 2 publishes it: reliable, transient local, the last one kept.
+    let qos = qos(Some(100), 1, true);
     let bad = |e: String| Error::Invalid(format!("{DISCOVERY_TOPIC}: {e}"));
     let topic = dp
         .create_topic(

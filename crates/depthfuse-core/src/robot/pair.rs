@@ -533,6 +533,15 @@ mod tests {
         })
     }
 
+    fn anticipating() -> Pairer {
+        Pairer::new(PairOptions {
+            wait: 0.0,
+            laser_to_camera: Some(laser_to_camera()),
+            anticipate: true,
+            ..Default::default()
+        })
+    }
+
     fn drain(p: &mut Pairer) -> Vec<Paired> {
         std::iter::from_fn(|| p.next()).collect()
     }
@@ -591,12 +600,7 @@ mod tests {
 
     #[test]
     fn anticipating_pairs_an_image_early_only_when_no_later_scan_can_be_nearer() {
-        let mut p = Pairer::new(PairOptions {
-            wait: 0.0,
-            laser_to_camera: Some(laser_to_camera()),
-            anticipate: true,
-            ..Default::default()
-        });
+        let mut p = anticipating();
         p.camera_info(info(9.0, W, H));
         for t in [10.0, 10.1, 10.2] {
             p.scan(scan(t));
@@ -614,12 +618,7 @@ mod tests {
         assert_eq!(out.len(), 1);
         assert!((out[0].1 - 0.03).abs() < 1e-9, "{out:?}");
         // Without a rhythm yet (one scan), nothing is anticipated.
-        let mut p = Pairer::new(PairOptions {
-            wait: 0.0,
-            laser_to_camera: Some(laser_to_camera()),
-            anticipate: true,
-            ..Default::default()
-        });
+        let mut p = anticipating();
         p.camera_info(info(9.0, W, H));
         p.scan(scan(10.0));
         p.image(image(10.001));
