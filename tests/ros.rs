@@ -430,4 +430,25 @@ fn without_a_transform_every_frame_is_skipped_with_the_reason_and_bad_environmen
         assert!(!out.status.success(), "{var}={value} was accepted");
         assert!(err.contains(var) && !err.contains("panicked"), "{err}");
     }
+    // Bad flags: each refused with one line naming what is wrong, before any DDS traffic.
+    for (flags, says) in [
+        (&["--transform", "none.yaml"][..], "none.yaml"),
+        (&["--image-topic", "camera"][..], "topic `camera`"),
+        (&["--duration=-1"][..], "--duration -1"),
+        (&["--max-dt", "0"][..], "--max-dt 0"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_depthfuse"))
+            .args(["ros", "--model", "nearest"])
+            .args(flags)
+            .env("ROS_DOMAIN_ID", &domain)
+            .current_dir(dir)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{flags:?} was accepted");
+        assert!(
+            err.contains(says) && !err.contains("panicked"),
+            "{flags:?}: {err}"
+        );
+    }
 }
