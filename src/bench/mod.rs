@@ -115,6 +115,8 @@ pub struct Filter {
     pub preset: Option<Preset>,
     /// Only this input size.
     pub size: Option<depthfuse_core::Size>,
+    /// `complete` with this model alone (a shipped model's name or a checkpoint folder).
+    pub model: Option<std::path::PathBuf>,
 }
 
 impl Filter {
@@ -368,7 +370,7 @@ pub fn run(
         }
     }
     if all || target == Target::Complete {
-        complete_table(device, precisions)?;
+        complete_table(device, precisions, filter.model.as_deref(), profile)?;
     }
     if all || target == Target::Ros {
         let dir = tempfile_dir()?;
@@ -381,16 +383,44 @@ pub fn run(
 
 /// `bench complete`: the shipped models on one synthetic camera frame each, from PNG files to a
 /// PNG file, and the completion alone (network at the training scale + guided upsampling).
-fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()> {
+/// With `profile`, also each step's time ([`stage_table`]) and the network's operators.
+fn complete_table(
+    device: Device,
+    precisions: &[Precision],
+    model: Option<&Path>,
+    profile: Option<&Path>,
+) -> anyhow::Result<()> {
     let dir = tempfile_dir()?;
     let (h, rule) = header("ms", precisions);
     println!("\n## complete one frame with a shipped model, end to end (--scale auto)");
     println!("| model | frame | network at | stage |{h}");
     println!("|---|---|---|---|{rule}");
-    for (name, kind, (width, height)) in [
-        ("indoor", SceneKind::Indoor, (640, 480)),
-        ("outdoor", SceneKind::Outdoor, (1242, 375)),
-    ] {
+    let mut stages = Vec::new();
+    let rows: Vec<(String, SceneKind)> = match model {
+        None => vec![
+            ("indoor".into(), SceneKind::Indoor),
+            ("outdoor".into(), SceneKind::Outdoor),
+        ],
+        Some(m) => {
+            let c = Completer::open(m, device)?;
+            let street = c
+                .config()
+                .camera
+                .as_ref()
+                .is_some_and(|cam| cam.width > 2 * cam.height);
+            let kind = if street {
+                SceneKind::Outdoor
+            } else {
+                SceneKind::Indoor
+            };
+            vec![(m.display().to_string(), kind)]
+        }
+    };
+    for (name, kind) in rows {
+        let (width, height) = match kind {
+            SceneKind::Outdoor => (1242, 375),
+            _ => (640, 480),
+        };
         let frame =
             depthfuse_core::synth::try_render(&SynthConfig::new(kind, width, height, 3), 0)?;
         let sparse = frame
@@ -398,14 +428,14 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
             .clone()
             .expect("synthetic frames carry their LIDAR");
         let (rgb_path, sparse_path, out) = (
-            dir.join(format!("{name}_rgb.png")),
-            dir.join(format!("{name}_sparse.png")),
-            dir.join(format!("{name}_dense.png")),
+            dir.join(format!("{kind:?}_rgb.png")),
+            dir.join(format!("{kind:?}_sparse.png")),
+            dir.join(format!("{kind:?}_dense.png")),
         );
         frame.rgb.write_png(&rgb_path)?;
         sparse.write_png16(&sparse_path)?;
         // As `complete` without --uncertainty: the depth alone.
-        let mut c = Completer::open(name, device)?.with_std(false);
+        let mut c = Completer::open(&name, device)?.with_std(false);
         let at = c.network_size(
             depthfuse_core::Size::new(height, width),
             Some(&frame.intrinsics),
@@ -455,10 +485,128 @@ fn complete_table(device: Device, precisions: &[Precision]) -> anyhow::Result<()
             "| {name} | {width}x{height} | {size} | completion only |{}",
             columns(&inner, 1)
         );
+        if let Some(dir) = profile {
+            stages.push(stage_table(
+                &name,
+                &mut c,
+                precisions,
+                (&rgb_path, &sparse_path, &out),
+                &frame.intrinsics,
+            )?);
+            for &p in precisions {
+                c = c.with_precision(p);
+                let label = format!("complete-{kind:?}-{width}x{height}-{p}");
+                let mut failed = None;
+                profile_row(Some(dir), &label, || {
+                    let f = depthfuse::infer::FrameRef {
+                        rgb: &frame.rgb,
+                        sparse: &sparse,
+                        intrinsics: Some(&frame.intrinsics),
+                    };
+                    if let Err(e) = c.complete(&[f]) {
+                        failed = Some(e);
+                    }
+                })?;
+                if let Some(e) = failed {
+                    return Err(e.into());
+                }
+            }
+        }
+    }
+    for (name, table) in stages {
+        println!("\n### {name}: each step's time, median of {STAGE_REPS} (ms)\n{table}");
     }
     bag_table(&dir, device, precisions)?;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+const STAGE_REPS: usize = 9;
+
+/// Each step of one frame from PNG files to a PNG file, median over [`STAGE_REPS`] calls after
+/// two warm-up calls per precision: the PNGs' decoding, the steps of
+/// [`depthfuse::infer::Completer::complete_timed`] and the PNG's encoding. Returns `name` and a
+/// markdown table (a row per step, a column per precision).
+fn stage_table(
+    name: &str,
+    c: &mut Completer,
+    precisions: &[Precision],
+    (rgb_path, sparse_path, out): (&Path, &Path, &Path),
+    intrinsics: &depthfuse_core::image::Intrinsics,
+) -> Result<(String, String)> {
+    use std::time::Duration;
+    let mut names: Vec<&'static str> = Vec::new();
+    // Per precision: each step's times over the calls.
+    let mut columns_ms: Vec<Vec<Vec<f64>>> = Vec::new();
+    for &p in precisions {
+        c.network_mut().precision = p;
+        let mut calls: Vec<Vec<(&'static str, Duration)>> = Vec::new();
+        let result = (|| -> Result<()> {
+            for call in 0..STAGE_REPS + 2 {
+                let mut times = depthfuse::infer::StageTimes::default();
+                let t = Instant::now();
+                let rgb = depthfuse_core::Rgb::read_png(rgb_path)?;
+                times.add("decode the image PNG", t.elapsed());
+                let t = Instant::now();
+                let sparse = depthfuse_core::DepthMap::read_png16(sparse_path)?;
+                times.add("decode the depth PNG", t.elapsed());
+                let f = depthfuse::infer::FrameRef {
+                    rgb: &rgb,
+                    sparse: &sparse,
+                    intrinsics: Some(intrinsics),
+                };
+                let done = c.complete_timed(&[f], &mut times)?.remove(0);
+                let t = Instant::now();
+                done.depth.write_png16(out)?;
+                times.add("encode + write the depth PNG", t.elapsed());
+                if call >= 2 {
+                    calls.push(times.stages);
+                }
+            }
+            Ok(())
+        })();
+        result?;
+        for (stage, _) in &calls[0] {
+            if !names.contains(stage) {
+                names.push(stage);
+            }
+        }
+        columns_ms.push(
+            names
+                .iter()
+                .map(|n| {
+                    calls
+                        .iter()
+                        .map(|call| {
+                            call.iter()
+                                .find(|(s, _)| s == n)
+                                .map_or(0.0, |(_, t)| t.as_secs_f64() * 1e3)
+                        })
+                        .collect()
+                })
+                .collect(),
+        );
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (h, rule) = header("ms", precisions);
+    let mut table = format!("| step |{h}\n|---|{rule}\n");
+    for (i, n) in names.iter().enumerate() {
+        let row: Vec<f64> = columns_ms
+            .iter()
+            .map(|col| col.get(i).map_or(0.0, |v| median(v)))
+            .collect();
+        table.push_str(&format!("| {n} |{}\n", columns(&row, 2)));
+    }
+    let sums: Vec<f64> = columns_ms
+        .iter()
+        .map(|col| col.iter().map(|v| median(v)).sum())
+        .collect();
+    table.push_str(&format!("| sum of the medians |{}\n", columns(&sums, 2)));
+    Ok((name.to_string(), table))
 }
 
 /// A ROS 2 bag completed into a bag, as `complete --bag IN.mcap --out OUT.mcap` runs it: the

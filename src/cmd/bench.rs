@@ -27,6 +27,11 @@ pub struct BenchArgs {
     /// Only this input size HxW (network rows).
     #[arg(long)]
     size: Option<Size>,
+    /// `complete` with this model alone: a shipped model's name or a checkpoint folder. It runs
+    /// on a street frame (1242x375) when it trained on frames wider than 2:1, else on a room
+    /// (640x480).
+    #[arg(long)]
+    model: Option<PathBuf>,
     #[command(flatten)]
     device: DeviceArg,
     /// Also profile each network row (3 more calls under libtorch's operator profiler): print
@@ -51,6 +56,7 @@ impl BenchArgs {
             variant: self.variant,
             preset: self.preset,
             size: self.size,
+            model: self.model.clone(),
         };
         if let Some(dir) = &self.profile {
             std::fs::create_dir_all(dir)

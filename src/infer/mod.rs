@@ -287,6 +287,28 @@ impl Completer {
     /// # Errors
     /// Frames of different sizes or cameras, or an rgb and sparse pair of different sizes.
     pub fn complete(&self, frames: &[FrameRef]) -> Result<Vec<Completion>> {
+        self.complete_with(frames, &mut StageClock::off())
+    }
+
+    /// As [`Completer::complete`], adding each step's wall time to `times` (`bench complete
+    /// --profile`). On a GPU each step waits for the device before its time is read, which
+    /// slows the whole.
+    ///
+    /// # Errors
+    /// As [`Completer::complete`].
+    pub fn complete_timed(
+        &self,
+        frames: &[FrameRef],
+        times: &mut StageTimes,
+    ) -> Result<Vec<Completion>> {
+        self.complete_with(frames, &mut StageClock::on(times, self.device()))
+    }
+
+    fn complete_with(
+        &self,
+        frames: &[FrameRef],
+        clock: &mut StageClock,
+    ) -> Result<Vec<Completion>> {
         let Some(first) = frames.first() else {
             return Ok(Vec::new());
         };
@@ -316,6 +338,7 @@ impl Completer {
         }
         let device = self.net.vs.device();
         let stack = |t: Vec<Tensor>| Tensor::stack(&t, 0).to_device(device);
+        clock.lap("checks");
         let rgb = stack(frames.iter().map(|f| rgb_tensor(f.rgb)).collect());
         let native = size == Size::new(h, w);
         let sparse = stack(
@@ -324,6 +347,7 @@ impl Completer {
                 .map(|f| depth_tensor(&scale::resample_sparse(f.sparse, size.height, size.width)))
                 .collect(),
         );
+        clock.lap("inputs to tensors, points to the network's size");
         let run = |rgb: &Tensor| {
             if self.computes_std {
                 self.net.forward_dist(rgb, &sparse, false)
@@ -333,10 +357,14 @@ impl Completer {
         };
         let (out, spread) = crate::precision::inference_mode(|| {
             if native {
-                return run(&rgb);
+                let out = run(&rgb);
+                clock.lap("network");
+                return out;
             }
             let rgb_low = scale::resample_images(&rgb, size.height, size.width);
+            clock.lap("image to the network's size");
             let (low, spread) = run(&rgb_low);
+            clock.lap("network");
             let depth = if size.height < h || size.width < w {
                 let up = scale::guided_upsample(
                     &low,
@@ -345,22 +373,29 @@ impl Completer {
                     scale::GUIDE_RADIUS,
                     scale::GUIDE_EPS,
                 );
+                clock.lap("guided upsampling");
                 // The refinement's width is in network pixels: the mean factor of the two axes.
                 let factor = 0.5 * (w as f64 / size.width as f64 + h as f64 / size.height as f64);
                 let sparse_full = stack(frames.iter().map(|f| depth_tensor(f.sparse)).collect());
-                scale::refine_residuals(
+                let refined = scale::refine_residuals(
                     &up,
                     &sparse_full,
                     scale::REFINE_SIGMA * factor,
                     scale::REFINE_PRIOR,
-                )
+                );
+                clock.lap("refinement around the points");
+                refined
             } else {
-                scale::resample_images(&low, h, w)
+                let up = scale::resample_images(&low, h, w);
+                clock.lap("bilinear upsampling");
+                up
             };
-            (depth, spread.map(|b| scale::resample_images(&b, h, w)))
+            let spread = spread.map(|b| scale::resample_images(&b, h, w));
+            clock.lap("standard deviation upsampling");
+            (depth, spread)
         });
         let calibration = self.net.calibration();
-        frames
+        let completions = frames
             .iter()
             .enumerate()
             .map(|(i, f)| {
@@ -380,7 +415,70 @@ impl Completer {
                 };
                 Ok(Completion { depth, std })
             })
-            .collect()
+            .collect();
+        clock.lap("tensors to depth maps, measured depths kept");
+        completions
+    }
+}
+
+/// Wall time per step of [`Completer::complete_timed`], in the order the steps first ran, summed
+/// over calls.
+#[derive(Clone, Debug, Default)]
+pub struct StageTimes {
+    /// (step, total time).
+    pub stages: Vec<(&'static str, std::time::Duration)>,
+}
+
+impl StageTimes {
+    /// Adds `took` to `stage`.
+    pub fn add(&mut self, stage: &'static str, took: std::time::Duration) {
+        match self.stages.iter_mut().find(|(s, _)| *s == stage) {
+            Some((_, t)) => *t += took,
+            None => self.stages.push((stage, took)),
+        }
+    }
+
+    /// The sum over every step.
+    pub fn total(&self) -> std::time::Duration {
+        self.stages.iter().map(|(_, t)| *t).sum()
+    }
+}
+
+/// Reads the time since the last lap into [`StageTimes`], or does nothing when off.
+struct StageClock<'a> {
+    times: Option<&'a mut StageTimes>,
+    device: Device,
+    last: std::time::Instant,
+}
+
+impl<'a> StageClock<'a> {
+    fn off() -> Self {
+        StageClock {
+            times: None,
+            device: Device::Cpu,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    fn on(times: &'a mut StageTimes, device: Device) -> Self {
+        StageClock {
+            times: Some(times),
+            device,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    fn lap(&mut self, stage: &'static str) {
+        let Some(times) = self.times.as_deref_mut() else {
+            return;
+        };
+        // A GPU runs asynchronously: without waiting, the time would land on a later step.
+        if let Device::Cuda(i) = self.device {
+            tch::Cuda::synchronize(i as i64);
+        }
+        let now = std::time::Instant::now();
+        times.add(stage, now - self.last);
+        self.last = now;
     }
 }
 
