@@ -2,7 +2,7 @@
 //! projected into it, the completed depth and its standard deviation.
 //!
 //!     depthfuse synth --kind indoor --count 60 --size 480x640 --bag --out rec.mcap
-//!     depthfuse complete --bag rec.mcap --out out.mcap
+//!     depthfuse complete --bag rec.mcap --out out.mcap --uncertainty
 //!     cargo run --release --example robot_picture -- out.mcap docs/img/robot_bag.png
 
 use anyhow::{Context, Result, bail};

@@ -232,6 +232,7 @@ fn the_output_bag_reads_back_in_the_independent_library_and_holds_what_complete_
             "indoor",
             "--precision",
             "fp32",
+            "--uncertainty",
         ],
     );
     assert!(out.status.success());

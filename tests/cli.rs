@@ -791,8 +791,16 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
         image::open(d.join("dense/a.png")).unwrap().into_luma16()
     );
 
-    // A dataset, through the shipped network in batches: every val frame, all good.
+    // A dataset, through the shipped network in batches: every val frame, all good; the
+    // depth alone, then with --uncertainty each depth with its ID_std.png.
     let data = dataset().to_string_lossy().into_owned();
+    let pngs = |dir: &str| -> Vec<String> {
+        std::fs::read_dir(d.join(dir))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|name| name.ends_with(".png"))
+            .collect()
+    };
     let out = ok(
         d,
         &["complete", "--input", &data, "--out", "net", "--batch", "3"],
@@ -804,18 +812,34 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("net/complete.json")).unwrap()).unwrap();
     let n = summary["completed"].as_u64().unwrap();
-    let names: Vec<String> = std::fs::read_dir(d.join("net"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|name| name.ends_with(".png"))
-        .collect();
-    // The shipped model has an uncertainty head: each depth comes with its ID_std.png.
-    let stds = names.iter().filter(|n| n.ends_with("_std.png")).count();
-    assert!(
-        n > 0 && names.len() as u64 == 2 * n,
-        "{n} frames: {names:?}"
+    let names = pngs("net");
+    assert!(n > 0 && names.len() as u64 == n, "{n} frames: {names:?}");
+    assert!(!names.iter().any(|n| n.ends_with("_std.png")), "{names:?}");
+    ok(
+        d,
+        &[
+            "complete", "--input", &data, "--out", "net_std", "--batch", "3", "--uncertainty",
+        ],
     );
+    let names = pngs("net_std");
+    let stds = names.iter().filter(|n| n.ends_with("_std.png")).count();
+    assert!(names.len() as u64 == 2 * n, "{n} frames: {names:?}");
     assert_eq!(stds as u64, n, "{names:?}");
+    // The depth does not depend on whether the standard deviation was asked for.
+    for name in names.iter().filter(|n| !n.ends_with("_std.png")) {
+        assert_eq!(
+            image::open(d.join("net").join(name)).unwrap().into_luma16(),
+            image::open(d.join("net_std").join(name)).unwrap().into_luma16(),
+            "{name}"
+        );
+    }
+    let err = fails(
+        d,
+        &[
+            "complete", "--input", &data, "--out", "x", "--uncertainty", "std.png",
+        ],
+    );
+    assert!(err.contains("--uncertainty takes no value"), "{err}");
     // A malformed list is an error naming the file and line, before any work.
     std::fs::write(d.join("bad_list.txt"), "a.png\n").unwrap();
     let err = fails(

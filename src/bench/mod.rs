@@ -613,7 +613,7 @@ fn stage_table(
 /// pipeline of reading (decode, pair, project), the network (with its standard deviation) and
 /// writing, at 640x480 with the shipped indoor model.
 fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Result<()> {
-    use depthfuse::infer::batch::{Frames, complete_many};
+    use depthfuse::infer::batch::{BatchOptions, Frames, complete_many};
     const FRAMES: usize = 60;
     let input = dir.join("room.mcap");
     let cfg = SynthConfig::new(SceneKind::Indoor, 640, 480, 3);
@@ -632,13 +632,12 @@ fn bag_table(dir: &Path, device: Device, precisions: &[Precision]) -> anyhow::Re
                 options: Default::default(),
             },
             &dir.join("out.mcap"),
-            false,
-            4,
-            device,
-            p,
-            depthfuse::infer::scale::ScaleRule::Auto,
-            None,
-            false,
+            &BatchOptions {
+                std: true,
+                device,
+                precision: p,
+                ..Default::default()
+            },
         )?;
         fps.push(summary.frames_per_s);
     }

@@ -5,7 +5,7 @@ use super::DeviceArgs;
 use anyhow::bail;
 use clap::Args;
 use depthfuse::infer::batch::{
-    Frames, UncertaintyOutputs, complete_many, complete_one, summary_path,
+    BatchOptions, Frames, UncertaintyOutputs, complete_many, complete_one, summary_path,
 };
 use depthfuse::infer::predictor::PredictorSource;
 use depthfuse::infer::scale::ScaleRule;
@@ -91,11 +91,12 @@ pub struct CompleteArgs {
     /// ID_color.png beside each output (no value).
     #[arg(long, num_args = 0..=1)]
     color: Option<Option<PathBuf>>,
-    /// One frame: also write the per-pixel standard deviation of the depth here (PNG16,
-    /// value/256 m; with --color also NAME_color.png). Batch mode writes ID_std.png for a model
-    /// with uncertainty anyway.
-    #[arg(long, conflicts_with_all = ["input", "list", "sequence", "bag"])]
-    uncertainty: Option<PathBuf>,
+    /// Also write the per-pixel standard deviation of the depth (a model with uncertainty;
+    /// PNG16, value/256 m): at this path for one frame (with --color also NAME_color.png); in
+    /// batch mode as ID_std.png beside each output, or a bag's depth_std topic (no value).
+    /// Without it the uncertainty head does not run.
+    #[arg(long, num_args = 0..=1)]
+    uncertainty: Option<Option<PathBuf>>,
     /// Write 0 (no depth) wherever the standard deviation exceeds M metres: only depth you can
     /// trust (a model with uncertainty).
     #[arg(long, value_name = "M")]
@@ -160,18 +161,20 @@ impl CompleteArgs {
         if matches!(self.color, Some(Some(_))) {
             bail!("in batch mode --color takes no value (pictures go beside each output)");
         }
-        let s = complete_many(
-            source,
-            frames,
-            &self.out,
-            self.color.is_some(),
-            self.batch,
+        if matches!(self.uncertainty, Some(Some(_))) {
+            bail!("in batch mode --uncertainty takes no value (ID_std.png goes beside each output)");
+        }
+        let options = BatchOptions {
+            color: self.color.is_some(),
+            std: self.uncertainty.is_some(),
+            max_std: self.max_std,
+            batch: self.batch,
             device,
             precision,
-            self.scale,
-            self.max_std,
-            true,
-        )?;
+            scale: self.scale,
+            progress: true,
+        };
+        let s = complete_many(source, frames, &self.out, &options)?;
         println!(
             "{}: {} frames completed in {:.1} s ({:.1} frames/s) -> {}",
             s.model,
@@ -211,6 +214,11 @@ impl CompleteArgs {
             Some(None) => bail!("--color needs a path for one frame"),
             None => None,
         };
+        let std = match &self.uncertainty {
+            Some(Some(p)) => Some(p.clone()),
+            Some(None) => bail!("--uncertainty needs a path for one frame"),
+            None => None,
+        };
         let stats = complete_one(
             source,
             rgb,
@@ -222,7 +230,7 @@ impl CompleteArgs {
             precision,
             self.scale,
             &UncertaintyOutputs {
-                std: self.uncertainty.clone(),
+                std,
                 max_std: self.max_std,
             },
         )?;

@@ -476,10 +476,10 @@ struct Done {
 }
 
 impl Sink {
-    fn write(&mut self, d: &Done, max_std: Option<f64>) -> Result<()> {
+    fn write(&mut self, d: &Done, std: bool, max_std: Option<f64>) -> Result<()> {
         match self {
             Sink::Folder { dir, color, sparse } => {
-                write_outputs(dir, &d.id, &d.completion, *color, max_std)?;
+                write_outputs(dir, &d.id, &d.completion, *color, std, max_std)?;
                 if *sparse {
                     d.sparse
                         .write_png16(&dir.join(format!("{}_sparse.png", d.id)))?;
@@ -505,8 +505,8 @@ impl Sink {
                 };
                 bag.write(bag_topics::DEPTH, MsgType::Image, ns, &image(&depth))?;
                 bag.write(bag_topics::SPARSE, MsgType::Image, ns, &image(&d.sparse))?;
-                if let Some(std) = &d.completion.std {
-                    bag.write(bag_topics::STD, MsgType::Image, ns, &image(std))?;
+                if let Some(s) = d.completion.std.as_ref().filter(|_| std) {
+                    bag.write(bag_topics::STD, MsgType::Image, ns, &image(s))?;
                 }
                 Ok(())
             }
@@ -521,31 +521,72 @@ impl Sink {
     }
 }
 
+/// How [`complete_many`] runs: what it writes besides the depth, the batch size, where and in
+/// what arithmetic the network runs.
+#[derive(Clone, Debug)]
+pub struct BatchOptions {
+    /// Write a colourised picture beside each output (`ID_color.png`).
+    pub color: bool,
+    /// Write each frame's standard deviation (`ID_std.png`, or a bag's std topic); the
+    /// uncertainty head runs only for it or for `max_std`.
+    pub std: bool,
+    /// Depth 0 wherever the standard deviation exceeds this many metres.
+    pub max_std: Option<f64>,
+    /// Frames of one size per network call.
+    pub batch: usize,
+    /// The network's device.
+    pub device: Device,
+    /// The network's arithmetic.
+    pub precision: Precision,
+    /// The scale frames run at.
+    pub scale: ScaleRule,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+impl Default for BatchOptions {
+    fn default() -> Self {
+        BatchOptions {
+            color: false,
+            std: false,
+            max_std: None,
+            batch: 4,
+            device: Device::Cpu,
+            precision: Precision::Fp32,
+            scale: ScaleRule::Auto,
+            progress: false,
+        }
+    }
+}
+
 /// Completes every frame of `frames` with `source` into `out`: a folder (`ID.png`, 16-bit at
-/// value/256 m, `ID_color.png` with `color`, `ID_std.png` for a model with uncertainty,
-/// `ID_sparse.png` for projected scans, and `complete.json`), or for a bag an `OUT.mcap` (the
-/// topics of [`bag_topics`]; the summary in `OUT.json`). Frames of one size go `batch` at a
-/// time through a network. Reading, completing and writing run on three threads. A shipped
-/// model is chosen from the first readable frame.
+/// value/256 m, `ID_color.png` with `color`, `ID_std.png` with `std`, `ID_sparse.png` for
+/// projected scans, and `complete.json`), or for a bag an `OUT.mcap` (the topics of
+/// [`bag_topics`]; the summary in `OUT.json`). Frames of one size go `batch` at a time through
+/// a network. Reading, completing and writing run on three threads. A shipped model is chosen
+/// from the first readable frame.
 ///
 /// # Errors
 /// No frames, an unreadable list, dataset or bag, no readable frame, or a failed write (which
 /// stops the run: a full disk would fail every frame). Frames that fail to read or complete
 /// are skipped and listed in the summary; a bag damaged part way is completed up to the
 /// damage, which the summary reports.
-#[allow(clippy::too_many_arguments)]
 pub fn complete_many(
     source: &PredictorSource,
     frames: &Frames,
     out: &Path,
-    color: bool,
-    batch: usize,
-    device: Device,
-    precision: Precision,
-    scale: ScaleRule,
-    max_std: Option<f64>,
-    progress: bool,
+    options: &BatchOptions,
 ) -> Result<BatchSummary> {
+    let BatchOptions {
+        color,
+        std: write_std,
+        max_std,
+        batch,
+        device,
+        precision,
+        scale,
+        progress,
+    } = options.clone();
     let started = Instant::now();
     let to_bag = out.extension().is_some_and(|e| e == "mcap");
     if to_bag && !matches!(frames, Frames::Bag { .. }) {
@@ -593,7 +634,7 @@ pub fn complete_many(
         let writer = scope.spawn(move || -> Result<Sink> {
             for job in write_rx {
                 match job {
-                    WriteJob::Frame(d) => sink.write(&d, max_std)?,
+                    WriteJob::Frame(d) => sink.write(&d, write_std, max_std)?,
                     WriteJob::Copy(m) => sink.copy(&m)?,
                 }
             }
@@ -627,8 +668,16 @@ pub fn complete_many(
                 }
                 if loaded.is_none() {
                     let sparse = &input.frame.as_ref().expect("checked").1;
-                    let l = source.load(device, precision, scale, Some(sparse))?;
-                    UncertaintyOutputs { std: None, max_std }.check(&l.predictor())?;
+                    let mut l = source.load(device, precision, scale, Some(sparse))?;
+                    let asked = UncertaintyOutputs {
+                        std: write_std.then(|| out.to_path_buf()),
+                        max_std,
+                    };
+                    asked.check(&l.predictor())?;
+                    if let Loaded::Network(c) = &mut l {
+                        // The uncertainty head runs only when its output is asked for.
+                        c.set_std(write_std || max_std.is_some());
+                    }
                     bar.println(format!("model: {}", l.predictor().name()));
                     loaded = Some(l);
                 }
@@ -772,13 +821,14 @@ fn flush(
     Some(done)
 }
 
-/// `ID.png` (thresholded under `max_std`), `ID_std.png` from a model with uncertainty, and
-/// with `color` a `_color.png` of each.
+/// `ID.png` (thresholded under `max_std`), `ID_std.png` with `std`, and with `color` a
+/// `_color.png` of each.
 fn write_outputs(
     out: &Path,
     id: &str,
     completion: &Completion,
     color: bool,
+    std: bool,
     max_std: Option<f64>,
 ) -> Result<()> {
     let dense = UncertaintyOutputs { std: None, max_std }.depth(completion);
@@ -792,7 +842,7 @@ fn write_outputs(
             &colorize(&dense, lo, hi, Colormap::Turbo),
         )?;
     }
-    if completion.std.is_some() {
+    if std && completion.std.is_some() {
         let path = out.join(format!("{id}_std.png"));
         let color_path = color.then(|| color_path(&path));
         completion.write_std(&path, color_path.as_deref())?;
