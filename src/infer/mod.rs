@@ -338,7 +338,6 @@ impl Completer {
         }
         let device = self.net.vs.device();
         let stack = |t: Vec<Tensor>| Tensor::stack(&t, 0).to_device(device);
-        clock.lap("checks");
         let rgb = stack(frames.iter().map(|f| rgb_tensor(f.rgb)).collect());
         let native = size == Size::new(h, w);
         let sparse = stack(
@@ -390,8 +389,11 @@ impl Completer {
                 clock.lap("bilinear upsampling");
                 up
             };
-            let spread = spread.map(|b| scale::resample_images(&b, h, w));
-            clock.lap("standard deviation upsampling");
+            let spread = spread.map(|b| {
+                let up = scale::resample_images(&b, h, w);
+                clock.lap("standard deviation upsampling");
+                up
+            });
             (depth, spread)
         });
         let calibration = self.net.calibration();
