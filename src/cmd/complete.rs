@@ -162,7 +162,9 @@ impl CompleteArgs {
             bail!("in batch mode --color takes no value (pictures go beside each output)");
         }
         if matches!(self.uncertainty, Some(Some(_))) {
-            bail!("in batch mode --uncertainty takes no value (ID_std.png goes beside each output)");
+            bail!(
+                "in batch mode --uncertainty takes no value (ID_std.png goes beside each output)"
+            );
         }
         let options = BatchOptions {
             color: self.color.is_some(),

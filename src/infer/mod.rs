@@ -26,6 +26,7 @@
 
 pub mod batch;
 pub mod export;
+pub mod fused;
 pub mod predictor;
 pub mod registry;
 pub mod scale;
@@ -354,17 +355,42 @@ impl Completer {
                 (self.net.forward(rgb, &sparse, false), None)
             }
         };
-        let (out, spread) = crate::precision::inference_mode(|| {
+        // On the CPU the full-resolution steps run as one pass per frame ([`fused`]).
+        let fuse = device == Device::Cpu;
+        let (out, spread) = crate::precision::inference_mode(|| -> Result<_> {
             if native {
                 let out = run(&rgb);
                 clock.lap("network");
-                return out;
+                return Ok((Dense::Tensor(out.0), out.1));
             }
             let rgb_low = scale::resample_images(&rgb, size.height, size.width);
             clock.lap("image to the network's size");
             let (low, spread) = run(&rgb_low);
             clock.lap("network");
-            let depth = if size.height < h || size.width < w {
+            // The refinement's width is in network pixels: the mean factor of the two axes.
+            let factor = 0.5 * (w as f64 / size.width as f64 + h as f64 / size.height as f64);
+            let sigma = scale::REFINE_SIGMA * factor;
+            let depth = if (size.height < h || size.width < w) && fuse {
+                let maps = frames
+                    .iter()
+                    .enumerate()
+                    .map(|(i, f)| {
+                        let i = i as i64;
+                        fused::upsample_refine(
+                            &low.get(i),
+                            &rgb_low.get(i),
+                            f.rgb,
+                            f.sparse,
+                            scale::GUIDE_RADIUS,
+                            scale::GUIDE_EPS,
+                            sigma,
+                            scale::REFINE_PRIOR,
+                        )
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                clock.lap("guided upsampling + refinement, one pass (CPU)");
+                Dense::Maps(maps)
+            } else if size.height < h || size.width < w {
                 let up = scale::guided_upsample(
                     &low,
                     &rgb_low,
@@ -373,38 +399,42 @@ impl Completer {
                     scale::GUIDE_EPS,
                 );
                 clock.lap("guided upsampling");
-                // The refinement's width is in network pixels: the mean factor of the two axes.
-                let factor = 0.5 * (w as f64 / size.width as f64 + h as f64 / size.height as f64);
                 let sparse_full = stack(frames.iter().map(|f| depth_tensor(f.sparse)).collect());
-                let refined = scale::refine_residuals(
-                    &up,
-                    &sparse_full,
-                    scale::REFINE_SIGMA * factor,
-                    scale::REFINE_PRIOR,
-                );
+                let refined =
+                    scale::refine_residuals(&up, &sparse_full, sigma, scale::REFINE_PRIOR);
                 clock.lap("refinement around the points");
-                refined
+                Dense::Tensor(refined)
             } else {
                 let up = scale::resample_images(&low, h, w);
                 clock.lap("bilinear upsampling");
-                up
+                Dense::Tensor(up)
             };
             let spread = spread.map(|b| {
                 let up = scale::resample_images(&b, h, w);
                 clock.lap("standard deviation upsampling");
                 up
             });
-            (depth, spread)
-        });
+            Ok((depth, spread))
+        })?;
         let calibration = self.net.calibration();
-        let completions = frames
-            .iter()
+        let depths: Vec<DepthMap> = match out {
+            Dense::Maps(maps) => maps,
+            Dense::Tensor(t) => frames
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    let mut depth = tensor_to_depth(&t.get(i as i64))?;
+                    if !native {
+                        scale::keep_measured(&mut depth, f.sparse);
+                    }
+                    Ok(depth)
+                })
+                .collect::<Result<_>>()?,
+        };
+        let completions = depths
+            .into_iter()
             .enumerate()
-            .map(|(i, f)| {
-                let mut depth = tensor_to_depth(&out.get(i as i64))?;
-                if !native {
-                    scale::keep_measured(&mut depth, f.sparse);
-                }
+            .map(|(i, depth)| {
                 let std = match &spread {
                     Some(b) => {
                         let mut m = tensor_to_depth(&b.get(i as i64))?;
@@ -421,6 +451,12 @@ impl Completer {
         clock.lap("tensors to depth maps, measured depths kept");
         completions
     }
+}
+
+/// The completed depth of a batch: still a tensor (N, 1, H, W), or already depth maps.
+enum Dense {
+    Tensor(Tensor),
+    Maps(Vec<DepthMap>),
 }
 
 /// Wall time per step of [`Completer::complete_timed`], in the order the steps first ran, summed

@@ -197,6 +197,25 @@ pub fn guided_upsample(
 ) -> Tensor {
     let (_, _, h, w) = rgb_full.size4().expect("(N, 3, H, W)");
     let p = depth_low.to_kind(Kind::Float);
+    let up = |t: &Tensor| t.upsample_bilinear2d([h, w], false, None, None);
+    let (a, b) = guided_coefficients(&p, rgb_low, radius, eps);
+    let q = up(&a) * luma(rgb_full) + up(&b);
+    let dims: &[i64] = &[1, 2, 3];
+    let lo = p.amin(dims, true);
+    let hi = p.amax(dims, true);
+    q.clamp_tensor(Some(&lo), Some(&hi))
+}
+
+/// The guided filter's coefficients at low resolution, box-averaged: depth ~ `a * luma + b`
+/// around each pixel of `depth_low` (N, 1, h, w) given the image `rgb_low` (N, 3, h, w), as
+/// [`guided_upsample`] brings them up.
+pub(crate) fn guided_coefficients(
+    depth_low: &Tensor,
+    rgb_low: &Tensor,
+    radius: i64,
+    eps: f64,
+) -> (Tensor, Tensor) {
+    let p = depth_low.to_kind(Kind::Float);
     let guide = luma(rgb_low);
     let mean_i = box_mean(&guide, radius);
     let mean_p = box_mean(&p, radius);
@@ -204,13 +223,7 @@ pub fn guided_upsample(
     let var = box_mean(&(&guide * &guide), radius) - &mean_i * &mean_i;
     let a = cov / (var + eps);
     let b = &mean_p - &a * &mean_i;
-    let up = |t: &Tensor| t.upsample_bilinear2d([h, w], false, None, None);
-    let (a, b) = (up(&box_mean(&a, radius)), up(&box_mean(&b, radius)));
-    let q = a * luma(rgb_full) + b;
-    let dims: &[i64] = &[1, 2, 3];
-    let lo = p.amin(dims, true);
-    let hi = p.amax(dims, true);
-    q.clamp_tensor(Some(&lo), Some(&hi))
+    (box_mean(&a, radius), box_mean(&b, radius))
 }
 
 /// (n, n) band of Gaussian taps: entry (i, j) is `exp(-(i - j)^2 / (2 sigma^2))` where
@@ -231,7 +244,7 @@ fn gaussian_band(n: i64, sigma: f64, r: i64, device: tch::Device) -> Tensor {
 /// products with banded matrices (`Gy X Gx`): libtorch runs one-channel convolutions with long
 /// kernels slowly on a CPU (in a PyTorch replica at 640x480, 3.4 ms of the refinement's
 /// 11.4 went to its two convolution passes).
-fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
+pub(crate) fn gaussian_sum(x: &Tensor, sigma: f64) -> Tensor {
     let r = (3.0 * sigma).ceil() as i64;
     let (_, _, h, w) = x.size4().expect("(N, C, H, W)");
     let x = x.to_kind(Kind::Float);

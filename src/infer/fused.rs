@@ -1,0 +1,301 @@
+//! The full-resolution steps of scale-aware inference on the CPU in one pass per frame.
+//!
+//! [`scale::guided_upsample`], [`scale::refine_residuals`] and [`scale::keep_measured`] as
+//! tensor operations make about a dozen passes over the full-resolution frame (luma, two
+//! bilinear upsamplings, products, the residuals' cell sums, their upsampling, clamps, the copy
+//! back to a depth map). Here the low-resolution work stays in tensors and the rest is one loop
+//! over the frame's pixels that writes the depth map directly; the residuals, which exist only
+//! at the measured points, are summed into their cells point by point. The result is the
+//! tensor path's to float rounding (a test holds them together); the GPU keeps the tensor path.
+
+use crate::error::Result;
+use crate::infer::scale;
+use depthfuse_core::{DepthMap, Rgb};
+use tch::{Kind, Tensor};
+
+/// Where each output index samples a bilinear grid (PyTorch's `align_corners=False`): the two
+/// source indices and the weight of the second.
+#[derive(Clone, Copy)]
+struct Tap {
+    i0: usize,
+    i1: usize,
+    w1: f32,
+}
+
+/// The taps of a bilinear resampling from `n_in` to `n_out` samples, as
+/// `upsample_bilinear2d(align_corners=False)` computes them (scale `n_in / n_out` in f32,
+/// source coordinates below 0 clamped to 0).
+fn taps(n_in: usize, n_out: usize) -> Vec<Tap> {
+    let scale = n_in as f32 / n_out as f32;
+    (0..n_out)
+        .map(|o| {
+            let src = (scale * (o as f32 + 0.5) - 0.5).max(0.0);
+            let i0 = (src as usize).min(n_in - 1);
+            let i1 = (i0 + 1).min(n_in - 1);
+            Tap {
+                i0,
+                i1,
+                w1: src - i0 as f32,
+            }
+        })
+        .collect()
+}
+
+/// Bilinear value of `grid` (row-major, `width` wide) at row taps `ty` and column taps `tx`.
+#[inline]
+fn sample(grid: &[f32], width: usize, ty: Tap, tx: Tap) -> f32 {
+    let row = |y: usize| {
+        let r = &grid[y * width..];
+        r[tx.i0] * (1.0 - tx.w1) + r[tx.i1] * tx.w1
+    };
+    row(ty.i0) * (1.0 - ty.w1) + row(ty.i1) * ty.w1
+}
+
+/// `grid`'s rows `ty.i0` and `ty.i1` (each `width` long) blended by `ty.w1` into `row`.
+fn between_rows(grid: &[f32], width: usize, ty: Tap, row: &mut [f32]) {
+    let (r0, r1) = (
+        &grid[ty.i0 * width..(ty.i0 + 1) * width],
+        &grid[ty.i1 * width..(ty.i1 + 1) * width],
+    );
+    for ((v, p), q) in row.iter_mut().zip(r0).zip(r1) {
+        *v = p * (1.0 - ty.w1) + q * ty.w1;
+    }
+}
+
+/// `row` at tap `t`.
+#[inline]
+fn along(row: &[f32], t: Tap) -> f32 {
+    row[t.i0] * (1.0 - t.w1) + row[t.i1] * t.w1
+}
+
+/// A (1, H, W) or (H, W) float tensor as a row-major vector.
+fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
+    Ok(Vec::<f32>::try_from(
+        t.to_kind(Kind::Float).contiguous().view([-1]),
+    )?)
+}
+
+/// The image's luma at pixel `i` (as `scale::luma`: 0.299 R + 0.587 G + 0.114 B).
+#[inline]
+fn luma(rgb: &[f32], plane: usize, i: usize) -> f32 {
+    rgb[i] * 0.299 + rgb[plane + i] * 0.587 + rgb[2 * plane + i] * 0.114
+}
+
+/// One frame's depth at full resolution from the network's `depth_low` (1, h, w) and the image
+/// at that size `rgb_low` (3, h, w): the guided filter ([`scale::guided_upsample`], radius
+/// `radius`, `eps`), then the refinement around the points of `sparse` ([`scale::refine_residuals`],
+/// `sigma` pixels, `prior`), then the measured depths kept ([`scale::keep_measured`]).
+///
+/// # Errors
+/// A tensor that cannot be read back.
+#[allow(clippy::too_many_arguments)]
+pub fn upsample_refine(
+    depth_low: &Tensor,
+    rgb_low: &Tensor,
+    rgb: &Rgb,
+    sparse: &DepthMap,
+    radius: i64,
+    eps: f64,
+    sigma: f64,
+    prior: f64,
+) -> Result<DepthMap> {
+    let (h, w) = (rgb.height(), rgb.width());
+    let (_, lh, lw) = depth_low.size3().expect("(1, h, w)");
+    let (lh, lw) = (lh as usize, lw as usize);
+    // The guided filter's coefficients at low resolution, as the tensor path has them.
+    let (a, b) =
+        scale::guided_coefficients(&depth_low.unsqueeze(0), &rgb_low.unsqueeze(0), radius, eps);
+    let (a, b) = (to_vec(&a)?, to_vec(&b)?);
+    let low = to_vec(depth_low)?;
+    let lo = low.iter().copied().fold(f32::INFINITY, f32::min);
+    let hi = low.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let (ay, ax) = (taps(lh, h), taps(lw, w));
+    let image = rgb.data();
+    let plane = h * w;
+    let clamp = |q: f32| {
+        // NaN-propagating like `clamp_tensor`.
+        if q < lo {
+            lo
+        } else if q > hi {
+            hi
+        } else {
+            q
+        }
+    };
+    let guided_at = |y: usize, x: usize| {
+        let i = y * w + x;
+        clamp(sample(&a, lw, ay[y], ax[x]) * luma(image, plane, i) + sample(&b, lw, ay[y], ax[x]))
+    };
+    // Residuals and the points' mask summed over `step` x `step` cells (the cells at the
+    // right and bottom edges cut by the frame), from the points alone.
+    let step = ((sigma / 3.0).floor() as usize).max(1);
+    let (ch, cw) = (h.div_ceil(step), w.div_ceil(step));
+    let mut cells = vec![0f32; 2 * ch * cw];
+    let points = sparse.data();
+    for (i, &s) in points.iter().enumerate() {
+        if s.is_finite() && s > 0.0 {
+            let (y, x) = (i / w, i % w);
+            let c = (y / step) * cw + x / step;
+            cells[c] += s - guided_at(y, x);
+            cells[ch * cw + c] += 1.0;
+        }
+    }
+    let blurred_sigma = if step > 1 { sigma / step as f64 } else { sigma };
+    let blurred = scale::gaussian_sum(
+        &Tensor::from_slice(&cells).view([1, 2, ch as i64, cw as i64]),
+        blurred_sigma,
+    );
+    let blurred = to_vec(&blurred)?;
+    let (num, den) = blurred.split_at(ch * cw);
+    // The coarse grid comes back bilinearly from (ch, cw) to (ch step, cw step), cut to the frame.
+    let (gy, gx) = (taps(ch, ch * step), taps(cw, cw * step));
+    let prior = prior as f32;
+    let mut out = vec![0f32; plane];
+    // Row by row: the grids interpolated between their rows once, then along the row per pixel.
+    // On one thread: split over two, the pass took longer (libtorch's threads still spin after
+    // the network and take the second core).
+    let (mut row_a, mut row_b) = (vec![0f32; lw], vec![0f32; lw]);
+    let (mut row_n, mut row_d) = (vec![0f32; cw], vec![0f32; cw]);
+    for (y, out_row) in out.chunks_exact_mut(w).enumerate() {
+        between_rows(&a, lw, ay[y], &mut row_a);
+        between_rows(&b, lw, ay[y], &mut row_b);
+        between_rows(num, cw, gy[y], &mut row_n);
+        between_rows(den, cw, gy[y], &mut row_d);
+        let span = y * w..(y + 1) * w;
+        let (red, green, blue) = (
+            &image[span.clone()],
+            &image[plane + span.start..plane + span.end],
+            &image[2 * plane + span.start..2 * plane + span.end],
+        );
+        for (x, d) in out_row.iter_mut().enumerate() {
+            let s = points[span.start + x];
+            *d = if s.is_finite() && s > 0.0 {
+                s
+            } else {
+                let (t, g) = (ax[x], gx[x]);
+                let l = red[x] * 0.299 + green[x] * 0.587 + blue[x] * 0.114;
+                let q = clamp(along(&row_a, t) * l + along(&row_b, t));
+                (q + along(&row_n, g) / (along(&row_d, g) + prior)).max(0.0)
+            };
+        }
+    }
+    Ok(DepthMap::new(w, h, out)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
+    use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
+
+    /// The tensor path of `Completer::complete` for one frame.
+    fn tensor_path(
+        low: &Tensor,
+        rgb_low: &Tensor,
+        rgb: &Rgb,
+        sparse: &DepthMap,
+        sigma: f64,
+    ) -> DepthMap {
+        let up = scale::guided_upsample(
+            &low.unsqueeze(0),
+            &rgb_low.unsqueeze(0),
+            &rgb_tensor(rgb).unsqueeze(0),
+            scale::GUIDE_RADIUS,
+            scale::GUIDE_EPS,
+        );
+        let refined = scale::refine_residuals(
+            &up,
+            &depth_tensor(sparse).unsqueeze(0),
+            sigma,
+            scale::REFINE_PRIOR,
+        );
+        let mut d = tensor_to_depth(&refined.get(0)).unwrap();
+        scale::keep_measured(&mut d, sparse);
+        d
+    }
+
+    #[test]
+    fn one_pass_equals_the_tensor_path_at_every_pixel() {
+        // Odd sizes (cells cut by the frame's edges), a coarse grid of 1 (sigma 2) and of 3 and
+        // 5, and points that are NaN, infinite or negative among the good ones.
+        for (width, height, sigma) in [(320, 240, 10.0), (319, 241, 2.0), (203, 117, 16.0)] {
+            let frame =
+                try_render(&SynthConfig::new(SceneKind::Indoor, width, height, 3), 0).unwrap();
+            let mut sparse = frame.sparse.clone().unwrap();
+            let n = sparse.count_valid();
+            assert!(n > 50, "{n} points");
+            sparse.set(5, 7, f32::NAN);
+            sparse.set(6, 7, f32::INFINITY);
+            sparse.set(7, 7, -1.0);
+            let (lh, lw) = (height / 4, width / 4);
+            // The network's depth: the true depth at low resolution, off by a smooth factor.
+            let truth =
+                scale::resample_images(&depth_tensor(&frame.depth).unsqueeze(0), lh, lw).get(0);
+            let ramp = Tensor::linspace(0.8, 1.2, lw as i64, (Kind::Float, tch::Device::Cpu))
+                .view([1, 1, lw as i64]);
+            let low = truth * ramp;
+            let rgb_low =
+                scale::resample_images(&rgb_tensor(&frame.rgb).unsqueeze(0), lh, lw).get(0);
+            let want = tensor_path(&low, &rgb_low, &frame.rgb, &sparse, sigma);
+            let got = upsample_refine(
+                &low,
+                &rgb_low,
+                &frame.rgb,
+                &sparse,
+                scale::GUIDE_RADIUS,
+                scale::GUIDE_EPS,
+                sigma,
+                scale::REFINE_PRIOR,
+            )
+            .unwrap();
+            assert_eq!((got.width(), got.height()), (width, height));
+            let mut worst = 0f32;
+            let mut changed = 0;
+            for (i, (g, w)) in got.data().iter().zip(want.data()).enumerate() {
+                assert!(g.is_finite() && *g >= 0.0, "pixel {i}: {g}");
+                worst = worst.max((g - w).abs());
+                changed += usize::from((g - truth_at(&frame.depth, i)).abs() > 1e-3);
+            }
+            assert!(
+                worst < 1e-4,
+                "{width}x{height} sigma {sigma}: {worst} m apart"
+            );
+            // Not a trivial frame: the depth differs from the truth at most pixels.
+            assert!(changed > width * height / 2, "{changed}");
+            // The measured points are kept exactly (the NaN, infinite and negative ones are
+            // not points: the comparison above covers them).
+            for (g, s) in got.data().iter().zip(sparse.data()) {
+                if s.is_finite() && *s > 0.0 {
+                    assert_eq!(g, s);
+                }
+            }
+        }
+    }
+
+    fn truth_at(depth: &DepthMap, i: usize) -> f32 {
+        depth.data()[i]
+    }
+
+    #[test]
+    fn bilinear_taps_match_libtorch() {
+        // Upsampling a ramp with the taps equals upsample_bilinear2d(align_corners=False).
+        for (n_in, n_out) in [(4, 10), (96, 480), (160, 480), (7, 7)] {
+            let ramp: Vec<f32> = (0..n_in).map(|i| (i * i) as f32).collect();
+            let want = Vec::<f32>::try_from(
+                Tensor::from_slice(&ramp)
+                    .view([1, 1, 1, n_in as i64])
+                    .upsample_bilinear2d([1, n_out as i64], false, None, None)
+                    .view([-1]),
+            )
+            .unwrap();
+            for (o, t) in taps(n_in, n_out).into_iter().enumerate() {
+                let got = ramp[t.i0] * (1.0 - t.w1) + ramp[t.i1] * t.w1;
+                assert!(
+                    (got - want[o]).abs() <= 1e-5 * want[o].abs().max(1.0),
+                    "{n_in}->{n_out} at {o}: {got} vs {}",
+                    want[o]
+                );
+            }
+        }
+    }
+}
