@@ -818,7 +818,14 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
     ok(
         d,
         &[
-            "complete", "--input", &data, "--out", "net_std", "--batch", "3", "--uncertainty",
+            "complete",
+            "--input",
+            &data,
+            "--out",
+            "net_std",
+            "--batch",
+            "3",
+            "--uncertainty",
         ],
     );
     let names = pngs("net_std");
@@ -829,14 +836,22 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
     for name in names.iter().filter(|n| !n.ends_with("_std.png")) {
         assert_eq!(
             image::open(d.join("net").join(name)).unwrap().into_luma16(),
-            image::open(d.join("net_std").join(name)).unwrap().into_luma16(),
+            image::open(d.join("net_std").join(name))
+                .unwrap()
+                .into_luma16(),
             "{name}"
         );
     }
     let err = fails(
         d,
         &[
-            "complete", "--input", &data, "--out", "x", "--uncertainty", "std.png",
+            "complete",
+            "--input",
+            &data,
+            "--out",
+            "x",
+            "--uncertainty",
+            "std.png",
         ],
     );
     assert!(err.contains("--uncertainty takes no value"), "{err}");
