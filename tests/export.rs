@@ -1,7 +1,8 @@
 //! `depthfuse export --format torchscript` end to end: the shipped `indoor` model traced at its
 //! training size and at a real frame's size, run in libtorch, in PyTorch (torch.jit.load) and,
-//! converted by scripts/to_onnx.py, in onnxruntime, each compared with the Rust network's own
-//! forward pass on a synthetic frame and its LIDAR points. Also every variant's traced depth
+//! converted by scripts/to_onnx.py, in onnxruntime, and replayed op by op in eager PyTorch (the
+//! port scripts/torch_compare.py times against torch.compile), each compared with the Rust
+//! network's own forward pass on a synthetic frame and its LIDAR points. Also every variant's traced depth
 //! path against its network, the tensor-operation nearest fill against the CPU one, the
 //! default (shipped, fp16) export unchanged, and a missing checkpoint's error.
 //!
@@ -218,10 +219,24 @@ fn the_shipped_indoor_model_runs_the_same_in_libtorch_pytorch_and_onnxruntime() 
         ]);
         let pytorch = read_f32(&outs.join("torchscript.f32"));
         let onnxruntime = read_f32(&outs.join("onnx.f32"));
+        // The benchmarks' PyTorch port: the graph replayed op by op in eager PyTorch.
+        let replayed = dir.join(format!("replay_{tag}.f32"));
+        let out = Command::new(root().join(".venv/bin/python"))
+            .arg(root().join("scripts/torch_compare.py"))
+            .args([pt_s, "--inputs"])
+            .args([&rgb_f, &sparse_f])
+            .arg("--out")
+            .arg(&replayed)
+            .output()
+            .unwrap();
+        show("torch_compare.py --inputs", &out);
+        assert!(out.status.success(), "torch_compare.py --inputs failed");
+        let replay = read_f32(&replayed);
         let diffs = [
             ("libtorch", max_diff(&libtorch, &reference)),
             ("pytorch", max_diff(&pytorch, &reference)),
             ("onnxruntime", max_diff(&onnxruntime, &reference)),
+            ("pytorch replay", max_diff(&replay, &reference)),
         ];
         let (lo, hi) = reference
             .iter()

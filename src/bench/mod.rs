@@ -205,6 +205,36 @@ fn header(unit: &str, precisions: &[Precision]) -> (String, String) {
     (h, rule)
 }
 
+/// The forward row of a trained model (a shipped model's name or a checkpoint folder) at
+/// `size` (default 228x304), its own weights and configuration.
+fn model_row(
+    model: &Path,
+    size: Option<depthfuse_core::Size>,
+    device: Device,
+    precisions: &[Precision],
+    profile: Option<&Path>,
+) -> anyhow::Result<()> {
+    let dir = depthfuse::infer::registry::resolve_checkpoint(model)?;
+    let mut c = Network::load(&dir, device)?;
+    let (h, w) = size.map_or((228, 304), |s| (s.height as i64, s.width as i64));
+    let macs = c.model.forward_macs(h, w, device);
+    let mut times = Vec::new();
+    for &p in precisions {
+        c.precision = p;
+        let label = format!("forward-model-{h}x{w}-{p}");
+        times.push(forward_ms(&mut c, h, w, device, profile, &label)?);
+    }
+    println!(
+        "| {} ({}) | - | {h}x{w} | {:.2} | {:.2} |{}",
+        c.model.config.variant,
+        model.display(),
+        parameter_count(&c.vs) as f64 / 1e6,
+        2.0 * macs as f64 / 1e9,
+        columns(&times, 1)
+    );
+    Ok(())
+}
+
 /// Prints the tables for `target`, each timing at every precision of `precisions` side by side,
 /// for the rows `filter` keeps; profiles the network rows into `profile` when set.
 pub fn run(
@@ -229,12 +259,17 @@ pub fn run(
         println!("\n## forward, batch 1, eval mode");
         println!("| variant | preset | size | parameters (M) | GFLOPs |{h}");
         println!("|---|---|---|---|---|{rule}");
+        if let Some(model) = &filter.model {
+            model_row(model, filter.size, device, precisions, profile)?;
+        }
         for (preset, sizes) in [
             (Preset::Paper, &[(228i64, 304i64)][..]),
             (Preset::Small, &[(228, 304), (352, 1216)][..]),
         ] {
             for variant in Variant::ALL {
-                if !sizes.iter().any(|&s| filter.keeps(variant, preset, s)) {
+                if filter.model.is_some()
+                    || !sizes.iter().any(|&s| filter.keeps(variant, preset, s))
+                {
                     continue;
                 }
                 let mut c = Network::new(&ModelConfig::preset(preset, variant), device)?;

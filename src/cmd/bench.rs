@@ -27,8 +27,9 @@ pub struct BenchArgs {
     /// Only this input size HxW (network rows).
     #[arg(long)]
     size: Option<Size>,
-    /// `complete` with this model alone: a shipped model's name or a checkpoint folder. It runs
-    /// on a street frame (1242x375) when it trained on frames wider than 2:1, else on a room
+    /// `model` and `complete` with this model alone: a shipped model's name or a checkpoint
+    /// folder. `model` times its network at --size (default 228x304); `complete` runs it on a
+    /// street frame (1242x375) when it trained on frames wider than 2:1, else on a room
     /// (640x480).
     #[arg(long)]
     model: Option<PathBuf>,
