@@ -30,6 +30,7 @@ pub mod fused;
 pub mod predictor;
 pub mod registry;
 pub mod scale;
+mod stages;
 
 use crate::convert::{depth_tensor, rgb_tensor, tensor_to_depth};
 use crate::error::{Error, Result};
@@ -43,6 +44,8 @@ use std::path::{Path, PathBuf};
 use tch::{Device, Tensor};
 
 pub use scale::ScaleRule;
+use stages::StageClock;
+pub use stages::StageTimes;
 
 /// A trained network ready to complete frames: its weights on a device, the arithmetic it runs
 /// in, the scale it runs frames at and whether it computes each pixel's standard deviation.
@@ -457,67 +460,6 @@ impl Completer {
 enum Dense {
     Tensor(Tensor),
     Maps(Vec<DepthMap>),
-}
-
-/// Wall time per step of [`Completer::complete_timed`], in the order the steps first ran, summed
-/// over calls.
-#[derive(Clone, Debug, Default)]
-pub struct StageTimes {
-    /// (step, total time).
-    pub stages: Vec<(&'static str, std::time::Duration)>,
-}
-
-impl StageTimes {
-    /// Adds `took` to `stage`.
-    pub fn add(&mut self, stage: &'static str, took: std::time::Duration) {
-        match self.stages.iter_mut().find(|(s, _)| *s == stage) {
-            Some((_, t)) => *t += took,
-            None => self.stages.push((stage, took)),
-        }
-    }
-
-    /// The sum over every step.
-    pub fn total(&self) -> std::time::Duration {
-        self.stages.iter().map(|(_, t)| *t).sum()
-    }
-}
-
-/// Reads the time since the last lap into [`StageTimes`], or does nothing when off.
-struct StageClock<'a> {
-    times: Option<&'a mut StageTimes>,
-    device: Device,
-    last: std::time::Instant,
-}
-
-impl<'a> StageClock<'a> {
-    fn off() -> Self {
-        StageClock {
-            times: None,
-            device: Device::Cpu,
-            last: std::time::Instant::now(),
-        }
-    }
-
-    fn on(times: &'a mut StageTimes, device: Device) -> Self {
-        StageClock {
-            times: Some(times),
-            device,
-            last: std::time::Instant::now(),
-        }
-    }
-
-    fn lap(&mut self, stage: &'static str) {
-        let Some(times) = self.times.as_deref_mut() else {
-            return;
-        };
-        // A GPU runs asynchronously: without waiting, the time would land on a later step.
-        if let Device::Cuda(i) = self.device {
-            tch::Cuda::synchronize(i as i64);
-        }
-        let now = std::time::Instant::now();
-        times.add(stage, now - self.last);
-        self.last = now;
-    }
 }
 
 /// One frame to complete: image, sparse depth of the same size, and the camera's intrinsics
