@@ -855,6 +855,21 @@ fn batch_completion_writes_every_good_frame_and_reports_the_bad_ones() {
         ],
     );
     assert!(err.contains("--uncertainty takes no value"), "{err}");
+    // One frame needs the path to write it to.
+    let err = fails(
+        d,
+        &[
+            "complete",
+            "--rgb",
+            &rgb,
+            "--sparse",
+            &sparse,
+            "--out",
+            "one_std.png",
+            "--uncertainty",
+        ],
+    );
+    assert!(err.contains("--uncertainty needs a path"), "{err}");
     // A malformed list is an error naming the file and line, before any work.
     std::fs::write(d.join("bad_list.txt"), "a.png\n").unwrap();
     let err = fails(

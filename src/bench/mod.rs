@@ -205,6 +205,36 @@ fn header(unit: &str, precisions: &[Precision]) -> (String, String) {
     (h, rule)
 }
 
+/// Times `c`'s forward at `h` x `w` in each precision and prints its row: `row` names the
+/// variant and preset cells, `stem` the profiles' files.
+#[allow(clippy::too_many_arguments)]
+fn forward_row(
+    c: &mut Network,
+    row: (&str, &str),
+    stem: &str,
+    (h, w): (i64, i64),
+    device: Device,
+    precisions: &[Precision],
+    profile: Option<&Path>,
+) -> Result<()> {
+    let macs = c.model.forward_macs(h, w, device);
+    let mut times = Vec::new();
+    for &p in precisions {
+        c.precision = p;
+        let label = format!("forward-{stem}-{h}x{w}-{p}");
+        times.push(forward_ms(c, h, w, device, profile, &label)?);
+    }
+    println!(
+        "| {} | {} | {h}x{w} | {:.2} | {:.2} |{}",
+        row.0,
+        row.1,
+        parameter_count(&c.vs) as f64 / 1e6,
+        2.0 * macs as f64 / 1e9,
+        columns(&times, 1)
+    );
+    Ok(())
+}
+
 /// The forward row of a trained model (a shipped model's name or a checkpoint folder) at
 /// `size` (default 228x304), its own weights and configuration.
 fn model_row(
@@ -216,22 +246,17 @@ fn model_row(
 ) -> anyhow::Result<()> {
     let dir = depthfuse::infer::registry::resolve_checkpoint(model)?;
     let mut c = Network::load(&dir, device)?;
-    let (h, w) = size.map_or((228, 304), |s| (s.height as i64, s.width as i64));
-    let macs = c.model.forward_macs(h, w, device);
-    let mut times = Vec::new();
-    for &p in precisions {
-        c.precision = p;
-        let label = format!("forward-model-{h}x{w}-{p}");
-        times.push(forward_ms(&mut c, h, w, device, profile, &label)?);
-    }
-    println!(
-        "| {} ({}) | - | {h}x{w} | {:.2} | {:.2} |{}",
-        c.model.config.variant,
-        model.display(),
-        parameter_count(&c.vs) as f64 / 1e6,
-        2.0 * macs as f64 / 1e9,
-        columns(&times, 1)
-    );
+    let size = size.map_or((228, 304), |s| (s.height as i64, s.width as i64));
+    let name = format!("{} ({})", c.model.config.variant, model.display());
+    forward_row(
+        &mut c,
+        (&name, "-"),
+        "model",
+        size,
+        device,
+        precisions,
+        profile,
+    )?;
     Ok(())
 }
 
@@ -277,19 +302,9 @@ pub fn run(
                     if !filter.keeps(variant, preset, (h, w)) {
                         continue;
                     }
-                    let macs = c.model.forward_macs(h, w, device);
-                    let mut times = Vec::new();
-                    for &p in precisions {
-                        c.precision = p;
-                        let label = format!("forward-{variant}-{preset:?}-{h}x{w}-{p}");
-                        times.push(forward_ms(&mut c, h, w, device, profile, &label)?);
-                    }
-                    println!(
-                        "| {variant} | {preset:?} | {h}x{w} | {:.2} | {:.2} |{}",
-                        parameter_count(&c.vs) as f64 / 1e6,
-                        2.0 * macs as f64 / 1e9,
-                        columns(&times, 1)
-                    );
+                    let (v, p) = (variant.to_string(), format!("{preset:?}"));
+                    let stem = format!("{v}-{p}");
+                    forward_row(&mut c, (&v, &p), &stem, (h, w), device, precisions, profile)?;
                 }
             }
         }

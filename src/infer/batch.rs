@@ -39,27 +39,33 @@ pub struct UncertaintyOutputs {
     pub max_std: Option<f64>,
 }
 
+/// Checks `--max-std` and that `predictor` can give a standard deviation when it or the standard
+/// deviation itself (`std`) is asked for.
+fn check_uncertainty(std: bool, max_std: Option<f64>, predictor: &Predictor) -> Result<()> {
+    if let Some(m) = max_std
+        && !(m.is_finite() && m > 0.0)
+    {
+        return Err(Error::Invalid(format!(
+            "--max-std {m}: must be a finite number of metres > 0"
+        )));
+    }
+    let has = matches!(predictor, Predictor::Network(c) if c.has_uncertainty());
+    if (std || max_std.is_some()) && !has {
+        return Err(Error::Invalid(format!(
+            "--uncertainty / --max-std: {} has no uncertainty head",
+            predictor.name()
+        )));
+    }
+    Ok(())
+}
+
 impl UncertaintyOutputs {
     /// Checks the threshold and that the model can give a standard deviation.
     ///
     /// # Errors
     /// A threshold that is not finite and > 0, or outputs asked of a model without uncertainty.
     pub fn check(&self, predictor: &Predictor) -> Result<()> {
-        if let Some(m) = self.max_std
-            && !(m.is_finite() && m > 0.0)
-        {
-            return Err(Error::Invalid(format!(
-                "--max-std {m}: must be a finite number of metres > 0"
-            )));
-        }
-        let has = matches!(predictor, Predictor::Network(c) if c.has_uncertainty());
-        if (self.std.is_some() || self.max_std.is_some()) && !has {
-            return Err(Error::Invalid(format!(
-                "--uncertainty / --max-std: {} has no uncertainty head",
-                predictor.name()
-            )));
-        }
-        Ok(())
+        check_uncertainty(self.std.is_some(), self.max_std, predictor)
     }
 
     /// The depth to write: thresholded under `--max-std`.
@@ -669,11 +675,7 @@ pub fn complete_many(
                 if loaded.is_none() {
                     let sparse = &input.frame.as_ref().expect("checked").1;
                     let mut l = source.load(device, precision, scale, Some(sparse))?;
-                    let asked = UncertaintyOutputs {
-                        std: write_std.then(|| out.to_path_buf()),
-                        max_std,
-                    };
-                    asked.check(&l.predictor())?;
+                    check_uncertainty(write_std, max_std, &l.predictor())?;
                     if let Loaded::Network(c) = &mut l {
                         // The uncertainty head runs only when its output is asked for.
                         c.set_std(write_std || max_std.is_some());

@@ -161,20 +161,14 @@ pub fn upsample_refine(
         between_rows(&b, lw, ay[y], &mut row_b);
         between_rows(num, cw, gy[y], &mut row_n);
         between_rows(den, cw, gy[y], &mut row_d);
-        let span = y * w..(y + 1) * w;
-        let (red, green, blue) = (
-            &image[span.clone()],
-            &image[plane + span.start..plane + span.end],
-            &image[2 * plane + span.start..2 * plane + span.end],
-        );
         for (x, d) in out_row.iter_mut().enumerate() {
-            let s = points[span.start + x];
+            let i = y * w + x;
+            let s = points[i];
             *d = if s.is_finite() && s > 0.0 {
                 s
             } else {
                 let (t, g) = (ax[x], gx[x]);
-                let l = red[x] * 0.299 + green[x] * 0.587 + blue[x] * 0.114;
-                let q = clamp(along(&row_a, t) * l + along(&row_b, t));
+                let q = clamp(along(&row_a, t) * luma(image, plane, i) + along(&row_b, t));
                 (q + along(&row_n, g) / (along(&row_d, g) + prior)).max(0.0)
             };
         }
@@ -254,7 +248,7 @@ mod tests {
             for (i, (g, w)) in got.data().iter().zip(want.data()).enumerate() {
                 assert!(g.is_finite() && *g >= 0.0, "pixel {i}: {g}");
                 worst = worst.max((g - w).abs());
-                changed += usize::from((g - truth_at(&frame.depth, i)).abs() > 1e-3);
+                changed += usize::from((g - frame.depth.data()[i]).abs() > 1e-3);
             }
             assert!(
                 worst < 1e-4,
@@ -270,10 +264,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    fn truth_at(depth: &DepthMap, i: usize) -> f32 {
-        depth.data()[i]
     }
 
     #[test]
