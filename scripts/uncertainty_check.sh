@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The uncertainty check of a calibrated model: held-out synthetic frames (seed 31, the sizes of
 # scripts/synthetic_sizes.sh) and the real dev frames of its kind, at the planar LIDAR and at 200
-# uniform points. Prints a markdown table against the issue's targets (interval coverage, AUSE
+# and 500 uniform points. Prints a markdown table against the targets (interval coverage, AUSE
 # against the distance heuristic's, the pixels kept under the model's max_std and their RMSE
 # against the full map's) and writes OUT/uncertainty_check.json.
 #
@@ -35,11 +35,11 @@ for size in $sizes; do
   data=out/synthetic_sizes/$kind/data_$size
   [ -f "$data/manifest.json" ] || "$bin" synth --kind "$kind" --count "$frames" --seed 31 \
     --size "$size" --val-fraction 1 --out "$data" >/dev/null 2>&1
-  "$bin" eval --checkpoint "$model" --data "$data" --sparsifier dataset,uniform:200 \
+  "$bin" eval --checkpoint "$model" --data "$data" --sparsifier dataset,uniform:200,uniform:500 \
     --out "$out/synthetic_$size" >/dev/null
   sets="$sets synthetic_$size"
 done
-"$bin" eval --checkpoint "$model" --data "$real/$realkind" --sparsifier dataset,uniform:200 \
+"$bin" eval --checkpoint "$model" --data "$real/$realkind" --sparsifier dataset,uniform:200,uniform:500 \
   --out "$out/real_$realkind" >/dev/null
 sets="$sets real_$realkind"
 python3 - "$out" "$model" $sets <<'EOF'
@@ -50,7 +50,7 @@ print(f"| `{model}` | input | cov90 | cov95 | AUSE (network / heuristic) | NLL (
 print("|---|---|---|---|---|---|---|---|")
 for s in sets:
     sweep = json.load(open(f"{out}/{s}/metrics.json"))["sweep"]
-    for i, name in enumerate(["planar line", "uniform:200"]):
+    for i, name in enumerate(["planar line", "uniform:200", "uniform:500"]):
         e = sweep[i]
         u, h = e["uncertainty"], e["uncertainty_heuristic"]
         kept_ratio = (u["kept_rmse"] or float("nan")) / e["rmse"]

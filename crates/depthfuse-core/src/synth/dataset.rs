@@ -15,6 +15,7 @@
 //! decodes them again, at a quality drawn per frame. The scene generator's realism rules are
 //! untouched.
 
+use super::holes::{HoleModel, cut_holes};
 use super::textures::TextureMode;
 use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
@@ -36,6 +37,8 @@ const VAL_STREAM: u64 = 0x5641_4c5f_5354_524d;
 const RANDOMIZE_STREAM: u64 = 0x4452_5f43_414d_4552;
 /// The stream of the JPEG draws: its own, so `jpeg=0` leaves every other draw as it was.
 const JPEG_STREAM: u64 = 0x4a50_4547_5f51_5541;
+/// The stream of the ground-truth holes (`holes=P`): its own, as the JPEG draws'.
+const HOLES_STREAM: u64 = 0x484f_4c45_535f_4b4e;
 /// JPEG quality drawn uniformly in this range (the `image` crate's libjpeg-style scale):
 /// webcams' MJPEG and ROS image_transport (default 80) sit inside it.
 pub const JPEG_QUALITY: (u8, u8) = (40, 95);
@@ -63,6 +66,9 @@ pub struct SynthSpec {
     pub jpeg: f64,
     /// The surfaces' textures (`textures=procedural|photo|mixed`; default procedural).
     pub textures: TextureMode,
+    /// Share of the frames whose ground truth has a structured-light camera's holes (`holes=P`,
+    /// 0 to 1, rooms only; default 0; [`super::holes`]).
+    pub holes: f64,
 }
 
 impl SynthSpec {
@@ -72,8 +78,9 @@ impl SynthSpec {
     }
 
     /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE]` and, for
-    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH]` (the camera's height in metres and pitch
-    /// in degrees down, [`CameraRange`]). The size defaults to the kind's training size (indoor
+    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,holes=P]` (the camera's height in metres
+    /// and pitch in degrees down, [`CameraRange`]; the share of frames with sensor holes in the
+    /// ground truth). The size defaults to the kind's training size (indoor
     /// 96x128, outdoor 80x256).
     ///
     /// # Errors
@@ -97,6 +104,7 @@ impl SynthSpec {
             camera: CameraRange::INDOOR,
             jpeg: 0.0,
             textures: TextureMode::Procedural,
+            holes: 0.0,
         };
         for part in parts {
             let (key, value) = part
@@ -144,6 +152,12 @@ impl SynthSpec {
                         _ => return Err(Error::spec(spec, "jpeg", "expected a share in 0..=1")),
                     }
                 }
+                "holes" => {
+                    s.holes = match value.parse::<f64>() {
+                        Ok(p) if (0.0..=1.0).contains(&p) => p,
+                        _ => return Err(Error::spec(spec, "holes", "expected a share in 0..=1")),
+                    }
+                }
                 "textures" => {
                     s.textures = TextureMode::parse(value)
                         .map_err(|e| Error::spec(spec, "textures", e.to_string()))?
@@ -154,7 +168,7 @@ impl SynthSpec {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, height, pitch)",
+                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, height, pitch, holes)",
                     ));
                 }
             }
@@ -162,6 +176,13 @@ impl SynthSpec {
         s.camera
             .validate_for(kind)
             .map_err(|e| Error::spec(spec, "camera", e.to_string()))?;
+        if s.holes > 0.0 && kind != SceneKind::Indoor {
+            return Err(Error::spec(
+                spec,
+                "holes",
+                "rooms only (the holes of a structured-light camera; streets' ground truth is a LIDAR's)",
+            ));
+        }
         Ok(s)
     }
 }
@@ -220,6 +241,14 @@ impl SynthDataset {
             }
         }
         let mut sample = try_render(&cfg, n)?;
+        if self.spec.holes > 0.0 {
+            // On the rendered colours, before the camera's exposure: what the infrared sees.
+            let mut rng = Rng::fork(self.base.seed ^ HOLES_STREAM, n as u64);
+            if rng.uniform() < self.spec.holes {
+                let model = HoleModel::draw(&mut rng);
+                cut_holes(&mut sample.depth, &sample.rgb, sample.intrinsics.fx, &model);
+            }
+        }
         if self.spec.randomize {
             randomize_image(&mut sample.rgb, &mut rng);
         }
@@ -277,7 +306,15 @@ impl Dataset for SynthDataset {
             s.width,
             s.seed,
             u8::from(s.randomize)
-        ) + &if s.jpeg > 0.0 {
+        ) + &if s.textures.is_procedural() {
+            String::new()
+        } else {
+            format!(", textures {}", s.textures.name())
+        } + &if s.holes > 0.0 {
+            format!(", holes {}", s.holes)
+        } else {
+            String::new()
+        } + &if s.jpeg > 0.0 {
             format!(", jpeg {}", s.jpeg)
         } else {
             String::new()
@@ -430,6 +467,8 @@ mod tests {
             ("synth:indoor,jpeg=1.5", "jpeg"),
             ("synth:indoor,jpeg=-0.1", "jpeg"),
             ("synth:indoor,jpeg=often", "jpeg"),
+            ("synth:indoor,holes=1.5", "holes"),
+            ("synth:outdoor,holes=0.5", "holes"),
         ] {
             let e = SynthSpec::parse(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");
@@ -513,6 +552,44 @@ mod tests {
             compressed += 1;
         }
         assert!((6..=18).contains(&compressed), "{compressed} of 24");
+    }
+
+    #[test]
+    fn holes_cut_only_the_ground_truth_of_about_that_share_of_frames() {
+        let plain = SynthDataset::open("synth:indoor,size=48x64,seed=4", Split::Train).unwrap();
+        let all =
+            SynthDataset::open("synth:indoor,size=48x64,seed=4,holes=1", Split::Train).unwrap();
+        let half =
+            SynthDataset::open("synth:indoor,size=48x64,seed=4,holes=0.5", Split::Train).unwrap();
+        assert!(all.describe().contains("holes 1"), "{}", all.describe());
+        let mut cut = 0;
+        for n in 0..24 {
+            let (p, a, h) = (
+                plain.frame(n).unwrap(),
+                all.frame(n).unwrap(),
+                half.frame(n).unwrap(),
+            );
+            // The image and the LIDAR stay as they were; the holes only remove depth.
+            assert_eq!((&a.rgb, &a.sparse), (&p.rgb, &p.sparse));
+            for (&with, &without) in a.depth.data().iter().zip(p.depth.data()) {
+                assert!(
+                    with == without || with == 0.0,
+                    "frame {n}: {with} vs {without}"
+                );
+            }
+            // Every frame of a room has edges, so some depth goes; most stays.
+            let (before, after) = (p.depth.count_valid(), a.depth.count_valid());
+            assert!(
+                after < before && after > before / 2,
+                "frame {n}: {after} of {before}"
+            );
+            if h.depth == p.depth {
+                continue;
+            }
+            assert_eq!(h.depth, a.depth, "frame {n}");
+            cut += 1;
+        }
+        assert!((6..=18).contains(&cut), "{cut} of 24");
     }
 
     #[test]

@@ -10,11 +10,13 @@
 //! One file per subject: what to generate (`config`), the camera search and the rendering of
 //! frames and data sets (`render`), the rooms and streets (`generate`), the ray caster
 //! ([`scene`]), endless training data ([`dataset`]), the statistics of rendered sets
-//! ([`stats`]) and the bank of photographs surfaces can wear ([`textures`]).
+//! ([`stats`]), the bank of photographs surfaces can wear ([`textures`]) and a depth
+//! camera's holes in the ground truth ([`holes`]).
 
 mod config;
 pub mod dataset;
 mod generate;
+pub mod holes;
 mod render;
 pub mod scene;
 pub mod stats;
