@@ -6,6 +6,7 @@ use depthfuse::error::Result;
 use depthfuse::ui::progress_bar;
 use depthfuse_core::DepthMap;
 use depthfuse_core::Size;
+use depthfuse_core::synth::Lighting;
 use depthfuse_core::synth::textures::TextureMode;
 use depthfuse_core::synth::{SceneKind, SynthConfig, parse_range};
 use depthfuse_core::viz::{Colormap, Tile, depth_range, overlay_points, write_panel};
@@ -45,6 +46,9 @@ pub struct SynthArgs {
     /// setup` installs) or mixed.
     #[arg(long, default_value = "procedural", value_parser = |v: &str| TextureMode::parse(v))]
     textures: TextureMode,
+    /// Rooms: preset (one white lamp) or varied (tinted lamps, 1-3 of them, a wider ambient range).
+    #[arg(long, default_value = "preset", value_parser = |v: &str| Lighting::parse(v))]
+    lighting: Lighting,
     /// Also write a picture of a few frames (rgb | depth | LIDAR points) to this PNG.
     #[arg(long)]
     preview: Option<PathBuf>,
@@ -80,6 +84,7 @@ impl SynthArgs {
             height: h,
             val_fraction: self.val_fraction,
             textures: self.textures,
+            lighting: self.lighting,
             ..SynthConfig::new(self.kind, 0, 0, self.seed)
         };
         if let Some(spec) = &self.lidar {

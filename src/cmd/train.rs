@@ -17,7 +17,7 @@ pub struct TrainArgs {
     /// Dataset: DIR (format detected), DIR:nyu|kitti|folder, or frames rendered on the fly,
     /// fresh every epoch: synth:indoor|outdoor[,size=HxW,seed=S,frames=N,val=N,randomize=0|1,
     /// jpeg=P,textures=procedural|photo|mixed] (rooms also height=LOW..HIGH,pitch=LOW..HIGH,
-    /// holes=P).
+    /// lighting=preset|varied,holes=P).
     #[arg(long)]
     data: String,
     /// Network variant [default: the config's, else inductive].

@@ -115,6 +115,51 @@ pub struct SynthConfig {
     /// ([`TextureMode`]). Geometry, light and cameras are the same in every mode.
     #[serde(default, skip_serializing_if = "TextureMode::is_procedural")]
     pub textures: TextureMode,
+    /// The rooms' light: one white lamp (the preset) or tinted lamps, 1-3 of them, and a wider
+    /// ambient range ([`Lighting::Varied`]). Geometry and cameras are the same either way.
+    #[serde(default, skip_serializing_if = "Lighting::is_preset")]
+    pub lighting: Lighting,
+}
+
+/// How a room is lit (`lighting=preset|varied`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Lighting {
+    /// One white lamp under the ceiling, ambient 0.25-0.4.
+    #[default]
+    Preset,
+    /// The preset lamp in a colour between warm (2,700 K-like) and cool daylight, 0-2 more
+    /// tinted lamps under the ceiling of the main room, ambient 0.1-0.45.
+    Varied,
+}
+
+impl Lighting {
+    /// The spec name (`lighting=...`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Lighting::Preset => "preset",
+            Lighting::Varied => "varied",
+        }
+    }
+
+    /// Parses a spec name.
+    ///
+    /// # Errors
+    /// Another name.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "preset" => Ok(Lighting::Preset),
+            "varied" => Ok(Lighting::Varied),
+            _ => Err(Error::Invalid(format!(
+                "lighting `{s}`: expected preset or varied"
+            ))),
+        }
+    }
+
+    /// True for the preset (configs leave it out).
+    pub fn is_preset(&self) -> bool {
+        *self == Lighting::Preset
+    }
 }
 
 fn unit_focal_scale() -> f32 {
@@ -213,6 +258,7 @@ impl SynthConfig {
             focal_scale: 1.0,
             camera: CameraRange::INDOOR,
             textures: TextureMode::Procedural,
+            lighting: Lighting::Preset,
         }
     }
 
@@ -243,6 +289,11 @@ impl SynthConfig {
         self.camera.validate_for(self.kind)?;
         if !self.textures.is_procedural() {
             super::textures::bank()?;
+        }
+        if !self.lighting.is_preset() && self.kind != SceneKind::Indoor {
+            return Err(Error::Invalid(
+                "lighting=varied applies to indoor scenes only (streets are lit by the sun)".into(),
+            ));
         }
         self.lidar.validate()
     }

@@ -21,7 +21,7 @@ use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
 use crate::image::{Rgb, Sample, Size};
 use crate::rng::Rng;
-use crate::synth::{CameraRange, SceneKind, SynthConfig, parse_range, try_render};
+use crate::synth::{CameraRange, Lighting, SceneKind, SynthConfig, parse_range, try_render};
 
 /// The spec prefix of synthetic datasets.
 pub const PREFIX: &str = "synth:";
@@ -66,6 +66,8 @@ pub struct SynthSpec {
     pub jpeg: f64,
     /// The surfaces' textures (`textures=procedural|photo|mixed`; default procedural).
     pub textures: TextureMode,
+    /// The rooms' light (`lighting=preset|varied`; default preset; [`Lighting`]).
+    pub lighting: Lighting,
     /// Share of the frames whose ground truth has a structured-light camera's holes (`holes=P`,
     /// 0 to 1, rooms only; default 0; [`super::holes`]).
     pub holes: f64,
@@ -78,9 +80,9 @@ impl SynthSpec {
     }
 
     /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE]` and, for
-    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,holes=P]` (the camera's height in metres
-    /// and pitch in degrees down, [`CameraRange`]; the share of frames with sensor holes in the
-    /// ground truth). The size defaults to the kind's training size (indoor
+    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,lighting=MODE][,holes=P]` (the camera's
+    /// height in metres and pitch in degrees down, [`CameraRange`]; [`Lighting`]; the share of
+    /// frames with sensor holes in the ground truth). The size defaults to the kind's training size (indoor
     /// 96x128, outdoor 80x256).
     ///
     /// # Errors
@@ -104,6 +106,7 @@ impl SynthSpec {
             camera: CameraRange::INDOOR,
             jpeg: 0.0,
             textures: TextureMode::Procedural,
+            lighting: Lighting::Preset,
             holes: 0.0,
         };
         for part in parts {
@@ -152,6 +155,10 @@ impl SynthSpec {
                         _ => return Err(Error::spec(spec, "jpeg", "expected a share in 0..=1")),
                     }
                 }
+                "lighting" => {
+                    s.lighting = Lighting::parse(value)
+                        .map_err(|e| Error::spec(spec, "lighting", e.to_string()))?
+                }
                 "holes" => {
                     s.holes = match value.parse::<f64>() {
                         Ok(p) if (0.0..=1.0).contains(&p) => p,
@@ -168,7 +175,7 @@ impl SynthSpec {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, height, pitch, holes)",
+                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, height, pitch, lighting, holes)",
                     ));
                 }
             }
@@ -176,6 +183,13 @@ impl SynthSpec {
         s.camera
             .validate_for(kind)
             .map_err(|e| Error::spec(spec, "camera", e.to_string()))?;
+        if !s.lighting.is_preset() && kind != SceneKind::Indoor {
+            return Err(Error::spec(
+                spec,
+                "lighting",
+                "rooms only (streets are lit by the sun)",
+            ));
+        }
         if s.holes > 0.0 && kind != SceneKind::Indoor {
             return Err(Error::spec(
                 spec,
@@ -219,6 +233,7 @@ impl SynthDataset {
         base.val_fraction = 0.0;
         base.camera = spec.camera;
         base.textures = spec.textures;
+        base.lighting = spec.lighting;
         base.validate()?;
         Ok(SynthDataset { spec, split, base })
     }
@@ -310,6 +325,10 @@ impl Dataset for SynthDataset {
             String::new()
         } else {
             format!(", textures {}", s.textures.name())
+        } + &if s.lighting.is_preset() {
+            String::new()
+        } else {
+            format!(", lighting {}", s.lighting.name())
         } + &if s.holes > 0.0 {
             format!(", holes {}", s.holes)
         } else {
@@ -469,6 +488,8 @@ mod tests {
             ("synth:indoor,jpeg=often", "jpeg"),
             ("synth:indoor,holes=1.5", "holes"),
             ("synth:outdoor,holes=0.5", "holes"),
+            ("synth:indoor,lighting=dim", "lighting"),
+            ("synth:outdoor,lighting=varied", "lighting"),
         ] {
             let e = SynthSpec::parse(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");

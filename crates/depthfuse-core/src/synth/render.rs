@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::generate;
 use super::textures;
-use super::{Camera, FRAMES_PER_SCENE, Frame, Scene, SceneKind, SynthConfig, View};
+use super::{Camera, FRAMES_PER_SCENE, Frame, Lighting, Scene, SceneKind, SynthConfig, View};
 use crate::data::Split;
 use crate::data::folder::{FolderWriter, Manifest};
 use crate::error::{Error, Result};
@@ -40,6 +40,10 @@ impl SynthConfig {
             let mut tex_rng = Rng::fork(self.seed ^ TEXTURE_STREAM, scene_no);
             textures::retexture(&mut scene, self.textures, bank, &mut tex_rng);
         }
+        if let (Lighting::Varied, Layout::Indoor(room)) = (self.lighting, &layout) {
+            let mut light_rng = Rng::fork(self.seed ^ LIGHTING_STREAM, scene_no);
+            generate::vary_lighting(&mut scene, room, &mut light_rng);
+        }
         (scene, layout)
     }
 
@@ -58,6 +62,8 @@ impl SynthConfig {
 
 /// Salt of the texture stream's seed (a stream apart from the scene's, see `scene`).
 const TEXTURE_STREAM: u64 = 0x7e87_0e5a_11ce_d00d;
+/// Salt of the lighting stream's seed (`lighting=varied`), apart as the textures'.
+const LIGHTING_STREAM: u64 = 0x11a7_5eed_0f1a_3b5d;
 
 /// The scene-level facts the camera search draws poses from.
 pub(super) enum Layout {

@@ -569,3 +569,82 @@ fn photo_textures_change_the_image_not_the_depth() {
     assert_eq!(spec.textures, super::textures::TextureMode::Mixed);
     assert!(dataset::SynthSpec::parse("synth:indoor,textures=flickr").is_err());
 }
+
+#[test]
+fn a_tinted_lamp_tints_the_image_and_leaves_the_depth() {
+    // A grey floor and a wall 4 m ahead, lit by a lamp above: with white light every pixel is
+    // grey (R = B); a warm lamp (R 1, B 0.6) makes the lit surfaces redder, by at most 1 / 0.6
+    // (the white ambient term dilutes it); a cool second lamp pulls it back towards blue.
+    let view = View {
+        camera: Camera::level([0.0, 1.2, 0.0], 0.0, 0.0),
+        intrinsics: Intrinsics {
+            fx: 40.0,
+            fy: 40.0,
+            cx: 19.5,
+            cy: 14.5,
+        },
+        width: 40,
+        height: 30,
+    };
+    let lamp = |x: f32| Light::Point {
+        position: [x, 2.5, 2.0],
+        intensity: 1.2,
+    };
+    let mut scene = Scene::new(lamp(0.0), 0.3);
+    let grey = Material::solid([0.5; 3]);
+    for (normal, offset) in [([0.0, 1.0, 0.0], 0.0), ([0.0, 0.0, -1.0], -4.0)] {
+        scene
+            .add(&[(Shape::Plane { normal, offset }, grey)])
+            .unwrap();
+    }
+    let red_over_blue = |scene: &Scene| {
+        let f = scene.render(&view, None, false, &mut Rng::new(0)).unwrap();
+        let sum = |c: usize| -> f32 {
+            (0..30)
+                .flat_map(|y| (0..40).map(move |x| (x, y)))
+                .map(|(x, y)| f.rgb.get(c, x, y))
+                .sum()
+        };
+        (sum(0) / sum(2), f.depth)
+    };
+    let (white, depth) = red_over_blue(&scene);
+    assert!((white - 1.0).abs() < 1e-5, "{white}");
+    scene.light_colour = generate::lamp_colour(0.0);
+    assert_eq!(scene.light_colour, [1.0, 0.8, 0.6]);
+    let (warm, warm_depth) = red_over_blue(&scene);
+    assert_eq!(warm_depth, depth);
+    assert!(warm > 1.15 && warm < 1.0 / 0.6, "{warm}");
+    scene.lamps.push((lamp(1.0), generate::lamp_colour(1.0)));
+    let (mixed, _) = red_over_blue(&scene);
+    assert!(mixed > 1.0 && mixed < warm, "{mixed} vs {warm}");
+    assert_eq!(generate::lamp_colour(0.5), [1.0; 3]);
+}
+
+#[test]
+fn varied_lighting_changes_the_image_not_the_depth_and_is_for_rooms() {
+    let preset = small(SceneKind::Indoor);
+    let varied = SynthConfig {
+        lighting: Lighting::Varied,
+        ..preset.clone()
+    };
+    varied.validate().unwrap();
+    for i in 0..3 {
+        let (a, b) = (render(&preset, i), render(&varied, i));
+        assert_eq!(a.depth, b.depth, "frame {i}: the geometry is the same");
+        assert_eq!(a.sparse, b.sparse, "frame {i}: so is the LIDAR");
+        assert_ne!(a.rgb, b.rgb, "frame {i}");
+    }
+    let streets = SynthConfig {
+        lighting: Lighting::Varied,
+        ..small(SceneKind::Outdoor)
+    };
+    assert!(
+        streets
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("indoor")
+    );
+    let spec = dataset::SynthSpec::parse("synth:indoor,lighting=varied").unwrap();
+    assert_eq!(spec.lighting, Lighting::Varied);
+}

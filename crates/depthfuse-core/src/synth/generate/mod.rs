@@ -11,7 +11,9 @@ mod materials;
 mod rooms;
 mod streets;
 
-pub(super) use rooms::{Indoor, indoor, indoor_camera};
+#[cfg(test)]
+pub(super) use rooms::lamp_colour;
+pub(super) use rooms::{Indoor, indoor, indoor_camera, vary_lighting};
 pub(super) use streets::{Street, outdoor, outdoor_camera};
 
 use super::scene::{Material, Shape};

@@ -68,6 +68,40 @@ pub(in crate::synth) struct Indoor {
     pub targets: Vec<[f32; 3]>,
 }
 
+/// The colour of a lamp: `t` in [0, 1] runs from warm incandescent (t = 0) through white
+/// (0.5) to cool daylight (1); the brightest channel is 1.
+pub(in crate::synth) fn lamp_colour(t: f32) -> [f32; 3] {
+    const WARM: [f32; 3] = [1.0, 0.8, 0.6];
+    const COOL: [f32; 3] = [0.85, 0.93, 1.0];
+    let (from, to, u) = if t < 0.5 {
+        (WARM, [1.0; 3], 2.0 * t)
+    } else {
+        ([1.0; 3], COOL, 2.0 * t - 1.0)
+    };
+    std::array::from_fn(|c| from[c] + (to[c] - from[c]) * u)
+}
+
+/// `lighting=varied`: the room's lamp gets a colour, 0-2 more lamps hang under the ceiling of
+/// the main room (each its own colour and intensity 0.4-1.2), and the ambient term is redrawn
+/// in 0.1-0.45 (the preset's is 0.25-0.4). The geometry is untouched.
+pub(in crate::synth) fn vary_lighting(scene: &mut Scene, room: &Indoor, rng: &mut Rng) {
+    scene.light_colour = lamp_colour(rng.uniform() as f32);
+    let main = room.rooms[0];
+    for _ in 0..rng.below(3) {
+        let position = [
+            main.x0 + r(rng, 0.15, 0.85) * (main.x1 - main.x0),
+            room.height - 0.25,
+            main.z0 + r(rng, 0.15, 0.85) * (main.z1 - main.z0),
+        ];
+        let lamp = Light::Point {
+            position,
+            intensity: r(rng, 0.4, 1.2),
+        };
+        scene.lamps.push((lamp, lamp_colour(rng.uniform() as f32)));
+    }
+    scene.ambient = r(rng, 0.1, 0.45);
+}
+
 /// An indoor scene: a main room 3-7.5 m on a side, 2.4-3.1 m high, shaped as a box, an L (a
 /// solid corner), with an alcove, or with an open door into a second room; 5-24 pieces of
 /// furniture and clutter of real proportions, against the walls or free; a lamp under the ceiling.

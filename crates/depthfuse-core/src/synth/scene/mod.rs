@@ -61,6 +61,10 @@ pub struct Scene {
     materials: Vec<Material>,
     /// The light.
     pub light: Light,
+    /// The colour of `light` (white unless `lighting=varied` draws a tint).
+    pub light_colour: [f32; 3],
+    /// More point lights beside `light`, each with its colour (none unless `lighting=varied`).
+    pub lamps: Vec<(Light, [f32; 3])>,
     /// Ambient fraction of the light, in [0, 1].
     pub ambient: f32,
     /// Sky colour at the horizon and at the zenith, for rays that hit nothing (depth invalid).
@@ -77,6 +81,8 @@ impl Scene {
             objects: Vec::new(),
             materials: Vec::new(),
             light,
+            light_colour: [1.0; 3],
+            lamps: Vec::new(),
             ambient,
             sky: [[0.75, 0.82, 0.9], [0.35, 0.5, 0.8]],
             depth_range: (0.01, 1000.0),

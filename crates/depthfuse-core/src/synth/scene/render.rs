@@ -122,38 +122,51 @@ impl Scene {
             n = mul(n, -1.0);
         }
         let albedo = self.materials[prim.material as usize].albedo(s, t);
-        let (l, dist, intensity) = match self.light {
-            Light::Point {
-                position,
-                intensity,
-            } => {
-                let v = sub(position, p);
-                let dist = dot(v, v).sqrt();
-                (
-                    mul(v, 1.0 / dist.max(1e-6)),
-                    dist,
-                    intensity / (1.0 + (dist / 3.0).powi(2)),
-                )
+        // Start shadow rays a little off the surface so they do not hit their own surface.
+        let origin = add(p, mul(n, 1e-3));
+        let mut light = [self.ambient; 3];
+        for (source, colour) in
+            std::iter::once((self.light, self.light_colour)).chain(self.lamps.iter().copied())
+        {
+            let (l, dist, intensity) = match source {
+                Light::Point {
+                    position,
+                    intensity,
+                } => {
+                    let v = sub(position, p);
+                    let dist = dot(v, v).sqrt();
+                    (
+                        mul(v, 1.0 / dist.max(1e-6)),
+                        dist,
+                        intensity / (1.0 + (dist / 3.0).powi(2)),
+                    )
+                }
+                Light::Sun {
+                    direction,
+                    intensity,
+                } => (normalize(direction), 1e4, intensity),
+            };
+            let lambert = dot(n, l);
+            if lambert <= 0.0 {
+                continue;
             }
-            Light::Sun {
-                direction,
-                intensity,
-            } => (normalize(direction), 1e4, intensity),
-        };
-        let lambert = dot(n, l);
-        let mut light = self.ambient;
-        if lambert > 0.0 {
-            // Start the shadow ray a little off the surface so it does not hit its own surface.
-            let origin = add(p, mul(n, 1e-3));
-            let lit = match self.light {
+            let lit = match source {
+                // The shadow grid is the scene's sun's (lamps are point lights).
                 Light::Sun { .. } => !shadows.occluded(self, origin, l),
                 Light::Point { .. } => !self.occluded(origin, l, dist),
             };
             if lit {
-                light += (1.0 - self.ambient) * lambert * intensity;
+                let direct = (1.0 - self.ambient) * lambert * intensity;
+                for (c, v) in light.iter_mut().enumerate() {
+                    *v += direct * colour[c];
+                }
             }
         }
-        mul(albedo, light)
+        [
+            albedo[0] * light[0],
+            albedo[1] * light[1],
+            albedo[2] * light[2],
+        ]
     }
 
     fn sky_colour(&self, d: V3) -> V3 {
