@@ -147,7 +147,7 @@ impl Scene {
                 } => (normalize(direction), 1e4, intensity),
             };
             let lambert = dot(n, l);
-            if lambert <= 0.0 {
+            if !(lambert > 0.0) {
                 continue;
             }
             let lit = match source {
