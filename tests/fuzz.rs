@@ -242,6 +242,11 @@ fn checkpoints_with_nan_weights_or_mismatched_state_are_refused() {
             "NaN",
             Box::new(|t: &Tensor| t.fill(f64::NAN)) as Box<dyn Fn(&Tensor) -> Tensor>,
         ),
+        // fp16, as shipped models hold their weights.
+        (
+            "NaN",
+            Box::new(|t: &Tensor| t.to_kind(Kind::Half).fill(f64::INFINITY)),
+        ),
         ("Int", Box::new(|t: &Tensor| t.to_kind(Kind::Int))),
         ("shape", Box::new(|t: &Tensor| t.flatten(0, -1))),
     ] {

@@ -10,7 +10,7 @@ use crate::precision::Precision;
 use depthfuse_core::image::write_atomic;
 use depthfuse_core::uncertainty::Calibration;
 use std::path::{Path, PathBuf};
-use tch::{Device, Tensor, nn};
+use tch::{Device, Kind, Tensor, nn};
 
 /// Weights file inside a checkpoint folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
@@ -116,7 +116,8 @@ impl Network {
     /// folded into the convolutions ([`DepthModel::fold_batch_norm`]).
     pub fn load(dir: &Path, device: Device) -> Result<Self> {
         let config = Self::read_config(dir)?;
-        let mut c = Network::new(&config, device)?;
+        // Every variable is overwritten below: no random draws.
+        let mut c = super::layers::for_weights(|| Network::new(&config, device))?;
         let weights = dir.join(WEIGHTS_FILE);
         if !weights.exists() {
             return Err(Error::Model(format!(
@@ -161,13 +162,14 @@ impl Network {
             if !t.is_floating_point() {
                 return Err(bad(format!("`{name}` holds {:?}, not floats", t.kind())));
             }
-            if !bool::try_from(t.isfinite().all()).unwrap_or(false) {
+            if !all_finite(t) {
                 return Err(bad(format!("`{name}` holds NaN or infinite values")));
             }
         }
         tch::no_grad(|| {
             for (name, dst) in &vars {
-                dst.shallow_clone().copy_(&src[name].to_kind(dst.kind()));
+                // copy_ converts the kind (fp16 -> fp32) as it copies.
+                dst.shallow_clone().copy_(&src[name]);
             }
         });
         Ok(())
@@ -200,10 +202,7 @@ impl Network {
         let mut skipped = Vec::new();
         for (name, t) in src.iter().filter(|(n, _)| wanted(n)) {
             match vars.get(name) {
-                Some(_)
-                    if !t.is_floating_point()
-                        || !bool::try_from(t.isfinite().all()).unwrap_or(false) =>
-                {
+                Some(_) if !t.is_floating_point() || !all_finite(t) => {
                     skipped.push(format!("`{name}`: not finite floats in the file"))
                 }
                 Some(dst) if dst.size() == t.size() => fits.push((dst.shallow_clone(), t)),
@@ -263,6 +262,17 @@ pub struct PartsLoaded {
 }
 
 /// `: a; b; ...` for an error message, at most 12 items then a count.
+/// True when every value of the float tensor `t` is finite. Half and bf16 are widened to fp32
+/// first: libtorch's comparisons on them are not vectorised and were a twentieth of a one-frame
+/// `complete`'s start.
+fn all_finite(t: &Tensor) -> bool {
+    let wide = match t.kind() {
+        Kind::Half | Kind::BFloat16 => t.to_kind(Kind::Float),
+        _ => t.shallow_clone(),
+    };
+    bool::try_from(wide.isfinite().all()).unwrap_or(false)
+}
+
 fn list_mismatches(items: &[String]) -> String {
     const SHOWN: usize = 12;
     if items.is_empty() {

@@ -9,7 +9,7 @@
 //! ResNet's ([`EncoderFeatures`]); with `classifier` it also builds the ImageNet head, which the
 //! port's test compares with the reference implementation.
 
-use super::layers::{add_macs, channels_last};
+use super::layers::{self, add_macs, channels_last};
 use super::resnet::EncoderFeatures;
 use tch::nn::{self, Init, Module, ModuleT};
 use tch::{Kind, Tensor};
@@ -78,7 +78,7 @@ impl SameConvBn {
             fan: nn::init::FanInOut::FanOut,
             non_linearity: nn::init::NonLinearity::ReLU,
         };
-        let weight = conv.var("weight", &[c_out, c_in / groups, k, k], init);
+        let weight = conv.var("weight", &[c_out, c_in / groups, k, k], layers::init(init));
         let cfg = nn::BatchNormConfig {
             eps: BN_EPS,
             ws_init: Init::Const(1.0),

@@ -20,6 +20,34 @@ pub fn count_macs<T>(f: impl FnOnce() -> T) -> (T, u64) {
     (out, macs)
 }
 
+thread_local! {
+    /// Set while a network is built only to receive a checkpoint's weights ([`for_weights`]).
+    static WEIGHTS_FOLLOW: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Builds a network with `build` whose every variable a checkpoint will overwrite: its layers
+/// start at zero instead of drawing random weights ([`init`]), which cost a tenth of a one-frame
+/// `complete`'s start.
+pub fn for_weights<T>(build: impl FnOnce() -> T) -> T {
+    struct Reset(bool);
+    impl Drop for Reset {
+        fn drop(&mut self) {
+            WEIGHTS_FOLLOW.with(|f| f.set(self.0));
+        }
+    }
+    let _reset = Reset(WEIGHTS_FOLLOW.with(|f| f.replace(true)));
+    build()
+}
+
+/// `init`, or zeros inside [`for_weights`].
+pub fn init(init: Init) -> Init {
+    if WEIGHTS_FOLLOW.with(Cell::get) {
+        Init::Const(0.0)
+    } else {
+        init
+    }
+}
+
 pub(crate) fn add_macs(n: u64) {
     MACS.with(|m| {
         if let Some(v) = m.get() {
@@ -124,7 +152,7 @@ impl Conv {
             stride,
             padding: k / 2,
             bias,
-            ws_init,
+            ws_init: init(ws_init),
             ..Default::default()
         };
         Conv {
@@ -141,6 +169,7 @@ impl Conv {
         let cfg = nn::ConvConfig {
             padding: dilation * (k / 2),
             dilation,
+            ws_init: init(nn::init::DEFAULT_KAIMING_UNIFORM),
             ..Default::default()
         };
         Conv {

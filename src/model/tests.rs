@@ -1131,3 +1131,42 @@ fn a_calibration_needs_an_uncertainty_head() {
     cfg.calibration.as_mut().unwrap().max_std = -1.0;
     assert!(cfg.validate().unwrap_err().to_string().contains("max_std"));
 }
+
+#[test]
+fn a_network_built_for_weights_starts_at_zero_and_loads_as_one_built_at_random() {
+    use super::layers::for_weights;
+    let dir = tempfile::tempdir().unwrap();
+    for encoder in [Encoder::Resnet, Encoder::EfficientnetLite0] {
+        let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+        cfg.context.encoder = encoder;
+        tch::manual_seed(3);
+        let random = Network::new(&cfg, Device::Cpu).unwrap();
+        let zeros = for_weights(|| Network::new(&cfg, Device::Cpu)).unwrap();
+        // Inside, no weight is drawn: every variable is one constant (BatchNorm's scale and
+        // running variance start at 1 either way); outside, the next network draws again.
+        let drawn = |n: &Network| {
+            n.vs.variables()
+                .values()
+                .any(|t| t.numel() > 1 && t.max().double_value(&[]) != t.min().double_value(&[]))
+        };
+        assert!(drawn(&random) && !drawn(&zeros), "{encoder:?}");
+        assert!(drawn(&Network::new(&cfg, Device::Cpu).unwrap()));
+        // Loaded from a checkpoint, both hold the same weights and compute the same depth.
+        let ck = dir.path().join(format!("{encoder:?}"));
+        random.save(&ck).unwrap();
+        let loaded = Network::load(&ck, Device::Cpu).unwrap();
+        let (rgb, sparse) = inputs(1, 48, 64, 4);
+        let mut reference = Network::new(&cfg, Device::Cpu).unwrap();
+        reference
+            .load_weights(&ck.join("model.safetensors"))
+            .unwrap();
+        reference.model.fold_batch_norm();
+        let a = tch::no_grad(|| loaded.model.forward_t(&rgb, &sparse, false));
+        let b = tch::no_grad(|| reference.model.forward_t(&rgb, &sparse, false));
+        assert_eq!(
+            f64::try_from((a - b).abs().max()).unwrap(),
+            0.0,
+            "{encoder:?}"
+        );
+    }
+}
