@@ -261,10 +261,9 @@ pub struct PartsLoaded {
     pub skipped: Vec<String>,
 }
 
-/// `: a; b; ...` for an error message, at most 12 items then a count.
 /// True when every value of the float tensor `t` is finite. Half and bf16 are widened to fp32
-/// first: libtorch's comparisons on them are not vectorised and were a twentieth of a one-frame
-/// `complete`'s start.
+/// first: libtorch's comparisons on them are not vectorised (4% of a one-frame `complete`'s
+/// profile).
 fn all_finite(t: &Tensor) -> bool {
     let wide = match t.kind() {
         Kind::Half | Kind::BFloat16 => t.to_kind(Kind::Float),
@@ -273,6 +272,7 @@ fn all_finite(t: &Tensor) -> bool {
     bool::try_from(wide.isfinite().all()).unwrap_or(false)
 }
 
+/// `: a; b; ...` for an error message, at most 12 items then a count.
 fn list_mismatches(items: &[String]) -> String {
     const SHOWN: usize = 12;
     if items.is_empty() {

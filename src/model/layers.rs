@@ -26,8 +26,8 @@ thread_local! {
 }
 
 /// Builds a network with `build` whose every variable a checkpoint will overwrite: its layers
-/// start at zero instead of drawing random weights ([`init`]), which cost a tenth of a one-frame
-/// `complete`'s start.
+/// start at zero instead of drawing random weights ([`init`]; the draws were 7% of a one-frame
+/// `complete`'s profile).
 pub fn for_weights<T>(build: impl FnOnce() -> T) -> T {
     struct Reset(bool);
     impl Drop for Reset {
