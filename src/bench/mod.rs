@@ -172,7 +172,7 @@ fn forward_ms(
     label: &str,
 ) -> Result<f64> {
     // As eval and complete run a loaded checkpoint.
-    c.model.fold_batch_norm();
+    c.fold_for_inference();
     let rgb = Tensor::rand([1, 3, h, w], (Kind::Float, device));
     let sparse = Tensor::rand([1, 1, h, w], (Kind::Float, device)) * 5.0;
     let forward = || {
@@ -220,7 +220,7 @@ fn forward_row(
     let macs = c.model.forward_macs(h, w, device);
     let mut times = Vec::new();
     for &p in precisions {
-        c.precision = p;
+        c.set_precision(p);
         let label = format!("forward-{stem}-{h}x{w}-{p}");
         times.push(forward_ms(c, h, w, device, profile, &label)?);
     }
@@ -589,7 +589,7 @@ fn stage_table(
     // Per precision: each step's times over the calls.
     let mut columns_ms: Vec<Vec<Vec<f64>>> = Vec::new();
     for &p in precisions {
-        c.network_mut().precision = p;
+        c.network_mut().set_precision(p);
         let mut calls: Vec<Vec<(&'static str, Duration)>> = Vec::new();
         let result = (|| -> Result<()> {
             for call in 0..STAGE_REPS + 2 {

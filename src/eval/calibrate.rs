@@ -66,7 +66,7 @@ struct Samples {
 /// write.
 pub fn calibrate(job: &CalibrateJob) -> Result<(CalibrationSet, PathBuf)> {
     let dir = resolve_checkpoint(&job.model)?;
-    let mut network = Network::load(&dir, job.device)?.with_precision(job.precision);
+    let mut network = Network::load_at(&dir, job.device, job.precision)?;
     if !network.model.has_uncertainty() {
         return Err(Error::Invalid(format!(
             "{}: this model has no uncertainty head (train one with `train --stage uncertainty --init {}`)",

@@ -121,7 +121,7 @@ impl CompleterBuilder {
     /// naming the path.
     pub fn build(self) -> Result<Completer> {
         let dir = registry::resolve_checkpoint(&self.model)?;
-        let net = Network::load(&dir, self.device)?.with_precision(self.precision);
+        let net = Network::load_at(&dir, self.device, self.precision)?;
         Ok(Completer {
             net,
             scale: self.scale,
@@ -163,7 +163,7 @@ impl Completer {
 
     /// This completer at another precision.
     pub fn with_precision(mut self, precision: Precision) -> Self {
-        self.net.precision = precision;
+        self.net.set_precision(precision);
         self
     }
 
@@ -207,7 +207,7 @@ impl Completer {
 
     /// The arithmetic it runs in.
     pub fn precision(&self) -> Precision {
-        self.net.precision
+        self.net.precision()
     }
 
     /// The scale rule frames run under.

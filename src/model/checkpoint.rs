@@ -28,8 +28,10 @@ pub struct Network {
     /// The network.
     pub model: DepthModel,
     /// The arithmetic of [`Network::forward`] (not saved: a property of the run, not of the
-    /// weights). fp32 unless set.
-    pub precision: Precision,
+    /// weights). fp32 unless set ([`Network::set_precision`]).
+    precision: Precision,
+    /// The kind the BatchNorm-folded weights are stored in, once folded for inference.
+    folded: Option<Kind>,
 }
 
 impl Network {
@@ -42,13 +44,39 @@ impl Network {
             vs,
             model,
             precision: Precision::Fp32,
+            folded: None,
         })
     }
 
-    /// This network at `precision`.
+    /// This network at `precision` ([`Network::set_precision`]).
     pub fn with_precision(mut self, precision: Precision) -> Self {
-        self.precision = precision;
+        self.set_precision(precision);
         self
+    }
+
+    /// The arithmetic of [`Network::forward`].
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Sets the arithmetic of [`Network::forward`] (not saved: a property of the run, not of the
+    /// weights). A network folded for inference folds again,
+    /// its folded weights stored in that arithmetic.
+    pub fn set_precision(&mut self, precision: Precision) {
+        self.precision = precision;
+        if self.folded.is_some_and(|k| k != folded_kind(precision)) {
+            self.fold_for_inference();
+        }
+    }
+
+    /// Folds every BatchNorm into its convolution for eval-mode forwards
+    /// ([`DepthModel::fold_batch_norm`]), the folded weights in the network's precision: bf16
+    /// under bf16, as autocast would cast them at every call, else fp32. Fold again after the
+    /// weights change.
+    pub fn fold_for_inference(&mut self) {
+        let kind = folded_kind(self.precision);
+        super::layers::fold_as(kind, || self.model.fold_batch_norm());
+        self.folded = Some(kind);
     }
 
     /// The network's forward pass ([`DepthModel::forward_t`]) at [`Network::precision`]:
@@ -115,6 +143,14 @@ impl Network {
     /// Loads a checkpoint folder written by [`Network::save`], for inference: BatchNorm is
     /// folded into the convolutions ([`DepthModel::fold_batch_norm`]).
     pub fn load(dir: &Path, device: Device) -> Result<Self> {
+        Self::load_at(dir, device, Precision::Fp32)
+    }
+
+    /// As [`Network::load`], to run at `precision` (its folded weights stored in it).
+    ///
+    /// # Errors
+    /// As [`Network::load`].
+    pub fn load_at(dir: &Path, device: Device, precision: Precision) -> Result<Self> {
         let config = Self::read_config(dir)?;
         // Every variable is overwritten below: no random draws.
         let mut c = super::layers::for_weights(|| Network::new(&config, device))?;
@@ -127,7 +163,8 @@ impl Network {
         }
         c.load_weights(&weights)?;
         // A loaded checkpoint is for inference (training resumes through `load_weights`).
-        c.model.fold_batch_norm();
+        c.precision = precision;
+        c.fold_for_inference();
         Ok(c)
     }
 
@@ -139,40 +176,52 @@ impl Network {
     /// # Errors
     /// An unreadable file, or a variable that is missing, of another shape or kind, or not finite.
     pub fn load_weights(&mut self, path: &Path) -> Result<()> {
+        use safetensors::tensor::{Dtype, SafeTensors};
         let bad = |why: String| Error::Model(format!("{}: {why}", path.display()));
-        let src: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path)
-            .map_err(|e| bad(e.to_string()))?
-            .into_iter()
-            .collect();
+        // The file's bytes, one tensor at a time out of them: the whole file as tensors at once
+        // would double its size in memory while it loads.
+        let bytes = std::fs::read(path).map_err(|e| depthfuse_core::Error::io(path, e))?;
+        let file = SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
         let mut vars: Vec<(String, Tensor)> = self.vs.variables().into_iter().collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut views = Vec::with_capacity(vars.len());
         for (name, dst) in &vars {
-            let Some(t) = src.get(name) else {
+            let Ok(view) = file.tensor(name) else {
                 return Err(bad(format!(
                     "no variable `{name}` (a checkpoint of another network?)"
                 )));
             };
-            if t.size() != dst.size() {
+            let shape: Vec<i64> = view.shape().iter().map(|&d| d as i64).collect();
+            if shape != dst.size() {
                 return Err(bad(format!(
-                    "`{name}` has shape {:?}, the network {:?}",
-                    t.size(),
+                    "`{name}` has shape {shape:?}, the network {:?}",
                     dst.size()
                 )));
             }
-            if !t.is_floating_point() {
-                return Err(bad(format!("`{name}` holds {:?}, not floats", t.kind())));
-            }
-            if !all_finite(t) {
+            let finite = match view.dtype() {
+                Dtype::F16 => all_finite_bits::<2>(view.data(), 0x7c00),
+                Dtype::BF16 => all_finite_bits::<2>(view.data(), 0x7f80),
+                Dtype::F32 => all_finite_bits::<4>(view.data(), 0x7f80_0000),
+                Dtype::F64 => all_finite_bits::<8>(view.data(), 0x7ff0_0000_0000_0000),
+                other => {
+                    let kind =
+                        Kind::try_from(other).map_or(format!("{other:?}"), |k| format!("{k:?}"));
+                    return Err(bad(format!("`{name}` holds {kind}, not floats")));
+                }
+            };
+            if !finite {
                 return Err(bad(format!("`{name}` holds NaN or infinite values")));
             }
+            views.push(view);
         }
-        tch::no_grad(|| {
-            for (name, dst) in &vars {
+        tch::no_grad(|| -> Result<()> {
+            for ((name, dst), view) in vars.iter().zip(views) {
+                let t = Tensor::try_from(view).map_err(|e| bad(format!("`{name}`: {e}")))?;
                 // copy_ converts the kind (fp16 -> fp32) as it copies.
-                dst.shallow_clone().copy_(&src[name]);
+                dst.shallow_clone().copy_(&t);
             }
-        });
-        Ok(())
+            Ok(())
+        })
     }
 
     /// Copies from the checkpoint in `dir` every variable whose name starts with one of
@@ -259,6 +308,24 @@ pub struct PartsLoaded {
     pub copied: usize,
     /// The mismatches left out by a partial load, one description each (name and shapes).
     pub skipped: Vec<String>,
+}
+
+/// The kind a network at `precision` keeps its folded weights in.
+fn folded_kind(precision: Precision) -> Kind {
+    match precision {
+        Precision::Bf16 => Kind::BFloat16,
+        Precision::Fp32 => Kind::Float,
+    }
+}
+
+/// True when every value in `data`, little-endian floats of `N` bytes whose exponent bits are
+/// `exponent`, is finite (an all-ones exponent is an infinity or a NaN).
+fn all_finite_bits<const N: usize>(data: &[u8], exponent: u64) -> bool {
+    data.chunks_exact(N).all(|b| {
+        let mut word = [0u8; 8];
+        word[..N].copy_from_slice(b);
+        u64::from_le_bytes(word) & exponent != exponent
+    })
 }
 
 /// True when every value of the float tensor `t` is finite. Half and bf16 are widened to fp32

@@ -125,7 +125,8 @@ impl SameConvBn {
 
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         if !train && let Some((w, b)) = &self.folded {
-            return self.conv(x, w, Some(b));
+            let (w, b) = layers::folded_for(x, w, b);
+            return self.conv(x, &w, Some(&b));
         }
         self.bn.forward_t(&self.conv(x, &self.weight, None), train)
     }
@@ -143,7 +144,7 @@ impl SameConvBn {
             if let Some(beta) = &bn.bs {
                 bias += beta;
             }
-            self.folded = Some((channels_last(&weight.detach()), bias.detach()));
+            self.folded = Some(layers::store_folded(&weight, &bias));
         });
     }
 }

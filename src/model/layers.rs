@@ -48,6 +48,45 @@ pub fn init(init: Init) -> Init {
     }
 }
 
+thread_local! {
+    /// The kind folded weights are stored in ([`fold_as`]).
+    static FOLD_KIND: Cell<Kind> = const { Cell::new(Kind::Float) };
+}
+
+/// Runs `fold` (a `fold_batch_norm` walk) with the folded weights and biases stored as `kind`:
+/// bf16 for a network that runs under bf16 autocast, which would otherwise cast every folded
+/// weight at every call (a tenth of the shipped network's forward at batch 1).
+pub fn fold_as<T>(kind: Kind, fold: impl FnOnce() -> T) -> T {
+    struct Reset(Kind);
+    impl Drop for Reset {
+        fn drop(&mut self) {
+            FOLD_KIND.with(|k| k.set(self.0));
+        }
+    }
+    let _reset = Reset(FOLD_KIND.with(|k| k.replace(kind)));
+    fold()
+}
+
+/// A folded weight and bias, stored as [`fold_as`] says (channels-last like the activations, or
+/// every call would convert the weight).
+pub(crate) fn store_folded(weight: &Tensor, bias: &Tensor) -> (Tensor, Tensor) {
+    let kind = FOLD_KIND.with(Cell::get);
+    (
+        channels_last(&weight.detach()).to_kind(kind),
+        bias.detach().to_kind(kind),
+    )
+}
+
+/// The folded `weight` and `bias` for input `x`: as stored, unless they are of another kind and
+/// no autocast will cast them (a network whose precision changed to fp32 without a new fold).
+pub(crate) fn folded_for(x: &Tensor, weight: &Tensor, bias: &Tensor) -> (Tensor, Tensor) {
+    if weight.kind() != x.kind() && !crate::precision::autocast_enabled(x.device()) {
+        (weight.to_kind(x.kind()), bias.to_kind(x.kind()))
+    } else {
+        (weight.shallow_clone(), bias.shallow_clone())
+    }
+}
+
 pub(crate) fn add_macs(n: u64) {
     MACS.with(|m| {
         if let Some(v) = m.get() {
@@ -298,15 +337,15 @@ impl ConvBn {
             if let Some(beta) = &bn.bs {
                 bias += beta;
             }
-            // Stored channels-last like the activations, or every call would convert it.
-            self.folded = Some((channels_last(&weight.detach()), bias.detach()));
+            self.folded = Some(store_folded(&weight, &bias));
         });
     }
 
     /// Conv then BatchNorm (in training mode when `train`).
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         if !train && let Some((w, b)) = &self.folded {
-            return self.conv.forward_with(x, w, b);
+            let (w, b) = folded_for(x, w, b);
+            return self.conv.forward_with(x, &w, &b);
         }
         let y = self.conv.forward(x);
         match &self.bn {

@@ -1170,3 +1170,44 @@ fn a_network_built_for_weights_starts_at_zero_and_loads_as_one_built_at_random()
         );
     }
 }
+
+#[test]
+fn weights_folded_in_bf16_give_what_autocast_gives_and_follow_the_precision() {
+    use crate::precision::Precision;
+    let dir = tempfile::tempdir().unwrap();
+    for encoder in [Encoder::Resnet, Encoder::EfficientnetLite0] {
+        let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+        cfg.context.encoder = encoder;
+        tch::manual_seed(5);
+        let ck = dir.path().join(format!("{encoder:?}"));
+        let trained = Network::new(&cfg, Device::Cpu).unwrap();
+        // As if trained: the output heads start at zero, which would hide the arithmetic.
+        tch::no_grad(|| {
+            for (_, mut v) in trained.vs.variables() {
+                let noise = v.randn_like() * 0.05;
+                let _ = v.g_add_(&noise);
+            }
+        });
+        trained.save(&ck).unwrap();
+        let (rgb, sparse) = inputs(1, 48, 64, 6);
+        let run = |n: &Network| tch::no_grad(|| n.forward(&rgb, &sparse, false));
+        // Folded in fp32 and cast by autocast at every call, as before.
+        let fp32_folds = Network::load(&ck, Device::Cpu).unwrap();
+        let autocast = tch::no_grad(|| {
+            Precision::Bf16.run(Device::Cpu, || {
+                fp32_folds.model.forward_t(&rgb, &sparse, false)
+            })
+        });
+        // Folded straight into bf16: the same bf16 weights, so the same depth.
+        let mut net = Network::load_at(&ck, Device::Cpu, Precision::Bf16).unwrap();
+        assert_eq!(net.precision(), Precision::Bf16);
+        let diff = f64::try_from((run(&net) - &autocast).abs().max()).unwrap();
+        assert_eq!(diff, 0.0, "{encoder:?}");
+        // Back to fp32: folded again from the fp32 variables, the fp32 depth exactly.
+        let fp32 = run(&fp32_folds);
+        net.set_precision(Precision::Fp32);
+        let diff = f64::try_from((run(&net) - &fp32).abs().max()).unwrap();
+        assert_eq!(diff, 0.0, "{encoder:?}");
+        assert!(f64::try_from((&fp32 - &autocast).abs().max()).unwrap() > 0.0);
+    }
+}
