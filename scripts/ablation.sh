@@ -5,7 +5,8 @@
 # differ in one factor only:
 #   resnet18       ResNet-18 encoder, random init (the shipped models' network), procedural textures
 #   lite0-frozen   EfficientNet-Lite0 encoder with its ImageNet weights, frozen throughout
-#   lite0-ft       lite0-frozen's first epoch, then the whole network fine-tuned for the second
+#   lite0-ft       lite0-frozen's first epoch, then the whole network fine-tuned for a second
+#                  (RUN/epochs/NNN are numbered from 0: epochs/000 is the end of the first)
 #   lite0-scratch  EfficientNet-Lite0, random init (the architecture without ImageNet)
 #   ENC+photo      arm ENC (resnet18 or lite0-frozen) on rooms whose surfaces wear photographs
 #   ENC+mixed      arm ENC with photographs on half of the surfaces (synth textures=mixed)
@@ -60,7 +61,7 @@ for arm in "${arms[@]}"; do
     lite0-frozen) train lite0-frozen procedural 2 $(encoder_flags lite0-frozen) ;;
     lite0-ft)
       train lite0-frozen procedural 2 $(encoder_flags lite0-frozen)
-      train lite0-ft procedural 1 --init "$runs/lite0-frozen/epochs/001" --lr 3e-4 ;;
+      train lite0-ft procedural 1 --init "$runs/lite0-frozen/epochs/000" --lr 3e-4 ;;
     lite0-scratch) train lite0-scratch procedural 2 --encoder efficientnet-lite0 ;;
     *+photo|*+mixed) train "$arm" "${arm#*+}" 2 $(encoder_flags "${arm%+*}") ;;
     *) echo "unknown arm $arm" >&2; exit 1 ;;
