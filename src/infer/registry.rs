@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use tch::{Device, Kind, Tensor};
 
 /// The shipped models: name and what they were trained for.
-pub const SHIPPED: [(&str, &str); 2] = [
+pub const SHIPPED: [(&str, &str); 3] = [
     (
         "indoor",
         "rooms (NYU-like camera, 0.5-10 m), planar LIDAR or sparse points",
@@ -24,6 +24,10 @@ pub const SHIPPED: [(&str, &str); 2] = [
     (
         "outdoor",
         "streets (KITTI-like camera, up to 80 m), planar LIDAR or sparse points",
+    ),
+    (
+        "indoor-lite0",
+        "rooms as `indoor`, with an ImageNet-trained EfficientNet-Lite0 encoder: 0.7x the FLOPs",
     ),
 ];
 
@@ -281,6 +285,34 @@ mod tests {
             e.contains("indoor, outdoor") && e.contains("nyu-resnet152"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn every_shipped_model_completes_a_frame_with_a_calibrated_std() {
+        use depthfuse_core::synth::{SceneKind, SynthConfig, try_render};
+        for (name, _) in SHIPPED {
+            let c = Completer::open(name, Device::Cpu).unwrap();
+            assert!(
+                c.network().model.config.calibration.is_some(),
+                "{name}: no calibration"
+            );
+            let kind = if name == "outdoor" {
+                SceneKind::Outdoor
+            } else {
+                SceneKind::Indoor
+            };
+            let s = try_render(&SynthConfig::new(kind, 96, 64, 3), 0).unwrap();
+            let out = c.predict(&s.rgb, s.sparse.as_ref().unwrap()).unwrap();
+            let std = out.std.expect("a shipped model has an uncertainty head");
+            assert!(
+                out.depth.data().iter().all(|d| d.is_finite() && *d > 0.0),
+                "{name}"
+            );
+            assert!(
+                std.data().iter().all(|v| v.is_finite() && *v > 0.0),
+                "{name}"
+            );
+        }
     }
 
     #[test]
