@@ -14,8 +14,9 @@ use std::time::Duration;
 /// Flags of `depthfuse ros`.
 #[derive(Args)]
 pub struct RosArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor); default: the shipped
-    /// model that suits the first frame (outdoor when its median scan depth is over 12 m).
+    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-lite0); default:
+    /// the shipped model that suits the first frame (outdoor when its median scan depth is over
+    /// 12 m, else indoor).
     #[arg(long, conflicts_with = "model")]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.
