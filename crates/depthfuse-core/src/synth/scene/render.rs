@@ -122,44 +122,19 @@ impl Scene {
             n = mul(n, -1.0);
         }
         let albedo = self.materials[prim.material as usize].albedo(s, t);
-        // Start shadow rays a little off the surface so they do not hit their own surface.
-        let origin = add(p, mul(n, 1e-3));
+        let main = self.direct(self.light, p, n, shadows);
+        if self.lamps.is_empty() && self.light_colour == [1.0; 3] {
+            // One white light, every preset scene: a scalar, as the renderer's hot path wants.
+            return mul(albedo, self.ambient + main);
+        }
         let mut light = [self.ambient; 3];
-        for (source, colour) in
-            std::iter::once((self.light, self.light_colour)).chain(self.lamps.iter().copied())
-        {
-            let (l, dist, intensity) = match source {
-                Light::Point {
-                    position,
-                    intensity,
-                } => {
-                    let v = sub(position, p);
-                    let dist = dot(v, v).sqrt();
-                    (
-                        mul(v, 1.0 / dist.max(1e-6)),
-                        dist,
-                        intensity / (1.0 + (dist / 3.0).powi(2)),
-                    )
-                }
-                Light::Sun {
-                    direction,
-                    intensity,
-                } => (normalize(direction), 1e4, intensity),
-            };
-            let lambert = dot(n, l);
-            if !(lambert > 0.0) {
-                continue;
-            }
-            let lit = match source {
-                // The shadow grid is the scene's sun's (lamps are point lights).
-                Light::Sun { .. } => !shadows.occluded(self, origin, l),
-                Light::Point { .. } => !self.occluded(origin, l, dist),
-            };
-            if lit {
-                let direct = (1.0 - self.ambient) * lambert * intensity;
-                for (c, v) in light.iter_mut().enumerate() {
-                    *v += direct * colour[c];
-                }
+        for (direct, colour) in std::iter::once((main, self.light_colour)).chain(
+            self.lamps
+                .iter()
+                .map(|&(lamp, colour)| (self.direct(lamp, p, n, shadows), colour)),
+        ) {
+            for (c, v) in light.iter_mut().enumerate() {
+                *v += direct * colour[c];
             }
         }
         [
@@ -167,6 +142,46 @@ impl Scene {
             albedo[1] * light[1],
             albedo[2] * light[2],
         ]
+    }
+
+    /// The direct light `source` brings to the point `p` of normal `n` (0 in its shadow or
+    /// behind the surface), as a fraction of the full light.
+    #[inline]
+    fn direct(&self, source: Light, p: V3, n: V3, shadows: &ShadowGrid) -> f32 {
+        let (l, dist, intensity) = match source {
+            Light::Point {
+                position,
+                intensity,
+            } => {
+                let v = sub(position, p);
+                let dist = dot(v, v).sqrt();
+                (
+                    mul(v, 1.0 / dist.max(1e-6)),
+                    dist,
+                    intensity / (1.0 + (dist / 3.0).powi(2)),
+                )
+            }
+            Light::Sun {
+                direction,
+                intensity,
+            } => (normalize(direction), 1e4, intensity),
+        };
+        let lambert = dot(n, l);
+        if !(lambert > 0.0) {
+            return 0.0;
+        }
+        // Start the shadow ray a little off the surface so it does not hit its own surface.
+        let origin = add(p, mul(n, 1e-3));
+        let lit = match source {
+            // The shadow grid is the scene's sun's (lamps are point lights).
+            Light::Sun { .. } => !shadows.occluded(self, origin, l),
+            Light::Point { .. } => !self.occluded(origin, l, dist),
+        };
+        if lit {
+            (1.0 - self.ambient) * lambert * intensity
+        } else {
+            0.0
+        }
     }
 
     fn sky_colour(&self, d: V3) -> V3 {
