@@ -29,14 +29,24 @@ thread_local! {
 /// start at zero instead of drawing random weights ([`init`]; the draws were 7% of a one-frame
 /// `complete`'s profile).
 pub fn for_weights<T>(build: impl FnOnce() -> T) -> T {
-    struct Reset(bool);
-    impl Drop for Reset {
+    with_set(&WEIGHTS_FOLLOW, true, build)
+}
+
+/// Runs `f` with the thread-local `cell` set to `value`, then restores what it held (also when
+/// `f` panics).
+fn with_set<V: Copy + 'static, T>(
+    cell: &'static std::thread::LocalKey<Cell<V>>,
+    value: V,
+    f: impl FnOnce() -> T,
+) -> T {
+    struct Restore<V: Copy + 'static>(&'static std::thread::LocalKey<Cell<V>>, V);
+    impl<V: Copy + 'static> Drop for Restore<V> {
         fn drop(&mut self) {
-            WEIGHTS_FOLLOW.with(|f| f.set(self.0));
+            self.0.with(|c| c.set(self.1));
         }
     }
-    let _reset = Reset(WEIGHTS_FOLLOW.with(|f| f.replace(true)));
-    build()
+    let _restore = Restore(cell, cell.with(|c| c.replace(value)));
+    f()
 }
 
 /// `init`, or zeros inside [`for_weights`].
@@ -57,14 +67,7 @@ thread_local! {
 /// bf16 for a network that runs under bf16 autocast, which would otherwise cast every folded
 /// weight at every call (a tenth of the shipped network's forward at batch 1).
 pub fn fold_as<T>(kind: Kind, fold: impl FnOnce() -> T) -> T {
-    struct Reset(Kind);
-    impl Drop for Reset {
-        fn drop(&mut self) {
-            FOLD_KIND.with(|k| k.set(self.0));
-        }
-    }
-    let _reset = Reset(FOLD_KIND.with(|k| k.replace(kind)));
-    fold()
+    with_set(&FOLD_KIND, kind, fold)
 }
 
 /// A folded weight and bias, stored as [`fold_as`] says (channels-last like the activations, or

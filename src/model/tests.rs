@@ -1132,13 +1132,19 @@ fn a_calibration_needs_an_uncertainty_head() {
     assert!(cfg.validate().unwrap_err().to_string().contains("max_std"));
 }
 
+/// The tiny inductive network with `encoder` as its context encoder.
+fn tiny_inductive_with(encoder: Encoder) -> ModelConfig {
+    let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
+    cfg.context.encoder = encoder;
+    cfg
+}
+
 #[test]
 fn a_network_built_for_weights_starts_at_zero_and_loads_as_one_built_at_random() {
     use super::layers::for_weights;
     let dir = tempfile::tempdir().unwrap();
     for encoder in [Encoder::Resnet, Encoder::EfficientnetLite0] {
-        let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
-        cfg.context.encoder = encoder;
+        let cfg = tiny_inductive_with(encoder);
         tch::manual_seed(3);
         let random = Network::new(&cfg, Device::Cpu).unwrap();
         let zeros = for_weights(|| Network::new(&cfg, Device::Cpu)).unwrap();
@@ -1176,8 +1182,7 @@ fn weights_folded_in_bf16_give_what_autocast_gives_and_follow_the_precision() {
     use crate::precision::Precision;
     let dir = tempfile::tempdir().unwrap();
     for encoder in [Encoder::Resnet, Encoder::EfficientnetLite0] {
-        let mut cfg = ModelConfig::preset(Preset::Tiny, Variant::Inductive);
-        cfg.context.encoder = encoder;
+        let cfg = tiny_inductive_with(encoder);
         tch::manual_seed(5);
         let ck = dir.path().join(format!("{encoder:?}"));
         let trained = Network::new(&cfg, Device::Cpu).unwrap();
