@@ -130,35 +130,47 @@ def synthetic(out):
     return "\n".join(lines) + "\n\n" + note(text)
 
 
+REAL_HEADER = ("| frames | input | shipped model | model RMSE | nearest | IP-Basic | model / best classical |\n"
+               "|---|---|---|---|---|---|---|")
+
+
 def real_frames(out):
+    """The default models' rows, and under each the other shipped models' on the same input."""
     rows = load(f"{out}/real_check/real_check.json")
+    more = f"{out}/real_check_more/real_check.json"
+    if os.path.exists(more):
+        rows += load(more)
     m = load(f"{out}/real_check/machine.json")
-    lines = [HEADER]
+    lines = [REAL_HEADER]
     counts = {}
     names = {"planar line": "planar LIDAR", "uniform:200": "200 uniform points",
              "uniform:500": "500 uniform points"}
-    last = None
-    for r in rows:
-        kind = r["kind"]
+    inputs = list(dict.fromkeys(r["input"] for r in rows))
+    cell = lambda text: f" {text} " if text else " "
+    for kind in ["rooms", "streets"]:
+        of_kind = [r for r in rows if r["kind"] == kind]
+        if not of_kind:
+            continue
         manifest = load(f"{out}/real_check/{kind}.manifest.json")
-        counts[kind] = r["frames"]
-        label = ""
-        if kind != last:
-            what = "rooms" if kind == "rooms" else "streets"
-            label = f"real {what}, {r['frames']} at {size_of(manifest)}"
-            last = kind
-        s = r["rmse"]
-        lines.append(row(label, names.get(r["input"], r["input"]), s["model"], s["nearest"], s["ipbasic"]))
-    models = sorted({f"`{r['model']}` ({r['kind']})" for r in rows})
+        counts[kind] = of_kind[0]["frames"]
+        label = f"real {kind}, {counts[kind]} at {size_of(manifest)}"
+        for inp in inputs:
+            for i, r in enumerate(x for x in of_kind if x["input"] == inp):
+                s = r["rmse"]
+                name = names.get(inp, inp) if i == 0 else ""
+                lines.append(f"|{cell(label)}|{cell(name)}| `{r['model']}` | {s['model']:.3f} | {s['nearest']:.3f} | "
+                             f"{s['ipbasic']:.3f} | **{s['model'] / min(s['nearest'], s['ipbasic']):.2f}x** |")
+                label = ""
+    models = list(dict.fromkeys(f"`{r['model']}` ({r['kind']})" for r in rows))
     precision = rows[0].get("precision", "auto")
     if precision == "auto":
         precision = f"auto = {auto_precision(m)} here"
     total = sum(counts.values())
     text = (
-        f"`PRECISION=fp32 bash scripts/real_check.sh REAL_FRAMES OUT` over every frame of "
-        f"`REAL_FRAMES/` ({counts.get('rooms', 0)} rooms, {counts.get('streets', 0)} streets; "
-        "`eval` of the model at `--scale auto` and of nearest fill and IP-Basic, at the frames' "
-        f"planar LIDAR line and 200 and 500 uniform points). Models: {', '.join(models)}, "
+        f"`PRECISION=fp32 bash scripts/real_check.sh REAL_FRAMES OUT [ROOMS_MODEL STREETS_MODEL]` over "
+        f"every frame of `REAL_FRAMES/` ({counts.get('rooms', 0)} rooms, {counts.get('streets', 0)} "
+        "streets; `eval` of the model at `--scale auto` and of nearest fill and IP-Basic, at the "
+        f"frames' planar LIDAR line and 200 and 500 uniform points). Models: {', '.join(models)}, "
         f"precision {precision}. Machine: {describe(m)}. Made by `bash scripts/figures.sh`. "
         f"{total} real frames are enough to see a method fail, not to rank close ones."
     )

@@ -109,9 +109,13 @@ synthetic() {
   done
 }
 
+# The other shipped models on the real frames, beside the defaults: rooms, streets ('-': none).
+more_real_models=(indoor-lite0 -)
+
 real_frames() {
   machine real_check
   run env PRECISION=fp32 bash scripts/real_check.sh "$real" "$out/real_check"
+  run env PRECISION=fp32 bash scripts/real_check.sh "$real" "$out/real_check_more" "${more_real_models[@]}"
   for kind in rooms streets; do
     run cp "$real/$kind/manifest.json" "$out/real_check/$kind.manifest.json"
   done

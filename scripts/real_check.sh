@@ -10,8 +10,8 @@
 # dataset in depthfuse's folder format (docs/data.md, "Real frames", says where such frames come
 # from). Defaults: out/real_check, the shipped indoor and outdoor models, --scale auto, and the
 # models in eval's default precision (auto); PRECISION=fp32 (or bf16) in the environment sets it.
-# Relative paths are from the repository root, where the script runs. These few frames are for
-# checking, never for training; their scores are noisy.
+# A model given as `-` skips that kind. Relative paths are from the repository root, where the
+# script runs. These few frames are for checking, never for training; their scores are noisy.
 set -euo pipefail
 usage="usage: bash scripts/real_check.sh REAL_FRAMES [OUT] [ROOMS_MODEL] [STREETS_MODEL] [SCALE]
   REAL_FRAMES: a folder of real RGB-D frames with rooms/ and streets/ in depthfuse's folder
@@ -29,6 +29,7 @@ bin=./target/release/depthfuse
 for kind in rooms streets; do
   [ -d "$real/$kind" ] || { echo "$real/$kind: missing (REAL_FRAMES needs rooms/ and streets/; docs/data.md, \"Real frames\")" >&2; exit 1; }
   model=$rooms_model; [ "$kind" = streets ] && model=$streets_model
+  [ "$model" = - ] && continue
   "$bin" eval --checkpoint "$model" --data "$real/$kind" --sparsifier dataset,uniform:200,uniform:500 \
     --scale "$scale" --precision "$precision" --out "$out/$kind/model" >/dev/null
   for baseline in nearest ipbasic; do
@@ -43,6 +44,8 @@ rows, table = [], []
 print(f"| real frames (native size) | input | model (--scale {scale}) | nearest | IP-Basic | model / best classical |")
 print("|---|---|---|---|---|---|")
 for kind, model in [("rooms", rooms_model), ("streets", streets_model)]:
+    if model == "-":
+        continue
     scores = {m: json.load(open(f"{out}/{kind}/{m}/metrics.json"))["sweep"] for m in ["model", "nearest", "ipbasic"]}
     for i, name in enumerate(["planar line", "uniform:200", "uniform:500"]):
         m, n, b = (scores[k][i]["rmse"] for k in ["model", "nearest", "ipbasic"])
