@@ -23,14 +23,25 @@ given (the `GFLOPs` column of depthfuse's bench).
 """
 
 import argparse
+import atexit
+import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import warnings
 
-import torch
+# inductor's kernels compile into a fresh cache unless TORCHINDUCTOR_CACHE_DIR says otherwise:
+# a compiled module reloaded from the shared default cache (/tmp/torchinductor_USER), written
+# by an earlier run with other settings, crashed with a corrupted heap here.
+if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="torch_compare_inductor_")
+    atexit.register(shutil.rmtree, os.environ["TORCHINDUCTOR_CACHE_DIR"], True)
+
+import torch  # noqa: E402  (after the cache is set: inductor reads it on import)
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
