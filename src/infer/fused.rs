@@ -3,10 +3,12 @@
 //! [`scale::guided_upsample`], [`scale::refine_residuals`] and [`scale::keep_measured`] as
 //! tensor operations make about a dozen passes over the full-resolution frame (luma, two
 //! bilinear upsamplings, products, the residuals' cell sums, their upsampling, clamps, the copy
-//! back to a depth map). Here the low-resolution work stays in tensors and the rest is one loop
-//! over the frame's pixels that writes the depth map directly; the residuals, which exist only
-//! at the measured points, are summed into their cells point by point. The result is the
-//! tensor path's to float rounding (a test holds them together); the GPU keeps the tensor path.
+//! back to a depth map). Here the guided filter's coefficients are box means by summed-area
+//! tables at the network's size, the residuals' Gaussian stays a tensor product on a coarse
+//! grid, and the rest is one loop over the frame's pixels that writes the depth map directly;
+//! the residuals, which exist only at the measured points, are summed into their cells point
+//! by point. The result is the tensor path's to float rounding (tests hold them together); the
+//! GPU keeps the tensor path.
 
 use crate::error::Result;
 use crate::infer::scale;
@@ -81,6 +83,68 @@ fn luma(rgb: &[f32], plane: usize, i: usize) -> f32 {
     rgb[i] * 0.299 + rgb[plane + i] * 0.587 + rgb[2 * plane + i] * 0.114
 }
 
+/// Mean over the (2r + 1)^2 box around each pixel of `x` (`h` x `w`, row-major), borders
+/// averaging what is inside: `scale::box_mean` (an average pool that does not count its
+/// padding) by a summed-area table, four reads a pixel at any radius. libtorch's pool reads the
+/// whole box: its six calls took a twentieth of a batch `complete`'s time at 128x96.
+fn box_mean(x: &[f64], h: usize, w: usize, r: usize) -> Vec<f64> {
+    let stride = w + 1;
+    let mut sat = vec![0f64; (h + 1) * stride];
+    for y in 0..h {
+        let mut row = 0.0;
+        for i in 0..w {
+            row += x[y * w + i];
+            sat[(y + 1) * stride + i + 1] = sat[y * stride + i + 1] + row;
+        }
+    }
+    let mut out = vec![0f64; h * w];
+    for y in 0..h {
+        let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+        for i in 0..w {
+            let (x0, x1) = (i.saturating_sub(r), (i + r + 1).min(w));
+            let sum = sat[y1 * stride + x1] - sat[y0 * stride + x1] - sat[y1 * stride + x0]
+                + sat[y0 * stride + x0];
+            out[y * w + i] = sum / ((y1 - y0) * (x1 - x0)) as f64;
+        }
+    }
+    out
+}
+
+/// [`scale::guided_coefficients`] on row-major maps: the depth `low` (`h` x `w`) and the image
+/// `rgb_low` (3 planes of `h` x `w`) at the network's size, in f64 (the tensor path's f32
+/// differs by its rounding).
+fn guided_coefficients(
+    low: &[f32],
+    rgb_low: &[f32],
+    h: usize,
+    w: usize,
+    radius: usize,
+    eps: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let plane = h * w;
+    let guide: Vec<f64> = (0..plane)
+        .map(|i| f64::from(luma(rgb_low, plane, i)))
+        .collect();
+    let p: Vec<f64> = low.iter().map(|&v| f64::from(v)).collect();
+    let ip: Vec<f64> = guide.iter().zip(&p).map(|(i, p)| i * p).collect();
+    let ii: Vec<f64> = guide.iter().map(|i| i * i).collect();
+    let mean = |x: &[f64]| box_mean(x, h, w, radius);
+    let (mean_i, mean_p, mean_ip, mean_ii) = (mean(&guide), mean(&p), mean(&ip), mean(&ii));
+    let mut a = vec![0f64; plane];
+    let mut b = vec![0f64; plane];
+    for i in 0..plane {
+        let cov = mean_ip[i] - mean_i[i] * mean_p[i];
+        let var = mean_ii[i] - mean_i[i] * mean_i[i];
+        a[i] = cov / (var + eps);
+        b[i] = mean_p[i] - a[i] * mean_i[i];
+    }
+    let to_f32 = |v: Vec<f64>| v.into_iter().map(|x| x as f32).collect::<Vec<f32>>();
+    (
+        to_f32(box_mean(&a, h, w, radius)),
+        to_f32(box_mean(&b, h, w, radius)),
+    )
+}
+
 /// One frame's depth at full resolution from the network's `depth_low` (1, h, w) and the image
 /// at that size `rgb_low` (3, h, w): the guided filter ([`scale::guided_upsample`], radius
 /// `radius`, `eps`), then the refinement around the points of `sparse` ([`scale::refine_residuals`],
@@ -103,10 +167,8 @@ pub fn upsample_refine(
     let (_, lh, lw) = depth_low.size3().expect("(1, h, w)");
     let (lh, lw) = (lh as usize, lw as usize);
     // The guided filter's coefficients at low resolution, as the tensor path has them.
-    let (a, b) =
-        scale::guided_coefficients(&depth_low.unsqueeze(0), &rgb_low.unsqueeze(0), radius, eps);
-    let (a, b) = (to_vec(&a)?, to_vec(&b)?);
     let low = to_vec(depth_low)?;
+    let (a, b) = guided_coefficients(&low, &to_vec(rgb_low)?, lh, lw, radius as usize, eps);
     let lo = low.iter().copied().fold(f32::INFINITY, f32::min);
     let hi = low.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let (ay, ax) = (taps(lh, h), taps(lw, w));
@@ -261,6 +323,58 @@ mod tests {
             for (g, s) in got.data().iter().zip(sparse.data()) {
                 if s.is_finite() && *s > 0.0 {
                     assert_eq!(g, s);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn box_means_and_guided_coefficients_match_libtorch() {
+        // Radius 4 on maps smaller than the box in one axis, and on a 96x128 map; the tensor
+        // path's avg_pool2d (padding not counted) and coefficients are the reference.
+        for (h, w) in [(3usize, 11usize), (9, 9), (96, 128)] {
+            let t = |c: i64, seed: i64| {
+                tch::manual_seed(seed);
+                Tensor::rand([1, c, h as i64, w as i64], (Kind::Float, tch::Device::Cpu))
+            };
+            let (low, rgb_low) = (t(1, 1) * 8.0 + 0.5, t(3, 2));
+            let low_v = to_vec(&low).unwrap();
+            let rgb_v = to_vec(&rgb_low).unwrap();
+            let k = 2 * scale::GUIDE_RADIUS + 1;
+            let pooled = to_vec(&low.avg_pool2d(
+                [k, k],
+                [1, 1],
+                [scale::GUIDE_RADIUS, scale::GUIDE_RADIUS],
+                false,
+                false,
+                None::<i64>,
+            ))
+            .unwrap();
+            let as_f64: Vec<f64> = low_v.iter().map(|&v| f64::from(v)).collect();
+            let mean = box_mean(&as_f64, h, w, scale::GUIDE_RADIUS as usize);
+            for (i, (m, want)) in mean.iter().zip(&pooled).enumerate() {
+                assert!(
+                    (*m as f32 - want).abs() < 1e-5,
+                    "{h}x{w} at {i}: {m} vs {want}"
+                );
+            }
+            let (a, b) = guided_coefficients(
+                &low_v,
+                &rgb_v,
+                h,
+                w,
+                scale::GUIDE_RADIUS as usize,
+                scale::GUIDE_EPS,
+            );
+            let (ta, tb) =
+                scale::guided_coefficients(&low, &rgb_low, scale::GUIDE_RADIUS, scale::GUIDE_EPS);
+            // a multiplies luma in [0, 1], b is in metres.
+            for (got, want) in [(a, to_vec(&ta).unwrap()), (b, to_vec(&tb).unwrap())] {
+                for (i, (g, w_)) in got.iter().zip(&want).enumerate() {
+                    assert!(
+                        (g - w_).abs() < 1e-4 * w_.abs().max(1.0),
+                        "{h}x{w} at {i}: {g} vs {w_}"
+                    );
                 }
             }
         }
