@@ -1094,6 +1094,42 @@ fn a_diverging_run_stops_naming_the_step_and_keeps_the_last_good_checkpoint() {
     assert!(!d.join("run/lock").exists());
 }
 
+#[test]
+fn a_start_without_a_checkpoint_drops_the_steps_a_killed_start_logged() {
+    // A run killed after logging step 1 but before its first checkpoint: the next start, with or
+    // without --resume, begins at step 1 again and must log it once, with its own loss.
+    for extra in [&["--resume"][..], &[]] {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir_all(d.join("run")).unwrap();
+        let stale = r#"{"epoch":0,"event":"step","loss":99.0,"lr":0.002,"step":1}"#;
+        std::fs::write(d.join("run/log.jsonl"), format!("{stale}\n")).unwrap();
+        let mut recipe = TINY.to_vec();
+        recipe.extend(["--epochs", "1"]);
+        let out = Command::new(bin())
+            .args(train_args(&recipe, "run", extra))
+            .current_dir(d)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let steps = log_steps(&d.join("run"));
+        assert!(!steps.is_empty());
+        assert_eq!(steps[0].0, 1, "{steps:?}");
+        assert!(
+            steps.iter().all(|&(_, loss)| loss != 99.0),
+            "{extra:?}: {steps:?}"
+        );
+        assert!(
+            steps.windows(2).all(|w| w[0].0 < w[1].0),
+            "{extra:?}: {steps:?}"
+        );
+    }
+}
+
 /// The files of a checkpoint folder that must match between two runs.
 const CHECKPOINT_FILES: [&str; 3] = ["model.safetensors", "optimizer.safetensors", "state.json"];
 

@@ -428,7 +428,14 @@ fn start(
                 state.step
             );
         }
-        (true, None) => eprintln!("nothing to resume in {}: starting afresh", run.0.display()),
+        (true, None) => {
+            // A run killed before its first checkpoint left steps in the log that this start
+            // repeats.
+            if lead {
+                truncate_log(&run.log(), &state)?;
+            }
+            eprintln!("nothing to resume in {}: starting afresh", run.0.display());
+        }
         // The other ranks take rank 0's weights below.
         (false, _) if !lead => {}
         (false, _) => {
@@ -438,6 +445,8 @@ fn start(
                     run.0.display()
                 )));
             }
+            // As above: no checkpoint, so any steps in the log are from a killed start.
+            truncate_log(&run.log(), &state)?;
             if let Some(path) = &init.pretrained {
                 let Some(prefix) = crate::model::prefix::encoder(cfg.model.variant) else {
                     return Err(Error::Invalid(
