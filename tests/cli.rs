@@ -1106,16 +1106,7 @@ fn a_start_without_a_checkpoint_drops_the_steps_a_killed_start_logged() {
         std::fs::write(d.join("run/log.jsonl"), format!("{stale}\n")).unwrap();
         let mut recipe = TINY.to_vec();
         recipe.extend(["--epochs", "1"]);
-        let out = Command::new(bin())
-            .args(train_args(&recipe, "run", extra))
-            .current_dir(d)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        ok(d, &train_args(&recipe, "run", extra));
         let steps = log_steps(&d.join("run"));
         assert!(!steps.is_empty());
         assert_eq!(steps[0].0, 1, "{steps:?}");
