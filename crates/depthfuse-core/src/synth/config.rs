@@ -119,6 +119,19 @@ pub struct SynthConfig {
     /// ambient range ([`Lighting::Varied`]). Geometry and cameras are the same either way.
     #[serde(default, skip_serializing_if = "Lighting::is_preset")]
     pub lighting: Lighting,
+    /// Colour rays a pixel side: 1 (the default) shades the pixel centre alone; `n` averages
+    /// n x n rays over the pixel, as a frame rendered n times larger and area-averaged down
+    /// (what inference does to a camera's frame). Depth and LIDAR stay the centre ray's.
+    #[serde(default = "one_sample", skip_serializing_if = "is_one_sample")]
+    pub supersample: usize,
+}
+
+fn one_sample() -> usize {
+    1
+}
+
+fn is_one_sample(n: &usize) -> bool {
+    *n == 1
 }
 
 /// How a room is lit (`lighting=preset|varied`).
@@ -259,6 +272,7 @@ impl SynthConfig {
             camera: CameraRange::INDOOR,
             textures: TextureMode::Procedural,
             lighting: Lighting::Preset,
+            supersample: 1,
         }
     }
 
@@ -284,6 +298,13 @@ impl SynthConfig {
             return Err(Error::Invalid(format!(
                 "synth focal_scale {} must be in [0.1, 10]",
                 self.focal_scale
+            )));
+        }
+        if !(1..=super::scene::MAX_SAMPLES).contains(&self.supersample) {
+            return Err(Error::Invalid(format!(
+                "synth supersample {} must be 1..={}",
+                self.supersample,
+                super::scene::MAX_SAMPLES
             )));
         }
         self.camera.validate_for(self.kind)?;

@@ -71,6 +71,8 @@ pub struct SynthSpec {
     /// Share of the frames whose ground truth has a structured-light camera's holes (`holes=P`,
     /// 0 to 1, rooms only; default 0; [`super::holes`]).
     pub holes: f64,
+    /// Colour rays a pixel side (`supersample=N`, 1 to 4; default 1; [`SynthConfig::supersample`]).
+    pub supersample: usize,
 }
 
 impl SynthSpec {
@@ -79,7 +81,7 @@ impl SynthSpec {
         spec.trim().starts_with(PREFIX)
     }
 
-    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE]` and, for
+    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE][,supersample=N]` and, for
     /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,lighting=MODE][,holes=P]` (the camera's
     /// height in metres and pitch in degrees down, [`CameraRange`]; [`Lighting`]; the share of
     /// frames with sensor holes in the ground truth). The size defaults to the kind's training size (indoor
@@ -108,6 +110,7 @@ impl SynthSpec {
             textures: TextureMode::Procedural,
             lighting: Lighting::Preset,
             holes: 0.0,
+            supersample: 1,
         };
         for part in parts {
             let (key, value) = part
@@ -169,13 +172,25 @@ impl SynthSpec {
                     s.textures = TextureMode::parse(value)
                         .map_err(|e| Error::spec(spec, "textures", e.to_string()))?
                 }
+                "supersample" => {
+                    s.supersample = match value.parse::<usize>() {
+                        Ok(n) if (1..=crate::synth::scene::MAX_SAMPLES).contains(&n) => n,
+                        _ => {
+                            return Err(Error::spec(
+                                spec,
+                                "supersample",
+                                "expected rays a pixel side, 1 to 4",
+                            ));
+                        }
+                    }
+                }
                 "height" => s.camera.height = parse_range(value, "height")?,
                 "pitch" => s.camera.pitch = parse_range(value, "pitch")?,
                 _ => {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, height, pitch, lighting, holes)",
+                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, supersample, height, pitch, lighting, holes)",
                     ));
                 }
             }
@@ -234,6 +249,7 @@ impl SynthDataset {
         base.camera = spec.camera;
         base.textures = spec.textures;
         base.lighting = spec.lighting;
+        base.supersample = spec.supersample;
         base.validate()?;
         Ok(SynthDataset { spec, split, base })
     }
@@ -329,6 +345,10 @@ impl Dataset for SynthDataset {
             String::new()
         } else {
             format!(", lighting {}", s.lighting.name())
+        } + &if s.supersample > 1 {
+            format!(", supersampled {0}x{0}", s.supersample)
+        } else {
+            String::new()
         } + &if s.holes > 0.0 {
             format!(", holes {}", s.holes)
         } else {
@@ -490,6 +510,9 @@ mod tests {
             ("synth:outdoor,holes=0.5", "holes"),
             ("synth:indoor,lighting=dim", "lighting"),
             ("synth:outdoor,lighting=varied", "lighting"),
+            ("synth:indoor,supersample=0", "supersample"),
+            ("synth:outdoor,supersample=5", "supersample"),
+            ("synth:outdoor,supersample=two", "supersample"),
         ] {
             let e = SynthSpec::parse(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");

@@ -648,3 +648,74 @@ fn varied_lighting_changes_the_image_not_the_depth_and_is_for_rooms() {
     let spec = dataset::SynthSpec::parse("synth:indoor,lighting=varied").unwrap();
     assert_eq!(spec.lighting, Lighting::Varied);
 }
+
+#[test]
+fn supersampling_is_the_area_mean_of_a_larger_render_and_keeps_depth() {
+    let mut base = small(SceneKind::Outdoor);
+    base.sensor_noise = false;
+    let k = 2;
+    let ss = SynthConfig {
+        supersample: k,
+        ..base.clone()
+    };
+    for index in [0, 5] {
+        let (one, view) = render_frame(&base, index).unwrap();
+        let (aa, view_aa) = render_frame(&ss, index).unwrap();
+        // Same pose, depth, surfaces and LIDAR: only the colour changes.
+        assert_eq!(view.camera.position, view_aa.camera.position);
+        assert_eq!(one.depth, aa.depth);
+        assert_eq!(one.sparse, aa.sparse);
+        assert_eq!(one.surface, aa.surface);
+        assert_ne!(one.rgb, aa.rgb);
+        // The same view rendered k times larger (pixel centres at the sub-samples), then
+        // averaged over k x k blocks.
+        let i = view.intrinsics;
+        let big_view = View {
+            intrinsics: Intrinsics {
+                fx: i.fx * k as f32,
+                fy: i.fy * k as f32,
+                cx: (i.cx + 0.5) * k as f32 - 0.5,
+                cy: (i.cy + 0.5) * k as f32 - 0.5,
+            },
+            width: view.width * k,
+            height: view.height * k,
+            ..view
+        };
+        let scene = base.scene_of(index);
+        let big = scene.render(&big_view, None, false, &mut Rng::new(0)).unwrap();
+        let (mut pairs, mut kept) = (Vec::new(), 0);
+        for c in 0..3 {
+            for y in 0..view.height {
+                for x in 0..view.width {
+                    let block: Vec<f32> = (0..k * k)
+                        .map(|s| big.rgb.get(c, k * x + s % k, k * y + s / k))
+                        .collect();
+                    // Each image is exposed (a gain) and clipped at 1 on its own: compare
+                    // where neither clipped.
+                    let a = aa.rgb.get(c, x, y);
+                    if a < 0.95 && block.iter().all(|&v| v < 0.95) {
+                        pairs.push((a, block.iter().sum::<f32>() / (k * k) as f32));
+                    }
+                    kept += 1;
+                }
+            }
+        }
+        assert!(pairs.len() > kept / 2, "{} of {kept} unclipped", pairs.len());
+        let gain = pairs.iter().map(|(a, b)| a * b).sum::<f32>()
+            / pairs.iter().map(|(_, b)| b * b).sum::<f32>();
+        let close = pairs
+            .iter()
+            .filter(|(a, b)| (a - gain * b).abs() <= 1e-3)
+            .count();
+        assert!(
+            close as f64 >= 0.99 * pairs.len() as f64,
+            "frame {index}: {close} of {} within 1e-3 (gain {gain})",
+            pairs.len()
+        );
+    }
+    let bad = SynthConfig {
+        supersample: 0,
+        ..base.clone()
+    };
+    assert!(bad.validate().unwrap_err().to_string().contains("supersample"));
+}

@@ -18,7 +18,7 @@ mod shapes;
 
 pub use camera::{Camera, View};
 pub use materials::{Light, Material, Pattern};
-pub use render::{Frame, SceneCaster};
+pub use render::{Frame, MAX_SAMPLES, SceneCaster};
 pub use shapes::Shape;
 
 use crate::error::{Error, Result};

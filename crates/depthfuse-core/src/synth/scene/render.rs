@@ -1,5 +1,6 @@
-//! The renderer: one primary ray per pixel (colour and depth from the same ray), a shadow ray per
-//! lit point, the LIDAR cast in the scene, and the rendered frame with its statistics.
+//! The renderer: one primary ray per pixel for depth (and for colour, unless supersampled), a
+//! shadow ray per lit point, the LIDAR cast in the scene, and the rendered frame with its
+//! statistics.
 
 use super::shadow::ShadowGrid;
 use super::shapes::Prim;
@@ -64,6 +65,15 @@ impl Frame {
 
 /// Tile size of the primary-ray culling.
 const TILE: usize = 16;
+
+/// The most rays a pixel side that [`Scene::render_supersampled`] takes (16 a pixel).
+pub const MAX_SAMPLES: usize = 4;
+
+/// Offset from the pixel centre of sub-sample `i` of `n` along one axis: the centres of `n`
+/// equal cells, as the pixels of a frame `n` times larger.
+fn sub_pixel(i: usize, n: usize) -> f32 {
+    (i as f32 + 0.5) / n as f32 - 0.5
+}
 
 impl Scene {
     /// Nearest hit of o + t d, t in (EPS, tmax), among `objects` (indices).
@@ -211,6 +221,29 @@ impl Scene {
         sensor_noise: bool,
         rng: &mut Rng,
     ) -> Result<Frame> {
+        self.render_supersampled(view, 1, lidar, sensor_noise, rng)
+    }
+
+    /// As [`Scene::render`], with each pixel's colour the mean of `samples` x `samples` rays
+    /// spread evenly over the pixel: what a camera's pixel integrates, and what a frame
+    /// rendered `samples` times larger and area-averaged down gives. Depth, surfaces and the
+    /// LIDAR still come from the pixel-centre ray, so they are those of [`Scene::render`].
+    ///
+    /// # Errors
+    /// As [`Scene::render`]; [`Error::Invalid`] for `samples` outside 1..=[`MAX_SAMPLES`].
+    pub fn render_supersampled(
+        &self,
+        view: &View,
+        samples: usize,
+        lidar: Option<&LidarSpec>,
+        sensor_noise: bool,
+        rng: &mut Rng,
+    ) -> Result<Frame> {
+        if !(1..=MAX_SAMPLES).contains(&samples) {
+            return Err(Error::Invalid(format!(
+                "render with {samples} x {samples} rays a pixel: need 1..={MAX_SAMPLES}"
+            )));
+        }
         let (w, h) = (view.width, view.height);
         let k = view.intrinsics;
         if w == 0 || h == 0 || !(k.fx > 0.0 && k.fy > 0.0 && finite(&[k.fx, k.fy, k.cx, k.cy])) {
@@ -269,26 +302,45 @@ impl Scene {
                         .filter(|(_, c, r)| c[2] > -r && planes.iter().all(|n| dot(*n, *c) >= -r))
                         .map(|(i, _, _)| *i),
                 );
+                // The ray through image point (u, v), with camera z = 1 so that the hit
+                // parameter t is the depth z, and its nearest hit.
+                let trace = |u: f32, v: f32| {
+                    let d = add(
+                        add(mul(right, (u - k.cx) / k.fx), mul(down, (v - k.cy) / k.fy)),
+                        forward,
+                    );
+                    (d, self.nearest(candidates.iter().copied(), origin, d, f32::INFINITY))
+                };
+                let colour_of = |d: V3, hit: Option<(f32, u32, u16, u8)>| match hit {
+                    Some((t, oi, pi, face)) => {
+                        let prim = &self.objects[oi as usize].prims[pi as usize];
+                        self.shade(prim, add(origin, mul(d, t)), face, d, &shadows)
+                    }
+                    None => self.sky_colour(d),
+                };
                 for y in ty..y1 {
                     for x in tx..x1 {
-                        let cam = [(x as f32 - k.cx) / k.fx, (y as f32 - k.cy) / k.fy, 1.0];
-                        // World ray with camera z = 1, so the hit parameter t is the depth z.
-                        let d = add(add(mul(right, cam[0]), mul(down, cam[1])), forward);
-                        let colour = match self.nearest(
-                            candidates.iter().copied(),
-                            origin,
-                            d,
-                            f32::INFINITY,
-                        ) {
-                            Some((t, oi, pi, face)) => {
-                                if (dmin..=dmax).contains(&t) {
-                                    depth.set(x, y, t);
-                                }
-                                surface[y * w + x] = (oi << 12) | ((pi as u32) << 3) | face as u32;
-                                let prim = &self.objects[oi as usize].prims[pi as usize];
-                                self.shade(prim, add(origin, mul(d, t)), face, d, &shadows)
+                        let (d, hit) = trace(x as f32, y as f32);
+                        if let Some((t, oi, pi, face)) = hit {
+                            if (dmin..=dmax).contains(&t) {
+                                depth.set(x, y, t);
                             }
-                            None => self.sky_colour(d),
+                            surface[y * w + x] = (oi << 12) | ((pi as u32) << 3) | face as u32;
+                        }
+                        let colour = if samples == 1 {
+                            colour_of(d, hit)
+                        } else {
+                            let mut sum = [0.0; 3];
+                            for j in 0..samples {
+                                for i in 0..samples {
+                                    let (d, hit) = trace(
+                                        x as f32 + sub_pixel(i, samples),
+                                        y as f32 + sub_pixel(j, samples),
+                                    );
+                                    sum = add(sum, colour_of(d, hit));
+                                }
+                            }
+                            mul(sum, 1.0 / (samples * samples) as f32)
                         };
                         for (c, v) in colour.iter().enumerate() {
                             rgb.set(c, x, y, *v);
