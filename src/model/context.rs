@@ -205,6 +205,41 @@ impl ContextNet {
     }
 }
 
+/// The deepest stride of the encoders: five stride-2 stages.
+pub const ENCODER_STRIDE: i64 = 32;
+
+/// The size a context network whose encoder pads as TensorFlow's "same" (EfficientNet-Lite)
+/// should see a frame of `size` (H, W) at, when it was trained on frames of `trained` (H, W):
+/// each side grown to the nearest length at or above it with the training side's remainder
+/// modulo [`ENCODER_STRIDE`]. "Same" padding centres a stride-2 output on another input pixel
+/// for an odd input than for an even one, so at other remainders than training's some stage's
+/// features sit shifted against the image by up to half its stride, a shift the decoder never
+/// saw; padded, every stage has training's parities.
+pub fn aligned_size(size: (i64, i64), trained: (i64, i64)) -> (i64, i64) {
+    let side = |n: i64, t: i64| n + (t - n).rem_euclid(ENCODER_STRIDE);
+    (side(size.0, trained.0), side(size.1, trained.1))
+}
+
+impl ContextNet {
+    /// Whether the encoder pads as TensorFlow's "same", so that where its features sit on the
+    /// image depends on the input's parities ([`aligned_size`]). ResNet pads symmetrically.
+    pub fn pads_same(&self) -> bool {
+        matches!(self.encoder, ContextEncoder::EfficientNet(_))
+    }
+
+    /// As [`ContextNet::forward_t`], with `x` first padded at the bottom and right, its edge
+    /// pixels repeated, to `padded` (H, W), and the features cropped back to `x`'s size.
+    pub fn forward_padded_t(&self, x: &Tensor, train: bool, padded: (i64, i64)) -> Tensor {
+        let (h, w) = spatial(x);
+        if padded == (h, w) {
+            return self.forward_t(x, train);
+        }
+        assert!(padded.0 >= h && padded.1 >= w, "pad {h}x{w} to {padded:?}");
+        let x = super::layers::channels_last(&x.replication_pad2d([0, padded.1 - w, 0, padded.0 - h]));
+        self.forward_t(&x, train).narrow(2, 0, h).narrow(3, 0, w)
+    }
+}
+
 /// (H, W) of a 4-d feature map.
 pub(crate) fn spatial(t: &Tensor) -> (i64, i64) {
     let (_, _, h, w) = t.size4().expect("4-d features");

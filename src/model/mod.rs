@@ -325,7 +325,7 @@ impl DepthModel {
                 depth,
                 fusion,
             } => {
-                let ctx = context.forward_t(&image, train);
+                let ctx = self.context_forward(context, &image, train);
                 let (feat, _) = depth.forward(&d, &mask);
                 let (raw, y) = match fusion {
                     Fusion::Inductive(f) => f.forward(&ctx, &feat, &mask, dense.as_ref()),
@@ -340,11 +340,11 @@ impl DepthModel {
             }
             Net::EarlyMa { net } => (net.forward_t(&rgbd(), train), None),
             Net::EarlyFu { context, head } => {
-                let f = context.forward_t(&rgbd(), train).relu();
+                let f = self.context_forward(context, &rgbd(), train).relu();
                 (head.forward(&f), Some(f))
             }
             Net::Rgb { context, head } => {
-                let f = context.forward_t(&image, train).relu();
+                let f = self.context_forward(context, &image, train).relu();
                 (head.forward(&f), Some(f))
             }
             Net::Sparse { depth, head } => {
@@ -381,6 +381,20 @@ impl DepthModel {
             _ => None,
         };
         (depth, spread)
+    }
+
+    /// The context network on `x`; an encoder with "same" padding sees it padded first to the
+    /// remainders of the training frames' size ([`context::aligned_size`]; nothing to pad at
+    /// the training size, or without a recorded training camera).
+    fn context_forward(&self, context: &ContextNet, x: &Tensor, train: bool) -> Tensor {
+        match &self.config.camera {
+            Some(c) if context.pads_same() => {
+                let trained = (c.height as i64, c.width as i64);
+                let padded = context::aligned_size(context::spatial(x), trained);
+                context.forward_padded_t(x, train, padded)
+            }
+            _ => context.forward_t(x, train),
+        }
     }
 
     /// Multiply-accumulates of one forward pass at `height` x `width` (batch 1; FLOPs = 2 x MACs).

@@ -1216,3 +1216,57 @@ fn weights_folded_in_bf16_give_what_autocast_gives_and_follow_the_precision() {
         assert!(f64::try_from((&fp32 - &autocast).abs().max()).unwrap() > 0.0);
     }
 }
+
+#[test]
+fn a_same_padding_encoder_sees_an_odd_sized_frame_as_in_training_once_padded() {
+    use super::context::aligned_size;
+    assert_eq!(aligned_size((77, 265), (80, 256)), (80, 288));
+    assert_eq!(aligned_size((96, 128), (96, 128)), (96, 128));
+    assert_eq!(aligned_size((100, 130), (96, 128)), (128, 160));
+    assert_eq!(aligned_size((81, 256), (80, 256)), (112, 256));
+    let cfg = tiny_inductive_with(Encoder::EfficientnetLite0);
+    tch::manual_seed(21);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = ContextNet::new(&vs.root(), &cfg.context_with_decoder(), 3);
+    assert!(net.pads_same());
+    // A frame of the training size, 64x64, and the same frame less its last column.
+    let (full, _) = inputs(1, 64, 64, 22);
+    let cut = full.narrow(3, 0, 63);
+    let reference = tch::no_grad(|| net.forward_t(&full, false)).narrow(3, 0, 63);
+    let plain = tch::no_grad(|| net.forward_t(&cut, false));
+    let padded =
+        tch::no_grad(|| net.forward_padded_t(&cut, false, aligned_size((64, 63), (64, 64))));
+    assert_eq!(padded.size(), plain.size());
+    // Away from the cut (the left half), the padded frame's features are those of the
+    // training geometry; unpadded, the odd width moves every stride-2 stage's samples.
+    let err = |f: &Tensor| {
+        f64::try_from((f - &reference).narrow(3, 0, 32).abs().mean(Kind::Float)).unwrap()
+    };
+    let (e_plain, e_padded) = (err(&plain), err(&padded));
+    assert!(e_padded < 0.1 * e_plain, "{e_padded} vs {e_plain}");
+    // In the whole network: padded once a training camera is recorded, for EfficientNet only.
+    let (rgb, sparse) = inputs(1, 64, 63, 23);
+    for encoder in [Encoder::Resnet, Encoder::EfficientnetLite0] {
+        tch::manual_seed(24);
+        let mut c = Network::new(&tiny_inductive_with(encoder), Device::Cpu).unwrap();
+        tch::no_grad(|| {
+            // As if trained: the zero heads would hide any difference.
+            for (_, mut v) in c.vs.variables() {
+                let noise = v.randn_like() * 0.05;
+                let _ = v.g_add_(&noise);
+            }
+        });
+        let run = |c: &Network| tch::no_grad(|| c.model.forward_t(&rgb, &sparse, false));
+        let without = run(&c);
+        c.model.config.camera = Some(TrainingCamera {
+            focal_px: 50.0,
+            height: 64,
+            width: 64,
+        });
+        let moved = f64::try_from((run(&c) - &without).abs().max()).unwrap();
+        match encoder {
+            Encoder::Resnet => assert_eq!(moved, 0.0),
+            Encoder::EfficientnetLite0 => assert!(moved > 1e-4, "{moved}"),
+        }
+    }
+}
