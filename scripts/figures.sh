@@ -110,7 +110,7 @@ synthetic() {
 }
 
 # The other shipped models on the real frames, beside the defaults: rooms, streets ('-': none).
-more_real_models=(indoor-lite0 -)
+more_real_models=(indoor-resnet -)
 
 real_frames() {
   machine real_check

@@ -30,12 +30,12 @@ for i in $(seq "$runs"); do
   echo "| \`depthfuse --help\`, start to exit | | | $i | $(timed "$bin" --help) |"
 done
 for i in $(seq "$runs"); do
-  for model in indoor indoor-lite0; do
+  for model in indoor indoor-resnet; do
     echo "| one \`complete\` of a 640x480 room, start to exit | $model | auto | $i | $(timed "$bin" complete --rgb "$rgb" --sparse "$sparse" --checkpoint "$model" --out "$out/one_$model.png") |"
   done
 done
 for i in $(seq "$runs"); do
-  for model in indoor indoor-lite0; do
+  for model in indoor indoor-resnet; do
     for precision in auto fp32 bf16; do
       rm -rf "$out/batch"
       line=$("$bin" complete --input "$rooms" --split train --sparsifier dataset --checkpoint "$model" \

@@ -19,15 +19,15 @@ use tch::{Device, Kind, Tensor};
 pub const SHIPPED: [(&str, &str); 3] = [
     (
         "indoor",
-        "rooms (NYU-like camera, 0.5-10 m), planar LIDAR or sparse points",
+        "rooms (NYU-like camera, 0.5-10 m), planar LIDAR or sparse points; ImageNet EfficientNet-Lite0 encoder",
     ),
     (
         "outdoor",
         "streets (KITTI-like camera, up to 80 m), planar LIDAR or sparse points",
     ),
     (
-        "indoor-lite0",
-        "rooms as `indoor`, with an ImageNet-trained EfficientNet-Lite0 encoder: 0.7x the FLOPs",
+        "indoor-resnet",
+        "rooms as `indoor`, with a ResNet-18 encoder trained from scratch (the paper's): 1.5x the FLOPs",
     ),
 ];
 
