@@ -235,7 +235,8 @@ impl ContextNet {
             return self.forward_t(x, train);
         }
         assert!(padded.0 >= h && padded.1 >= w, "pad {h}x{w} to {padded:?}");
-        let x = super::layers::channels_last(&x.replication_pad2d([0, padded.1 - w, 0, padded.0 - h]));
+        let x =
+            super::layers::channels_last(&x.replication_pad2d([0, padded.1 - w, 0, padded.0 - h]));
         self.forward_t(&x, train).narrow(2, 0, h).narrow(3, 0, w)
     }
 }

@@ -172,7 +172,13 @@ pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
             cfg.seed ^ 0x6e6f_6973_6500,
             (index * POSE_TRIES + attempt) as u64,
         );
-        let frame = scene.render_supersampled(&view, cfg.supersample, Some(&cfg.lidar), cfg.sensor_noise, &mut rng)?;
+        let frame = scene.render_supersampled(
+            &view,
+            cfg.supersample,
+            Some(&cfg.lidar),
+            cfg.sensor_noise,
+            &mut rng,
+        )?;
         renders += 1;
         let returns_ok = frame.return_share() >= MIN_RETURN_SHARE;
         let surface_ok = frame.largest_surface_share() <= MAX_SURFACE_SHARE;
@@ -195,7 +201,13 @@ pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
     // No pose in free space at all (a LIDAR mounted far from the camera, say): the first pose.
     let view = fallback.expect("POSE_TRIES > 0");
     let mut rng = Rng::fork(cfg.seed ^ 0x6e6f_6973_6500, (index * POSE_TRIES) as u64);
-    let frame = scene.render_supersampled(&view, cfg.supersample, Some(&cfg.lidar), cfg.sensor_noise, &mut rng)?;
+    let frame = scene.render_supersampled(
+        &view,
+        cfg.supersample,
+        Some(&cfg.lidar),
+        cfg.sensor_noise,
+        &mut rng,
+    )?;
     Ok((frame, view))
 }
 

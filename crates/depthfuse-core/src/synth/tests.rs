@@ -682,7 +682,9 @@ fn supersampling_is_the_area_mean_of_a_larger_render_and_keeps_depth() {
             ..view
         };
         let scene = base.scene_of(index);
-        let big = scene.render(&big_view, None, false, &mut Rng::new(0)).unwrap();
+        let big = scene
+            .render(&big_view, None, false, &mut Rng::new(0))
+            .unwrap();
         let (mut pairs, mut kept) = (Vec::new(), 0);
         for c in 0..3 {
             for y in 0..view.height {
@@ -700,7 +702,11 @@ fn supersampling_is_the_area_mean_of_a_larger_render_and_keeps_depth() {
                 }
             }
         }
-        assert!(pairs.len() > kept / 2, "{} of {kept} unclipped", pairs.len());
+        assert!(
+            pairs.len() > kept / 2,
+            "{} of {kept} unclipped",
+            pairs.len()
+        );
         let gain = pairs.iter().map(|(a, b)| a * b).sum::<f32>()
             / pairs.iter().map(|(_, b)| b * b).sum::<f32>();
         let close = pairs
@@ -717,5 +723,10 @@ fn supersampling_is_the_area_mean_of_a_larger_render_and_keeps_depth() {
         supersample: 0,
         ..base.clone()
     };
-    assert!(bad.validate().unwrap_err().to_string().contains("supersample"));
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("supersample")
+    );
 }

@@ -309,7 +309,10 @@ impl Scene {
                         add(mul(right, (u - k.cx) / k.fx), mul(down, (v - k.cy) / k.fy)),
                         forward,
                     );
-                    (d, self.nearest(candidates.iter().copied(), origin, d, f32::INFINITY))
+                    (
+                        d,
+                        self.nearest(candidates.iter().copied(), origin, d, f32::INFINITY),
+                    )
                 };
                 let colour_of = |d: V3, hit: Option<(f32, u32, u16, u8)>| match hit {
                     Some((t, oi, pi, face)) => {
