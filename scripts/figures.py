@@ -11,6 +11,7 @@ made it, the models, and the machine (lscpu's "Model name", the CPU count and wh
 has the avx512_bf16 and AMX flags). Pure Python, no dependencies.
 """
 import datetime
+import glob
 import json
 import os
 import re
@@ -137,8 +138,9 @@ REAL_HEADER = ("| frames | input | shipped model | model RMSE | nearest | IP-Bas
 def real_frames(out):
     """The default models' rows, and under each the other shipped models' on the same input."""
     rows = load(f"{out}/real_check/real_check.json")
-    more = f"{out}/real_check_more/real_check.json"
-    if os.path.exists(more):
+    # real_check_more_1, _2, ...: the other shipped models, in figures.sh's order.
+    for more in sorted(glob.glob(f"{out}/real_check_more_*/real_check.json"),
+                       key=lambda p: int(p.split("real_check_more_")[1].split("/")[0])):
         rows += load(more)
     m = load(f"{out}/real_check/machine.json")
     lines = [REAL_HEADER]

@@ -109,13 +109,19 @@ synthetic() {
   done
 }
 
-# The other shipped models on the real frames, beside the defaults: rooms, streets ('-': none).
-more_real_models=(indoor-resnet -)
+# The other shipped models on the real frames, beside the defaults: one "ROOMS STREETS" pair
+# each ('-': none).
+more_real_models=("indoor-resnet -" "indoor-40k -")
 
 real_frames() {
   machine real_check
   run env PRECISION=fp32 bash scripts/real_check.sh "$real" "$out/real_check"
-  run env PRECISION=fp32 bash scripts/real_check.sh "$real" "$out/real_check_more" "${more_real_models[@]}"
+  local i pair
+  run rm -rf "$out"/real_check_more_*
+  for i in "${!more_real_models[@]}"; do
+    read -r -a pair <<<"${more_real_models[$i]}"
+    run env PRECISION=fp32 bash scripts/real_check.sh "$real" "$out/real_check_more_$((i + 1))" "${pair[@]}"
+  done
   for kind in rooms streets; do
     run cp "$real/$kind/manifest.json" "$out/real_check/$kind.manifest.json"
   done

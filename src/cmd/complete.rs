@@ -19,7 +19,7 @@ use tch::Device;
 /// Flags of `depthfuse complete`.
 #[derive(Args)]
 pub struct CompleteArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet); default:
+    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet, indoor-40k); default:
     /// the shipped model that suits the input (outdoor when the median sparse depth is over 12 m,
     /// else indoor).
     #[arg(long, conflicts_with = "model")]

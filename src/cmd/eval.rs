@@ -13,7 +13,7 @@ use std::path::PathBuf;
 /// Flags of `depthfuse eval`.
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet).
+    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet, indoor-40k).
     #[arg(long, conflicts_with = "model", required_unless_present = "model")]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.

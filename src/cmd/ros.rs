@@ -14,7 +14,7 @@ use std::time::Duration;
 /// Flags of `depthfuse ros`.
 #[derive(Args)]
 pub struct RosArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet); default:
+    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet, indoor-40k); default:
     /// the shipped model that suits the first frame (outdoor when its median scan depth is over
     /// 12 m, else indoor).
     #[arg(long, conflicts_with = "model")]

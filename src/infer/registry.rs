@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use tch::{Device, Kind, Tensor};
 
 /// The shipped models: name and what they were trained for.
-pub const SHIPPED: [(&str, &str); 3] = [
+pub const SHIPPED: [(&str, &str); 4] = [
     (
         "indoor",
         "rooms (NYU-like camera, 0.5-10 m), planar LIDAR or sparse points; ImageNet EfficientNet-Lite0 encoder",
@@ -28,6 +28,10 @@ pub const SHIPPED: [(&str, &str); 3] = [
     (
         "indoor-resnet",
         "rooms as `indoor`, with a ResNet-18 encoder trained from scratch (the paper's): 1.5x the FLOPs",
+    ),
+    (
+        "indoor-40k",
+        "rooms as `indoor`, trained 40,000 steps with varied light: better at the planar LIDAR line",
     ),
 ];
 
