@@ -168,17 +168,7 @@ pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
         if !last_tries && renders + 1 < RENDER_TRIES && !promising(&scene, &view, cfg.kind)? {
             continue;
         }
-        let mut rng = Rng::fork(
-            cfg.seed ^ 0x6e6f_6973_6500,
-            (index * POSE_TRIES + attempt) as u64,
-        );
-        let frame = scene.render_supersampled(
-            &view,
-            cfg.supersample,
-            Some(&cfg.lidar),
-            cfg.sensor_noise,
-            &mut rng,
-        )?;
+        let frame = render_pose(cfg, &scene, &view, index * POSE_TRIES + attempt)?;
         renders += 1;
         let returns_ok = frame.return_share() >= MIN_RETURN_SHARE;
         let surface_ok = frame.largest_surface_share() <= MAX_SURFACE_SHARE;
@@ -200,15 +190,20 @@ pub fn render_frame(cfg: &SynthConfig, index: usize) -> Result<(Frame, View)> {
     }
     // No pose in free space at all (a LIDAR mounted far from the camera, say): the first pose.
     let view = fallback.expect("POSE_TRIES > 0");
-    let mut rng = Rng::fork(cfg.seed ^ 0x6e6f_6973_6500, (index * POSE_TRIES) as u64);
-    let frame = scene.render_supersampled(
-        &view,
+    let frame = render_pose(cfg, &scene, &view, index * POSE_TRIES)?;
+    Ok((frame, view))
+}
+
+/// The full render of one candidate pose, its noise and LIDAR drawn from stream `stream`.
+fn render_pose(cfg: &SynthConfig, scene: &Scene, view: &View, stream: usize) -> Result<Frame> {
+    let mut rng = Rng::fork(cfg.seed ^ 0x6e6f_6973_6500, stream as u64);
+    scene.render_supersampled(
+        view,
         cfg.supersample,
         Some(&cfg.lidar),
         cfg.sensor_noise,
         &mut rng,
-    )?;
-    Ok((frame, view))
+    )
 }
 
 /// Renders frame `index` of the set (deterministic: a pure function of the config and index).
