@@ -8,7 +8,7 @@ use depthfuse_core::DepthMap;
 use depthfuse_core::Size;
 use depthfuse_core::synth::Lighting;
 use depthfuse_core::synth::textures::TextureMode;
-use depthfuse_core::synth::{SceneKind, SynthConfig, parse_range};
+use depthfuse_core::synth::{SceneKind, SynthConfig, parse_count_range, parse_range};
 use depthfuse_core::viz::{Colormap, Tile, depth_range, overlay_points, write_panel};
 use std::path::{Path, PathBuf};
 
@@ -42,6 +42,13 @@ pub struct SynthArgs {
     /// Rooms: the camera's pitch, degrees looking down, LOW..HIGH (default -10..25).
     #[arg(long, value_parser = |v: &str| parse_range(v, "camera-pitch"), allow_hyphen_values = true)]
     camera_pitch: Option<(f32, f32)>,
+    /// Rooms: each side of the main room, metres, LOW..HIGH (default 3..7.5).
+    #[arg(long, value_parser = |v: &str| parse_range(v, "room-side"))]
+    room_side: Option<(f32, f32)>,
+    /// Rooms: the pieces of furniture and clutter tried, LOW..HIGH (default 5..24; each is kept
+    /// only where it fits).
+    #[arg(long, value_parser = |v: &str| parse_count_range(v, "furniture"))]
+    furniture: Option<(usize, usize)>,
     /// Surface textures: procedural, photo (photographs and patterns from the bank `make
     /// setup` installs) or mixed.
     #[arg(long, default_value = "procedural", value_parser = |v: &str| TextureMode::parse(v))]
@@ -95,6 +102,12 @@ impl SynthArgs {
         }
         if let Some(p) = self.camera_pitch {
             cfg.camera.pitch = p;
+        }
+        if let Some(side) = self.room_side {
+            cfg.room.side = side;
+        }
+        if let Some(pieces) = self.furniture {
+            cfg.room.furniture = pieces;
         }
         cfg.validate()?;
         if self.bag {

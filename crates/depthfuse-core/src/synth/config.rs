@@ -111,6 +111,10 @@ pub struct SynthConfig {
     /// set; streets keep their own rule).
     #[serde(default, skip_serializing_if = "CameraRange::is_preset")]
     pub camera: CameraRange,
+    /// The rooms' size and how full they are (the preset [`RoomRange::INDOOR`] unless set;
+    /// streets keep their own rule).
+    #[serde(default, skip_serializing_if = "RoomRange::is_preset")]
+    pub room: RoomRange,
     /// The surfaces' textures: procedural (the default), photographs from the bank, or both
     /// ([`TextureMode`]). Geometry, light and cameras are the same in every mode.
     #[serde(default, skip_serializing_if = "TextureMode::is_procedural")]
@@ -245,6 +249,72 @@ impl Default for CameraRange {
     }
 }
 
+/// The range a room's layout is drawn from: the main room's sides and the pieces of furniture
+/// and clutter tried in it (each kept only where its footprint fits, so a small room holds
+/// fewer than it was offered).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoomRange {
+    /// Each side of the main room, metres (shortest, longest), drawn independently.
+    pub side: (f32, f32),
+    /// Pieces of furniture tried (fewest, most).
+    pub furniture: (usize, usize),
+}
+
+impl RoomRange {
+    /// The preset: a main room 3-7.5 m on a side with 5-24 pieces.
+    pub const INDOOR: RoomRange = RoomRange {
+        side: (3.0, 7.5),
+        furniture: (5, 24),
+    };
+
+    /// True for the preset.
+    pub fn is_preset(&self) -> bool {
+        *self == Self::INDOOR
+    }
+
+    /// Checks each range: lowest <= highest, sides finite within 2-12 m, at most 60 pieces.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming the range.
+    pub fn validate(&self) -> Result<()> {
+        let (lo, hi) = self.side;
+        if !(lo.is_finite() && hi.is_finite() && 2.0 <= lo && lo <= hi && hi <= 12.0) {
+            return Err(Error::Invalid(format!(
+                "room side {lo}..{hi}: expected LOW..HIGH metres with 2 <= LOW <= HIGH <= 12"
+            )));
+        }
+        let (lo, hi) = self.furniture;
+        if !(lo <= hi && hi <= 60) {
+            return Err(Error::Invalid(format!(
+                "furniture {lo}..{hi}: expected LOW..HIGH pieces with LOW <= HIGH <= 60"
+            )));
+        }
+        Ok(())
+    }
+
+    /// [`RoomRange::validate`] for scenes of `kind`: any range but the preset is for rooms.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] for a range of a street, or as [`RoomRange::validate`].
+    pub fn validate_for(&self, kind: SceneKind) -> Result<()> {
+        if self.is_preset() {
+            return Ok(());
+        }
+        if kind != SceneKind::Indoor {
+            return Err(Error::Invalid(
+                "room side and furniture ranges apply to indoor scenes only".into(),
+            ));
+        }
+        self.validate()
+    }
+}
+
+impl Default for RoomRange {
+    fn default() -> Self {
+        Self::INDOOR
+    }
+}
+
 /// Parses a range `LOW..HIGH` (e.g. `1.2..1.8`, `-10..35`) for `field`.
 ///
 /// # Errors
@@ -254,6 +324,18 @@ pub fn parse_range(value: &str, field: &str) -> Result<(f32, f32)> {
     let (lo, hi) = value.split_once("..").ok_or_else(bad)?;
     let lo: f32 = lo.trim().parse().map_err(|_| bad())?;
     let hi: f32 = hi.trim().parse().map_err(|_| bad())?;
+    Ok((lo, hi))
+}
+
+/// Parses a range of whole numbers `LOW..HIGH` (e.g. `10..30`) for `field`.
+///
+/// # Errors
+/// [`Error::Spec`] naming `field` when it is not two whole numbers around `..`.
+pub fn parse_count_range(value: &str, field: &str) -> Result<(usize, usize)> {
+    let bad = || Error::spec(value, field, "expected LOW..HIGH whole numbers, e.g. 10..30");
+    let (lo, hi) = value.split_once("..").ok_or_else(bad)?;
+    let lo: usize = lo.trim().parse().map_err(|_| bad())?;
+    let hi: usize = hi.trim().parse().map_err(|_| bad())?;
     Ok((lo, hi))
 }
 
@@ -270,6 +352,7 @@ impl SynthConfig {
             val_fraction: 0.2,
             focal_scale: 1.0,
             camera: CameraRange::INDOOR,
+            room: RoomRange::INDOOR,
             textures: TextureMode::Procedural,
             lighting: Lighting::Preset,
             supersample: 1,
@@ -308,6 +391,7 @@ impl SynthConfig {
             )));
         }
         self.camera.validate_for(self.kind)?;
+        self.room.validate_for(self.kind)?;
         if !self.textures.is_procedural() {
             super::textures::bank()?;
         }

@@ -21,7 +21,10 @@ use crate::data::{Dataset, Split};
 use crate::error::{Error, Result};
 use crate::image::{Rgb, Sample, Size};
 use crate::rng::Rng;
-use crate::synth::{CameraRange, Lighting, SceneKind, SynthConfig, parse_range, try_render};
+use crate::synth::{
+    CameraRange, Lighting, RoomRange, SceneKind, SynthConfig, parse_count_range, parse_range,
+    try_render,
+};
 
 /// The spec prefix of synthetic datasets.
 pub const PREFIX: &str = "synth:";
@@ -62,6 +65,9 @@ pub struct SynthSpec {
     pub randomize: bool,
     /// The range camera poses are drawn from (indoor; `height=LOW..HIGH`, `pitch=LOW..HIGH`).
     pub camera: CameraRange,
+    /// The rooms' sides and furniture (indoor; `room=LOW..HIGH` metres, `furniture=LOW..HIGH`
+    /// pieces; [`RoomRange`]).
+    pub room: RoomRange,
     /// Share of the frames saved as JPEG and decoded again (`jpeg=P`, 0 to 1; default 0).
     pub jpeg: f64,
     /// The surfaces' textures (`textures=procedural|photo|mixed`; default procedural).
@@ -82,9 +88,10 @@ impl SynthSpec {
     }
 
     /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE][,supersample=N]` and, for
-    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,lighting=MODE][,holes=P]` (the camera's
-    /// height in metres and pitch in degrees down, [`CameraRange`]; [`Lighting`]; the share of
-    /// frames with sensor holes in the ground truth). The size defaults to the kind's training size (indoor
+    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,room=LOW..HIGH][,furniture=LOW..HIGH]
+    /// [,lighting=MODE][,holes=P]` (the camera's height in metres and pitch in degrees down,
+    /// [`CameraRange`]; the main room's sides in metres and the pieces of furniture tried,
+    /// [`RoomRange`]; [`Lighting`]; the share of frames with sensor holes in the ground truth). The size defaults to the kind's training size (indoor
     /// 96x128, outdoor 80x256).
     ///
     /// # Errors
@@ -106,6 +113,7 @@ impl SynthSpec {
             val: DEFAULT_VAL_FRAMES,
             randomize: true,
             camera: CameraRange::INDOOR,
+            room: RoomRange::INDOOR,
             jpeg: 0.0,
             textures: TextureMode::Procedural,
             lighting: Lighting::Preset,
@@ -186,11 +194,13 @@ impl SynthSpec {
                 }
                 "height" => s.camera.height = parse_range(value, "height")?,
                 "pitch" => s.camera.pitch = parse_range(value, "pitch")?,
+                "room" => s.room.side = parse_range(value, "room")?,
+                "furniture" => s.room.furniture = parse_count_range(value, "furniture")?,
                 _ => {
                     return Err(Error::spec(
                         spec,
                         key,
-                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, supersample, height, pitch, lighting, holes)",
+                        "unknown key (expected size, seed, frames, val, randomize, jpeg, textures, supersample, height, pitch, room, furniture, lighting, holes)",
                     ));
                 }
             }
@@ -198,6 +208,9 @@ impl SynthSpec {
         s.camera
             .validate_for(kind)
             .map_err(|e| Error::spec(spec, "camera", e.to_string()))?;
+        s.room
+            .validate_for(kind)
+            .map_err(|e| Error::spec(spec, "room", e.to_string()))?;
         if !s.lighting.is_preset() && kind != SceneKind::Indoor {
             return Err(Error::spec(
                 spec,
@@ -247,6 +260,7 @@ impl SynthDataset {
         // Splits come from separate streams here, not from the scene hash.
         base.val_fraction = 0.0;
         base.camera = spec.camera;
+        base.room = spec.room;
         base.textures = spec.textures;
         base.lighting = spec.lighting;
         base.supersample = spec.supersample;
@@ -363,6 +377,13 @@ impl Dataset for SynthDataset {
             format!(
                 ", camera {}-{} m high, pitch {}..{} deg",
                 s.camera.height.0, s.camera.height.1, s.camera.pitch.0, s.camera.pitch.1
+            )
+        } + &if s.room.is_preset() {
+            String::new()
+        } else {
+            format!(
+                ", rooms {}-{} m a side with {}-{} pieces",
+                s.room.side.0, s.room.side.1, s.room.furniture.0, s.room.furniture.1
             )
         }
     }

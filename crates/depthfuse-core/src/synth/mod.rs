@@ -22,7 +22,10 @@ pub mod scene;
 pub mod stats;
 pub mod textures;
 
-pub use config::{CameraRange, FRAMES_PER_SCENE, Lighting, SceneKind, SynthConfig, parse_range};
+pub use config::{
+    CameraRange, FRAMES_PER_SCENE, Lighting, RoomRange, SceneKind, SynthConfig, parse_count_range,
+    parse_range,
+};
 pub use render::{
     MAX_SURFACE_SHARE, MIN_RETURN_SHARE, bench, render, render_frame, try_render, write_dataset,
 };

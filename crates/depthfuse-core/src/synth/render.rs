@@ -26,7 +26,7 @@ impl SynthConfig {
         let mut rng = Rng::fork(self.seed, 2 * scene_no);
         let (mut scene, layout) = match self.kind {
             SceneKind::Indoor => {
-                let (s, room) = generate::indoor(&mut rng);
+                let (s, room) = generate::indoor(&mut rng, &self.room);
                 (s, Layout::Indoor(room))
             }
             SceneKind::Outdoor => {

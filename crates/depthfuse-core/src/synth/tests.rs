@@ -730,3 +730,63 @@ fn supersampling_is_the_area_mean_of_a_larger_render_and_keeps_depth() {
             .contains("supersample")
     );
 }
+
+/// The main room and the furniture placed in scene `index` of `cfg`.
+fn room_of(cfg: &SynthConfig, index: usize) -> (f32, f32, usize) {
+    match cfg.scene(index * FRAMES_PER_SCENE).1 {
+        render::Layout::Indoor(room) => {
+            let main = room.rooms[0];
+            (main.x1 - main.x0, main.z1 - main.z0, room.targets.len())
+        }
+        render::Layout::Outdoor(_) => panic!("a street"),
+    }
+}
+
+#[test]
+fn room_ranges_bound_the_main_room_and_its_furniture() {
+    use super::dataset::SynthSpec;
+    let spec = SynthSpec::parse("synth:indoor,room=2.5..3,furniture=30..40").unwrap();
+    assert_eq!(spec.room.side, (2.5, 3.0));
+    assert_eq!(spec.room.furniture, (30, 40));
+    let preset = small(SceneKind::Indoor);
+    let mut tight = preset.clone();
+    tight.room.side = (2.5, 3.0);
+    let mut empty = preset.clone();
+    empty.room.furniture = (0, 0);
+    let mut full = preset.clone();
+    full.room = RoomRange {
+        side: (7.0, 7.5),
+        furniture: (40, 40),
+    };
+    let mut big = preset.clone();
+    big.room.side = (7.0, 7.5);
+    let (mut placed_full, mut placed_big) = (0, 0);
+    for i in 0..8 {
+        let (w, d, _) = room_of(&tight, i);
+        assert!((2.5..=3.0).contains(&w) && (2.5..=3.0).contains(&d), "{i}: {w} x {d}");
+        assert_eq!(room_of(&empty, i).2, 0, "{i}: no piece was asked for");
+        let n = room_of(&full, i).2;
+        assert!(n <= 40, "{i}: {n} pieces placed of 40 tried");
+        placed_full += n;
+        placed_big += room_of(&big, i).2;
+        let (pw, pd, pn) = room_of(&preset, i);
+        assert!((3.0..=7.5).contains(&pw) && (3.0..=7.5).contains(&pd));
+        assert!(pn <= 24);
+    }
+    assert!(
+        placed_full > placed_big,
+        "40 pieces a room fill more than 5-24: {placed_full} against {placed_big}"
+    );
+    let spelled = SynthSpec::parse("synth:indoor,room=3..7.5,furniture=5..24").unwrap();
+    assert!(spelled.room.is_preset());
+    for (bad, field) in [
+        ("synth:indoor,room=1..3", "room"),
+        ("synth:indoor,room=5..4", "room"),
+        ("synth:indoor,furniture=2.5..4", "furniture"),
+        ("synth:indoor,furniture=10..80", "room"),
+        ("synth:outdoor,room=3..5", "room"),
+    ] {
+        let e = SynthSpec::parse(bad).unwrap_err().to_string();
+        assert!(e.contains(field), "{bad}: {e}");
+    }
+}

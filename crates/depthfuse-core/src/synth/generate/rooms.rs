@@ -5,7 +5,7 @@ use super::furniture::Furniture;
 use super::materials::{furniture_material, material};
 use super::{Place, Rect, cube, r};
 use crate::rng::Rng;
-use crate::synth::CameraRange;
+use crate::synth::{CameraRange, RoomRange};
 use crate::synth::scene::{Camera, Light, Material, Pattern, Scene, Shape};
 
 /// Wall thickness, metres.
@@ -102,11 +102,13 @@ pub(in crate::synth) fn vary_lighting(scene: &mut Scene, room: &Indoor, rng: &mu
     scene.ambient = r(rng, 0.1, 0.45);
 }
 
-/// An indoor scene: a main room 3-7.5 m on a side, 2.4-3.1 m high, shaped as a box, an L (a
-/// solid corner), with an alcove, or with an open door into a second room; 5-24 pieces of
-/// furniture and clutter of real proportions, against the walls or free; a lamp under the ceiling.
-pub(in crate::synth) fn indoor(rng: &mut Rng) -> (Scene, Indoor) {
-    let (w, d, h) = (r(rng, 3.0, 7.5), r(rng, 3.0, 7.5), r(rng, 2.4, 3.1));
+/// An indoor scene: a main room `range.side` on a side (preset 3-7.5 m), 2.4-3.1 m high, shaped
+/// as a box, an L (a solid corner), with an alcove, or with an open door into a second room;
+/// `range.furniture` pieces of furniture and clutter of real proportions tried (preset 5-24),
+/// against the walls or free; a lamp under the ceiling. The preset draws as it always has.
+pub(in crate::synth) fn indoor(rng: &mut Rng, range: &RoomRange) -> (Scene, Indoor) {
+    let (lo, hi) = range.side;
+    let (w, d, h) = (r(rng, lo, hi), r(rng, lo, hi), r(rng, 2.4, 3.1));
     let light = Light::Point {
         position: [r(rng, 0.3, 0.7) * w, h - 0.25, r(rng, 0.3, 0.7) * d],
         intensity: r(rng, 1.0, 1.5),
@@ -228,7 +230,8 @@ pub(in crate::synth) fn indoor(rng: &mut Rng) -> (Scene, Indoor) {
     }
     // Furniture: wall items back to a wall, the rest free; footprints never overlap.
     let mut targets = Vec::new();
-    let items = 5 + rng.below(20);
+    let (fewest, most) = range.furniture;
+    let items = fewest + rng.below(most - fewest + 1);
     for _ in 0..items {
         let kind = Furniture::random(rng);
         let item = kind.build(rng);
