@@ -332,7 +332,13 @@ pub fn parse_range(value: &str, field: &str) -> Result<(f32, f32)> {
 /// # Errors
 /// [`Error::Spec`] naming `field` when it is not two whole numbers around `..`.
 pub fn parse_count_range(value: &str, field: &str) -> Result<(usize, usize)> {
-    let bad = || Error::spec(value, field, "expected LOW..HIGH whole numbers, e.g. 10..30");
+    let bad = || {
+        Error::spec(
+            value,
+            field,
+            "expected LOW..HIGH whole numbers, e.g. 10..30",
+        )
+    };
     let (lo, hi) = value.split_once("..").ok_or_else(bad)?;
     let lo: usize = lo.trim().parse().map_err(|_| bad())?;
     let hi: usize = hi.trim().parse().map_err(|_| bad())?;

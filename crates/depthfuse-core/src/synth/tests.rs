@@ -763,7 +763,10 @@ fn room_ranges_bound_the_main_room_and_its_furniture() {
     let (mut placed_full, mut placed_big) = (0, 0);
     for i in 0..8 {
         let (w, d, _) = room_of(&tight, i);
-        assert!((2.5..=3.0).contains(&w) && (2.5..=3.0).contains(&d), "{i}: {w} x {d}");
+        assert!(
+            (2.5..=3.0).contains(&w) && (2.5..=3.0).contains(&d),
+            "{i}: {w} x {d}"
+        );
         assert_eq!(room_of(&empty, i).2, 0, "{i}: no piece was asked for");
         let n = room_of(&full, i).2;
         assert!(n <= 40, "{i}: {n} pieces placed of 40 tried");

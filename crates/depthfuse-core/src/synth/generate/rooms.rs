@@ -5,8 +5,8 @@ use super::furniture::Furniture;
 use super::materials::{furniture_material, material};
 use super::{Place, Rect, cube, r};
 use crate::rng::Rng;
-use crate::synth::{CameraRange, RoomRange};
 use crate::synth::scene::{Camera, Light, Material, Pattern, Scene, Shape};
+use crate::synth::{CameraRange, RoomRange};
 
 /// Wall thickness, metres.
 const WALL: f32 = 0.1;
