@@ -10,6 +10,7 @@ use depthfuse::infer::batch::{
 use depthfuse::infer::predictor::PredictorSource;
 use depthfuse::infer::scale::ScaleRule;
 use depthfuse::precision::Precision;
+use depthfuse::shipped_names;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::{Sparsifier, Split};
 use depthfuse_core::robot::bag::{BagOptions, TopicRequest};
@@ -19,10 +20,12 @@ use tch::Device;
 /// Flags of `depthfuse complete`.
 #[derive(Args)]
 pub struct CompleteArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet, indoor-40k); default:
-    /// the shipped model that suits the input (outdoor when the median sparse depth is over 12 m,
-    /// else indoor).
-    #[arg(long, conflicts_with = "model")]
+    // The help names every shipped model (`depthfuse::shipped_names`).
+    #[arg(long, conflicts_with = "model", help = concat!(
+        "Run folder, checkpoint folder or shipped model (", shipped_names!(), "); default: the ",
+        "shipped model that suits the input (outdoor when the median sparse depth is over 12 m, ",
+        "else indoor)"
+    ))]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.
     #[arg(long)]

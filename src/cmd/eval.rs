@@ -5,6 +5,7 @@ use super::DeviceArgs;
 use clap::Args;
 use depthfuse::eval::{EvalJob, PredictorSource, results_table};
 use depthfuse::infer::scale::ScaleRule;
+use depthfuse::shipped_names;
 use depthfuse_core::Size;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::data::{Sparsifier, SparsifierList};
@@ -13,8 +14,10 @@ use std::path::PathBuf;
 /// Flags of `depthfuse eval`.
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet, indoor-40k).
-    #[arg(long, conflicts_with = "model", required_unless_present = "model")]
+    // The help names every shipped model (`depthfuse::shipped_names`).
+    #[arg(long, conflicts_with = "model", required_unless_present = "model", help = concat!(
+        "Run folder, checkpoint folder or shipped model (", shipped_names!(), ")"
+    ))]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.
     #[arg(long)]

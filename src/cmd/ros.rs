@@ -5,6 +5,7 @@ use clap::Args;
 use depthfuse::infer::predictor::PredictorSource;
 use depthfuse::infer::scale::ScaleRule;
 use depthfuse::node::{NodeOptions, run};
+use depthfuse::shipped_names;
 use depthfuse_core::baselines::Baseline;
 use depthfuse_core::robot::Transform;
 use std::path::PathBuf;
@@ -14,10 +15,12 @@ use std::time::Duration;
 /// Flags of `depthfuse ros`.
 #[derive(Args)]
 pub struct RosArgs {
-    /// Run folder, checkpoint folder or shipped model (indoor, outdoor, indoor-resnet, indoor-40k); default:
-    /// the shipped model that suits the first frame (outdoor when its median scan depth is over
-    /// 12 m, else indoor).
-    #[arg(long, conflicts_with = "model")]
+    // The help names every shipped model (`depthfuse::shipped_names`).
+    #[arg(long, conflicts_with = "model", help = concat!(
+        "Run folder, checkpoint folder or shipped model (", shipped_names!(), "); default: the ",
+        "shipped model that suits the first frame (outdoor when its median scan depth is over ",
+        "12 m, else indoor)"
+    ))]
     checkpoint: Option<PathBuf>,
     /// A classical baseline instead of a network.
     #[arg(long)]

@@ -15,6 +15,15 @@ use depthfuse_core::image::write_atomic;
 use std::path::{Path, PathBuf};
 use tch::{Device, Kind, Tensor};
 
+/// The shipped models' names, in [`SHIPPED`]'s order, as one literal: clap's help texts are
+/// fixed at compile time, so the commands that take `--checkpoint` spell the list with this
+/// macro, and a test holds it to [`SHIPPED`].
+#[macro_export]
+macro_rules! shipped_names {
+    () => {
+        "indoor, outdoor, indoor-resnet, indoor-40k"
+    };
+}
 /// The shipped models: name and what they were trained for.
 pub const SHIPPED: [(&str, &str); 4] = [
     (
@@ -279,6 +288,12 @@ mod tests {
         // 2, 3, 3, 20, 25, 30: median (upper) 20 m.
         assert_eq!(name_for_input(&d).unwrap(), "outdoor");
         assert!(name_for_input(&DepthMap::zeros(3, 3)).is_err());
+    }
+
+    #[test]
+    fn the_help_texts_list_exactly_the_shipped_models() {
+        let names: Vec<&str> = SHIPPED.iter().map(|(name, _)| *name).collect();
+        assert_eq!(shipped_names!(), names.join(", "));
     }
 
     #[test]

@@ -213,17 +213,8 @@ impl CameraRange {
     /// # Errors
     /// [`Error::Invalid`] naming the range.
     pub fn validate(&self) -> Result<()> {
-        for (name, (lo, hi), (min, max)) in [
-            ("camera height", self.height, (0.1, 3.0)),
-            ("camera pitch", self.pitch, (-60.0, 80.0)),
-        ] {
-            if !(lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max) {
-                return Err(Error::Invalid(format!(
-                    "{name} {lo}..{hi}: expected LOW..HIGH with {min} <= LOW <= HIGH <= {max}"
-                )));
-            }
-        }
-        Ok(())
+        check_range("camera height", self.height, (0.1, 3.0))?;
+        check_range("camera pitch", self.pitch, (-60.0, 80.0))
     }
 
     /// [`CameraRange::validate`] for scenes of `kind`: any range but the preset is for rooms.
@@ -231,14 +222,7 @@ impl CameraRange {
     /// # Errors
     /// [`Error::Invalid`] for a range of a street, or as [`CameraRange::validate`].
     pub fn validate_for(&self, kind: SceneKind) -> Result<()> {
-        if self.is_preset() {
-            return Ok(());
-        }
-        if kind != SceneKind::Indoor {
-            return Err(Error::Invalid(
-                "camera height and pitch ranges apply to indoor scenes only".into(),
-            ));
-        }
+        rooms_only(kind, self.is_preset(), "camera height and pitch ranges")?;
         self.validate()
     }
 }
@@ -277,19 +261,9 @@ impl RoomRange {
     /// # Errors
     /// [`Error::Invalid`] naming the range.
     pub fn validate(&self) -> Result<()> {
-        let (lo, hi) = self.side;
-        if !(lo.is_finite() && hi.is_finite() && 2.0 <= lo && lo <= hi && hi <= 12.0) {
-            return Err(Error::Invalid(format!(
-                "room side {lo}..{hi}: expected LOW..HIGH metres with 2 <= LOW <= HIGH <= 12"
-            )));
-        }
-        let (lo, hi) = self.furniture;
-        if !(lo <= hi && hi <= 60) {
-            return Err(Error::Invalid(format!(
-                "furniture {lo}..{hi}: expected LOW..HIGH pieces with LOW <= HIGH <= 60"
-            )));
-        }
-        Ok(())
+        check_range("room side", self.side, (2.0, 12.0))?;
+        let (fewest, most) = self.furniture;
+        check_range("furniture", (fewest as f32, most as f32), (0.0, 60.0))
     }
 
     /// [`RoomRange::validate`] for scenes of `kind`: any range but the preset is for rooms.
@@ -297,14 +271,7 @@ impl RoomRange {
     /// # Errors
     /// [`Error::Invalid`] for a range of a street, or as [`RoomRange::validate`].
     pub fn validate_for(&self, kind: SceneKind) -> Result<()> {
-        if self.is_preset() {
-            return Ok(());
-        }
-        if kind != SceneKind::Indoor {
-            return Err(Error::Invalid(
-                "room side and furniture ranges apply to indoor scenes only".into(),
-            ));
-        }
+        rooms_only(kind, self.is_preset(), "room side and furniture ranges")?;
         self.validate()
     }
 }
@@ -313,6 +280,26 @@ impl Default for RoomRange {
     fn default() -> Self {
         Self::INDOOR
     }
+}
+
+/// Checks a range `name` of `LOW..HIGH`: finite, `min <= LOW <= HIGH <= max`.
+fn check_range(name: &str, (lo, hi): (f32, f32), (min, max): (f32, f32)) -> Result<()> {
+    if lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max {
+        return Ok(());
+    }
+    Err(Error::Invalid(format!(
+        "{name} {lo}..{hi}: expected LOW..HIGH with {min} <= LOW <= HIGH <= {max}"
+    )))
+}
+
+/// Refuses `what` (a range the rooms' generator draws from) away from its preset on streets.
+fn rooms_only(kind: SceneKind, preset: bool, what: &str) -> Result<()> {
+    if preset || kind == SceneKind::Indoor {
+        return Ok(());
+    }
+    Err(Error::Invalid(format!(
+        "{what} apply to indoor scenes only"
+    )))
 }
 
 /// Parses a range `LOW..HIGH` (e.g. `1.2..1.8`, `-10..35`) for `field`.

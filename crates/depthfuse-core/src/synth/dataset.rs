@@ -87,11 +87,12 @@ impl SynthSpec {
         spec.trim().starts_with(PREFIX)
     }
 
-    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P][,textures=MODE][,supersample=N]` and, for
-    /// rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH][,room=LOW..HIGH][,furniture=LOW..HIGH]
-    /// [,lighting=MODE][,holes=P]` (the camera's height in metres and pitch in degrees down,
-    /// [`CameraRange`]; the main room's sides in metres and the pieces of furniture tried,
-    /// [`RoomRange`]; [`Lighting`]; the share of frames with sensor holes in the ground truth). The size defaults to the kind's training size (indoor
+    /// Parses `synth:KIND[,size=HxW][,seed=S][,frames=N][,val=N][,randomize=0|1][,jpeg=P]
+    /// [,textures=MODE][,supersample=N]` and, for rooms, `[,height=LOW..HIGH][,pitch=LOW..HIGH]
+    /// [,room=LOW..HIGH][,furniture=LOW..HIGH][,lighting=MODE][,holes=P]` (the camera's height
+    /// in metres and pitch in degrees down, [`CameraRange`]; the main room's sides in metres and
+    /// the pieces of furniture tried, [`RoomRange`]; [`Lighting`]; the share of frames with
+    /// sensor holes in the ground truth). The size defaults to the kind's training size (indoor
     /// 96x128, outdoor 80x256).
     ///
     /// # Errors
